@@ -1,0 +1,30 @@
+# Two entry points: `make demo` and `make test`. Both create .venv and install the
+# project on first use, so they work on a fresh machine with only python3 >= 3.11.
+PYTHON ?= python3
+VENV   ?= .venv
+PY     := $(VENV)/bin/python
+STAMP  := $(VENV)/.installed
+export MPLBACKEND := Agg
+
+.PHONY: install demo test bench clean
+
+$(STAMP): pyproject.toml
+	$(PYTHON) -c 'import sys; sys.exit(0 if sys.version_info >= (3, 11) else "python >= 3.11 is required")'
+	$(PYTHON) -m venv $(VENV)
+	$(PY) -m pip install --quiet --upgrade pip
+	$(PY) -m pip install --quiet -e '.[test]'
+	touch $(STAMP)
+
+install: $(STAMP)
+
+# The sinusoid baseline turns planar3 exactly 180 deg about z but the prototype's off-plane
+# inertia terms tilt it about 4 deg, so its verification at 0.01 deg fails (exit code 1) by
+# design; any other non-zero code is a real error.
+demo: $(STAMP)
+	$(VENV)/bin/reorient baseline sinusoid --robot planar3 --out results/demo || [ $$? -eq 1 ]
+
+test: $(STAMP)
+	$(PY) -m pytest -n 2 -q
+
+clean:
+	rm -rf $(VENV) build *.egg-info .pytest_cache

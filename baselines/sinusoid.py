@@ -1,0 +1,411 @@
+"""The thesis's sinusoidal joint motions (section 2.2) as a baseline.
+
+``theta_i(t) = theta0_i + A_i sin(w_i t)`` with ``w_i = w_1 / s_i`` and integer (or inverse
+integer) ratios ``s_i`` (eq. 2.22; the thesis's 2-joint ``s_1 = w_1 / w_2``). One *shape cycle*
+is the shortest time after which every joint is back at its start; the motion simply continues
+for ``k`` cycles, so rates stay continuous between repetitions (with ratio 2 a full period of the
+slower joint is two shape cycles).
+
+The net turn of one cycle is a geometric phase: it depends on the joint path, not on its speed.
+The amplitude search (eq. 2.24; scipy SLSQP as the analogue of fmincon active-set, seeded
+random restarts) therefore maximises the turn per cycle about the target axis, and the speed
+``w_1`` is then set to the largest value the speed and acceleration limits allow (within the
+eq. 2.24 bound ``w_1 <= 10``), which minimises the total time. ``k`` is the number of cycles
+needed; the amplitudes are then scaled down so that ``k`` cycles land exactly on the target
+angle. Like the thesis's, the motion starts and ends with non-zero joint rates ``A_i w_i``.
+
+Each evaluation of the search integrates the attitude with CasADi's CVODES (with forward
+sensitivities); the final trajectory is then verified by the independent DOP853 simulator.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from fractions import Fraction
+from functools import reduce
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+from scipy.optimize import brentq, minimize
+
+from ocp.dynamics import momentum_model
+from ocp.errors import InputError
+from ocp.result import Limits, Result
+from ocp.robot import Robot
+from ocp.rotations import quat_multiply
+
+__all__ = ["SinusoidParams", "SinusoidSearch", "sinusoid_result", "search_sinusoid",
+           "cycle_turn", "shape_cycle_period", "apply_ratio_rule", "plan_sinusoid"]
+
+AMPLITUDE_BOUND = 2.0   # eq. (2.24): |A_i| <= 2 rad
+OMEGA_BOUND = 10.0      # eq. (2.24): 0 <= w_1 <= 10 rad/s
+DEFAULT_RATIOS = (2.0, 0.5)
+
+
+def apply_ratio_rule(s: float) -> float:
+    """Eq. (2.22): round a ratio to an integer above 1, to an inverse integer below."""
+    if s <= 0:
+        raise InputError(f"frequency ratio must be > 0 (got {s})", field="ratio")
+    return float(round(s)) if s > 1 else 1.0 / round(1.0 / s)
+
+
+def _fractions(ratios) -> list[Fraction]:
+    return [Fraction(r).limit_denominator(1000) for r in ratios]
+
+
+def shape_cycle_period(omega1: float, ratios) -> float:
+    """Shortest T > 0 with every ``theta_i(T) = theta0_i``: ``T = m pi / w_1``, ``m = lcm(p_i)``.
+
+    ``ratios`` are ``s_i = w_1 / w_i`` per joint (``s_1 = 1``), reduced to ``p_i / q_i``.
+    """
+    m = reduce(math.lcm, (f.numerator for f in _fractions(ratios)), 1)
+    return m * math.pi / omega1
+
+
+@dataclass(frozen=True)
+class SinusoidParams:
+    """One sinusoidal motion: amplitudes (rad), joint-1 frequency (rad/s), ratios, start shape.
+
+    Attributes
+    ----------
+    amplitudes : ndarray, shape (j,)
+    omega : float
+        ``w_1``, rad/s.
+    ratios : ndarray, shape (j,)
+        ``s_i = w_1 / w_i`` (``s_1 = 1``).
+    theta0 : ndarray, shape (j,)
+    cycles : int
+        Number of shape cycles.
+    """
+
+    amplitudes: np.ndarray
+    omega: float
+    ratios: np.ndarray
+    theta0: np.ndarray
+    cycles: int = 1
+
+    @property
+    def omegas(self) -> np.ndarray:
+        return self.omega / self.ratios
+
+    @property
+    def cycle_period(self) -> float:
+        return shape_cycle_period(self.omega, self.ratios)
+
+    @property
+    def duration(self) -> float:
+        return self.cycles * self.cycle_period
+
+    def joint_state(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """``theta, dtheta, ddtheta`` at times ``t (N,)`` -> three (N, j) arrays."""
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        a, w = self.amplitudes[None, :], self.omegas[None, :]
+        s, c = np.sin(w * t), np.cos(w * t)
+        return self.theta0 + a * s, a * w * c, -a * w * w * s
+
+
+def _ratios_for(n_joints: int, ratio: float) -> np.ndarray:
+    """Ratios per joint: joint 1 is the reference; the others alternate ``ratio``, 1/ratio... .
+
+    For the thesis's 2-joint robot this is ``[1, s_1]``. For more joints the i-th joint gets
+    ``ratio ** i`` when ratio >= 1, so no two joints share a frequency.
+    """
+    return np.array([ratio ** i for i in range(n_joints)], float)
+
+
+@dataclass
+class _CycleIntegrator:
+    """CVODES integration of the body-frame attitude over ``cycles`` shape cycles at w_1 = 1."""
+
+    robot: Robot
+    ratios: np.ndarray
+    theta0: np.ndarray
+    n_grid: int = 0
+    _fun: ca.Function = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        model = momentum_model(self.robot)
+        j = self.robot.n_joints
+        tau = ca.SX.sym("tau")
+        q = ca.SX.sym("q", 4)
+        amp = ca.SX.sym("A", j)
+        cycles = ca.SX.sym("k")
+        period = shape_cycle_period(1.0, self.ratios)
+        horizon = cycles * period
+        w = ca.DM(1.0 / self.ratios)
+        t = horizon * tau
+        theta = ca.DM(self.theta0) + amp * ca.sin(w * t)
+        dtheta = amp * w * ca.cos(w * t)
+        ode = horizon * model.qdot(q, theta, dtheta)
+        grid = [1.0] if self.n_grid == 0 else list(np.linspace(0.0, 1.0, self.n_grid + 1)[1:])
+        self._fun = ca.integrator("cycle", "cvodes", {"x": q, "p": ca.vertcat(amp, cycles), "t": tau, "ode": ode},
+                                  0.0, grid, {"abstol": 1e-11, "reltol": 1e-11, "max_num_steps": 1000000})
+
+    def final(self, amplitudes: np.ndarray, cycles: int) -> np.ndarray:
+        """Body-frame attitude after ``cycles`` cycles, from identity: (4,)."""
+        out = self._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(ca.DM(amplitudes), cycles))["xf"]
+        return np.asarray(out)[:, -1]
+
+    def grid(self, amplitudes: np.ndarray, cycles: int) -> np.ndarray:
+        """Body-frame attitude on the integrator grid, (n_grid, 4)."""
+        out = self._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(ca.DM(amplitudes), cycles))["xf"]
+        return np.asarray(out).T
+
+
+def _twist(q: np.ndarray, axis: np.ndarray) -> float:
+    """Signed angle of the twist part of rotation ``q`` about unit ``axis`` (rad)."""
+    return 2.0 * math.atan2(float(np.dot(q[1:], axis)), float(q[0]))
+
+
+def cycle_turn(robot: Robot, amplitudes, ratio: float = 2.0, axis=(0.0, 0.0, 1.0), theta0=None,
+               cycles: int = 1) -> float:
+    """Turn (rad) of link 1 about ``axis`` (its own frame at the start) over ``cycles`` cycles."""
+    j = robot.n_joints
+    theta0 = np.zeros(j) if theta0 is None else np.asarray(theta0, float)
+    integ = _CycleIntegrator(robot, _ratios_for(j, ratio), theta0)
+    return _twist(integ.final(np.asarray(amplitudes, float), cycles), np.asarray(axis, float))
+
+
+@dataclass(frozen=True)
+class SinusoidSearch:
+    """Outcome of :func:`search_sinusoid`.
+
+    Attributes
+    ----------
+    amplitudes : ndarray, shape (j,)
+    ratio : float
+    turn_per_cycle : float
+        Signed turn (rad) about the target axis over one cycle.
+    starts : int
+        SLSQP runs made.
+    evaluations : int
+        Attitude integrations made.
+    history : list of dict
+        One entry per start: ratio, amplitudes found, turn.
+    """
+
+    amplitudes: np.ndarray
+    ratio: float
+    turn_per_cycle: float
+    starts: int
+    evaluations: int
+    history: list[dict] = field(default_factory=list)
+
+
+def _amplitude_bounds(limits: Limits, theta0: np.ndarray, amplitude_bound: float) -> np.ndarray:
+    lo, hi = limits.position[:, 0], limits.position[:, 1]
+    room = np.minimum(hi - theta0, theta0 - lo)
+    if np.any(room <= 0):
+        bad = int(np.argmin(room)) + 1
+        raise InputError(f"start shape of joint {bad} is on or outside its position limits; "
+                         "move joint_start inside the limits", field="joint_start")
+    return np.minimum(room, amplitude_bound)
+
+
+def search_sinusoid(robot: Robot, limits: Limits, axis_body: np.ndarray, theta0: np.ndarray,
+                    direction: float = 1.0, ratios=DEFAULT_RATIOS, starts: int = 4, seed: int = 0,
+                    amplitude_bound: float = AMPLITUDE_BOUND, fixed_amplitudes=None,
+                    progress: Callable[[str], None] | None = None) -> SinusoidSearch:
+    """Find amplitudes and ratio maximising the turn per cycle toward ``direction`` (eq. 2.24).
+
+    Parameters
+    ----------
+    robot, limits : the robot and the limits the motion must respect.
+    axis_body : ndarray, shape (3,)
+        Target rotation axis in link 1's frame at the start.
+    theta0 : ndarray, shape (j,)
+        Start (and end) shape.
+    direction : float
+        +1 to turn positively about the axis, -1 negatively.
+    ratios : sequence of float
+        Candidate ratios (each passed through eq. 2.22).
+    starts : int
+        Seeded random SLSQP starts per ratio.
+    amplitude_bound : float
+        Bound on ``|A_i|`` (eq. 2.24: 2 rad), tightened by the position limits.
+    fixed_amplitudes : array_like, optional
+        Skip the amplitude search and only pick the best ratio.
+    """
+    rng = np.random.default_rng(seed)
+    j = robot.n_joints
+    bound = _amplitude_bounds(limits, theta0, amplitude_bound)
+    best: SinusoidSearch | None = None
+    history = []
+    evaluations = 0
+    for raw_ratio in ratios:
+        ratio = apply_ratio_rule(raw_ratio)
+        if ratio == 1.0 and j == 2:
+            continue  # equal frequencies trace a line segment: no net turn
+        integ = _CycleIntegrator(robot, _ratios_for(j, ratio), theta0)
+        amp = ca.MX.sym("A", j)
+        turn_expr = _twist_mx(integ._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(amp, 1))["xf"][:, -1],
+                              axis_body) * direction
+        fun = ca.Function("turn", [amp], [turn_expr, ca.jacobian(turn_expr, amp)])
+
+        def objective(a: np.ndarray) -> tuple[float, np.ndarray]:
+            nonlocal evaluations
+            evaluations += 1
+            val, grad = fun(a)
+            return -float(val), -np.asarray(grad).ravel()
+
+        if fixed_amplitudes is not None:
+            candidates = [(np.asarray(fixed_amplitudes, float), -objective(np.asarray(fixed_amplitudes, float))[0])]
+        else:
+            candidates = []
+            for k in range(starts):
+                x0 = rng.uniform(-bound, bound)
+                sol = minimize(objective, x0, jac=True, method="SLSQP",
+                               bounds=list(zip(-bound, bound)), options={"maxiter": 100, "ftol": 1e-12})
+                candidates.append((sol.x, -sol.fun))
+                if progress:
+                    progress(f"sinusoid search: ratio {ratio:g}, start {k + 1}/{starts}: "
+                             f"{math.degrees(-sol.fun * direction) * direction:.2f} deg/cycle")
+        for a, val in candidates:
+            history.append({"ratio": ratio, "amplitudes": a.tolist(), "turn_per_cycle": float(val * direction)})
+            if best is None or val > best.turn_per_cycle * direction:
+                best = SinusoidSearch(np.array(a), ratio, float(val * direction), 0, 0)
+    if best is None:
+        raise InputError("no usable frequency ratio (ratio 1 traces a line and cannot turn)", field="ratio")
+    return SinusoidSearch(best.amplitudes, best.ratio, best.turn_per_cycle,
+                          starts=len(history), evaluations=evaluations, history=history)
+
+
+def _twist_mx(q, axis: np.ndarray):
+    return 2.0 * ca.atan2(ca.dot(q[1:4], ca.DM(axis)), q[0])
+
+
+def max_omega(amplitudes: np.ndarray, ratios: np.ndarray, limits: Limits,
+              omega_bound: float = OMEGA_BOUND) -> float:
+    """Largest ``w_1`` with ``|A_i| w_i <= v_max`` and ``|A_i| w_i^2 <= a_max`` for all i."""
+    a = np.abs(amplitudes)
+    inv = 1.0 / ratios
+    with np.errstate(divide="ignore"):
+        by_speed = np.where(a > 0, limits.velocity / (a * inv), np.inf)
+        by_acc = np.where(a > 0, np.sqrt(limits.acceleration / (a * inv ** 2)), np.inf)
+    return float(min(omega_bound, np.min(by_speed), np.min(by_acc)))
+
+
+def sinusoid_result(robot: Robot, params: SinusoidParams, initial_quaternion: np.ndarray,
+                    target_quaternion: np.ndarray, limits: Limits, rate_hz: float = 125.0,
+                    converged: bool = True, status: str = "ok", message: str = "",
+                    extra_params: dict | None = None, solve_time_s: float = 0.0) -> Result:
+    """Sample a sinusoidal motion at ``rate_hz`` (last sample at T exactly) as a :class:`Result`.
+
+    The attitude is the baseline's own CVODES prediction on the same grid.
+    """
+    duration = params.duration
+    n = max(2, int(math.floor(duration * rate_hz + 1e-9)) + 1)
+    t = np.arange(n) / rate_hz
+    if duration - t[-1] > 1e-9:
+        t = np.append(t, duration)
+    t[-1] = duration
+    theta, dtheta, ddtheta = params.joint_state(t)
+    body = _attitude_on_grid(robot, params, t)
+    quat = np.array([quat_multiply(initial_quaternion, qb) for qb in body])
+    info = {"amplitudes": params.amplitudes, "omega": params.omega, "omegas": params.omegas,
+            "ratios": params.ratios, "cycles": params.cycles, "cycle_period": params.cycle_period,
+            "theta0": params.theta0, "rate_hz": rate_hz}
+    info.update(extra_params or {})
+    return Result(method="sinusoid", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
+                  quaternion=quat, initial_quaternion=np.asarray(initial_quaternion, float),
+                  target_quaternion=np.asarray(target_quaternion, float), converged=converged,
+                  status=status, message=message, limits=limits, params=info, solve_time_s=solve_time_s,
+                  interpolant=lambda s: tuple(x[0] for x in params.joint_state(s)))
+
+
+def _attitude_on_grid(robot: Robot, params: SinusoidParams, t: np.ndarray) -> np.ndarray:
+    """Body-frame attitude (from identity) at times ``t`` via CVODES on a time grid."""
+    model = momentum_model(robot)
+    q = ca.SX.sym("q", 4)
+    s = ca.SX.sym("t")
+    w = ca.DM(params.omegas)
+    theta = ca.DM(params.theta0) + ca.DM(params.amplitudes) * ca.sin(w * s)
+    dtheta = ca.DM(params.amplitudes) * w * ca.cos(w * s)
+    f = ca.integrator("grid", "cvodes", {"x": q, "t": s, "ode": model.qdot(q, theta, dtheta)},
+                      0.0, list(t[1:]), {"abstol": 1e-11, "reltol": 1e-11, "max_num_steps": 1000000})
+    out = np.asarray(f(x0=ca.DM([1, 0, 0, 0]))["xf"]).T
+    out = np.vstack([[1.0, 0.0, 0.0, 0.0], out])
+    return out / np.linalg.norm(out, axis=1, keepdims=True)
+
+
+def plan_sinusoid(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, target_axis_world,
+                  target_angle: float, theta0=None, amplitudes=None, omega: float | None = None,
+                  ratio: float | None = None, starts: int = 4, seed: int = 0, rate_hz: float = 125.0,
+                  max_cycles: int = 500, progress: Callable[[str], None] | None = None) -> Result:
+    """Plan a turn of ``target_angle`` rad about a world axis with repeated sinusoidal cycles.
+
+    Returns an unverified :class:`Result`; call :func:`ocp.verify.verify` on it.
+
+    Parameters
+    ----------
+    amplitudes : array_like (j,) or float, optional
+        Fixed amplitudes (rad); searched (eq. 2.24) when omitted.
+    omega : float, optional
+        Fixed ``w_1`` (rad/s); by default the largest the limits allow (<= 10 rad/s).
+    ratio : float, optional
+        Fixed ratio ``s_1 = w_1 / w_2``; by default the best of 2 and 1/2.
+    max_cycles : int
+        Give up (status ``too_many_cycles``) beyond this many cycles.
+    """
+    start = time.perf_counter()
+    j = robot.n_joints
+    theta0 = np.zeros(j) if theta0 is None else np.asarray(theta0, float)
+    axis_world = np.asarray(target_axis_world, float)
+    axis_world = axis_world / np.linalg.norm(axis_world)
+    from ocp.rotations import quat_to_matrix  # local: keeps the import list short at module top
+    axis_body = quat_to_matrix(initial_quaternion).T @ axis_world
+    direction = 1.0 if target_angle >= 0 else -1.0
+    fixed = None if amplitudes is None else np.broadcast_to(np.asarray(amplitudes, float), (j,)).copy()
+    if fixed is not None:
+        bound = _amplitude_bounds(limits, theta0, np.inf)
+        if np.any(np.abs(fixed) > bound + 1e-12):
+            raise InputError(f"amplitudes {fixed.tolist()} exceed the room left by the joint limits "
+                             f"({bound.tolist()} rad)", field="amplitude")
+    ratios = DEFAULT_RATIOS if ratio is None else (ratio,)
+    found = search_sinusoid(robot, limits, axis_body, theta0, direction, ratios, starts, seed,
+                            fixed_amplitudes=fixed, progress=progress)
+    per_cycle = found.turn_per_cycle
+    ratio_vec = _ratios_for(j, found.ratio)
+    integ = _CycleIntegrator(robot, ratio_vec, theta0)
+    status, message = "ok", ""
+    if per_cycle * direction <= 1e-9:
+        cycles, amps = 1, found.amplitudes
+        status = "no_turn"
+        message = ("these sinusoids turn the body the other way; negate one amplitude or the target angle"
+                   if per_cycle * direction < -1e-9 else "these sinusoids do not turn the body")
+    else:
+        cycles = max(1, math.ceil(abs(target_angle) / abs(per_cycle) - 1e-9))
+        amps = found.amplitudes
+        if cycles > max_cycles:
+            status = "too_many_cycles"
+            message = f"{cycles} cycles needed (> {max_cycles})"
+            cycles = max_cycles
+        elif fixed is None:
+            # Scale the amplitudes so that k cycles land exactly on the target angle.
+            def miss(c: float) -> float:
+                return _twist(integ.final(c * found.amplitudes, cycles), axis_body) * direction - abs(target_angle)
+            if miss(1.0) > 0:
+                amps = brentq(miss, 1e-3, 1.0, xtol=1e-13) * found.amplitudes
+    w1 = omega if omega is not None else max_omega(amps, ratio_vec, limits)
+    if omega is not None and w1 > max_omega(amps, ratio_vec, limits, np.inf) * (1 + 1e-12):
+        raise InputError(f"omega {omega} rad/s exceeds the speed/acceleration limits for these "
+                         f"amplitudes (max {max_omega(amps, ratio_vec, limits, np.inf):.4g})", field="omega")
+    params = SinusoidParams(amplitudes=amps, omega=w1, ratios=ratio_vec, theta0=theta0, cycles=cycles)
+    turn = _twist(integ.final(amps, cycles), axis_body)
+    if not message:
+        message = (f"{cycles} cycles of {params.cycle_period:.4g} s ({math.degrees(per_cycle):.3f} deg/cycle "
+                   f"at full amplitude), {params.duration:.4g} s in total")
+    extra = {"search_amplitudes": found.amplitudes, "turn_per_cycle_rad": per_cycle,
+             "turn_total_rad": turn, "search_starts": found.starts, "search_evaluations": found.evaluations,
+             "seed": seed, "target_angle_rad": target_angle, "target_axis_world": axis_world}
+    target_q = quat_multiply(_axis_angle_quat(axis_world, target_angle), initial_quaternion)
+    return sinusoid_result(robot, params, initial_quaternion, target_q, limits, rate_hz,
+                           converged=status == "ok", status=status, message=message, extra_params=extra,
+                           solve_time_s=time.perf_counter() - start)
+
+
+def _axis_angle_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    return np.concatenate([[math.cos(angle / 2)], math.sin(angle / 2) * np.asarray(axis, float)])

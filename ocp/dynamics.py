@@ -1,0 +1,210 @@
+"""Zero-angular-momentum kinematics of a free-floating serial chain, as CasADi functions.
+
+The model follows the thesis's chapter 1 generalised to any serial chain in 3D. Everything is
+expressed in the frame of link 1 (the *body frame*), with positions measured from the system
+centre of mass, so the map does not depend on the base attitude:
+
+    A(theta) w1 = B(theta) dtheta          (thesis eq. 1.22)
+    A = sum_i I_i^1 + m_i (|rho_i|^2 1 - rho_i rho_i^T)           (locked inertia, A.17)
+    B = -sum_i I_i^1 J^w_i + m_i [rho_i]x J^v_i                     (A.18)
+
+where ``I_i^1 = R_i I_i R_i^T`` is link i's inertia in the body frame, ``rho_i`` its CM about
+the system CM, ``J^w_i`` and ``J^v_i`` the joint Jacobians of its angular velocity and of
+``rho_i``. ``w1`` is the angular velocity of link 1 in link 1's frame; in the world frame it is
+``R1 w1``.
+
+Each function is built once per robot (SX graphs) and works both symbolically inside an NLP and
+numerically (numpy in, DM out; wrap with ``np.asarray``).
+
+Symbols: ``n`` links, ``j = n - 1`` joints.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import lru_cache
+
+import casadi as ca
+import numpy as np
+
+from ocp.robot import Robot
+
+__all__ = ["MomentumModel", "momentum_model", "base_angular_velocity", "quat_to_matrix_sx",
+           "axis_rotation_sx"]
+
+
+def _skew(v) -> ca.SX:
+    return ca.vertcat(ca.horzcat(0, -v[2], v[1]),
+                      ca.horzcat(v[2], 0, -v[0]),
+                      ca.horzcat(-v[1], v[0], 0))
+
+
+def axis_rotation_sx(axis: np.ndarray, angle) -> ca.SX:
+    """Rotation matrix ``Rot(axis, angle)`` (Rodrigues), axis a constant unit 3-vector."""
+    k = ca.DM(_skew(ca.DM(axis)))
+    return ca.DM.eye(3) + ca.sin(angle) * k + (1 - ca.cos(angle)) * (k @ k)
+
+
+def quat_to_matrix_sx(q) -> ca.SX:
+    """Rotation matrix of a unit quaternion ``q = [w, x, y, z]`` (scalar first)."""
+    w, x, y, z = q[0], q[1], q[2], q[3]
+    return ca.vertcat(
+        ca.horzcat(1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)),
+        ca.horzcat(2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)),
+        ca.horzcat(2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)))
+
+
+def _quat_times_vector(q, w) -> ca.SX:
+    """``0.5 * q (x) [0, w]``: the attitude rate for a body-frame angular velocity ``w``."""
+    qw, qv = q[0], q[1:4]
+    return 0.5 * ca.vertcat(-ca.dot(qv, w), qw * w + ca.cross(qv, w))
+
+
+def _euler_xyz_matrix(beta) -> ca.SX:
+    """Thesis eq. (1.5): ``Q1 = Rx(phi) Ry(rho) Rz(psi)``."""
+    ex, ey, ez = np.eye(3)
+    return axis_rotation_sx(ex, beta[0]) @ axis_rotation_sx(ey, beta[1]) @ axis_rotation_sx(ez, beta[2])
+
+
+@dataclass(frozen=True)
+class MomentumModel:
+    """CasADi functions of one robot's zero-momentum map (see the module docstring).
+
+    Attributes (all ``casadi.Function``)
+    ------------------------------------
+    A : (theta[j]) -> (3, 3)
+    B : (theta[j]) -> (3, j)
+    omega : (theta[j], dtheta[j]) -> w1 (3,), body frame, ``A^-1 B dtheta``
+    rotations : (theta[j]) -> (3, 3n), ``[R_1 | ... | R_n]`` relative to link 1 (R_1 = 1)
+    positions : (theta[j]) -> (3, n), CMs about the system CM, body frame
+    velocities : (theta[j], dtheta[j], w1[3]) -> (3, n), CM velocities (inertial, body frame)
+    angular_velocities : (theta[j], dtheta[j], w1[3]) -> (3, n)
+    momentum : (theta[j], dtheta[j], w1[3]) -> (h (3,), p (3,)), angular momentum about the
+        system CM and linear momentum, body frame, summed from the link velocities
+    qdot : (q[4], theta[j], dtheta[j]) -> dq/dt (4,) under zero momentum
+    Q1 : (beta[3]) -> (3, 3), Euler XYZ matrix of eq. (1.5)
+    S : (beta[3]) -> (3, 3), eq. (1.26): world angular velocity ``w = S dbeta``
+    K : (beta[3], theta[j]) -> (3, 3 + j), eq. (1.30): ``K [dbeta; dtheta] = 0``
+    eta : (beta[3], theta[j], s_body (3, n), s_target (3, n)) -> scalar, eq. (2.4)
+    """
+
+    robot: Robot
+    A: ca.Function
+    B: ca.Function
+    omega: ca.Function
+    rotations: ca.Function
+    positions: ca.Function
+    velocities: ca.Function
+    angular_velocities: ca.Function
+    momentum: ca.Function
+    qdot: ca.Function
+    Q1: ca.Function
+    S: ca.Function
+    K: ca.Function
+    eta: ca.Function
+
+    @property
+    def n_joints(self) -> int:
+        return self.robot.n_joints
+
+
+def _build(robot: Robot) -> MomentumModel:
+    n, j = robot.n_links, robot.n_joints
+    theta = ca.SX.sym("theta", j)
+    dtheta = ca.SX.sym("dtheta", j)
+    w1 = ca.SX.sym("w1", 3)
+    q = ca.SX.sym("q", 4)
+    beta = ca.SX.sym("beta", 3)
+    masses = robot.masses
+    total = robot.total_mass
+
+    # Link rotations relative to link 1 and CM positions relative to link 1's CM.
+    rot = [ca.SX.eye(3)]
+    for i, joint in enumerate(robot.joints):
+        rot.append(rot[i] @ axis_rotation_sx(joint.axis, theta[i]))
+    pos = [ca.SX.zeros(3)]
+    joint_pos = []
+    for i in range(j):
+        qi = pos[i] + rot[i] @ ca.DM(robot.links[i].to_next_joint)
+        joint_pos.append(qi)
+        pos.append(qi - rot[i + 1] @ ca.DM(robot.links[i + 1].to_prev_joint))
+    com = sum(masses[i] * pos[i] for i in range(n)) / total
+    rho = [pos[i] - com for i in range(n)]
+    axes = [rot[k] @ ca.DM(robot.joints[k].axis) for k in range(j)]  # joint axes, body frame
+    inertia = [rot[i] @ ca.DM(robot.links[i].inertia) @ rot[i].T for i in range(n)]
+
+    # Closed-form Jacobians: joint k swings every link after it about its axis through q_k.
+    dpos = [[ca.cross(axes[k], pos[i] - joint_pos[k]) if i > k else ca.SX.zeros(3)
+             for k in range(j)] for i in range(n)]
+    dcom = [sum(masses[i] * dpos[i][k] for i in range(n)) / total for k in range(j)]
+    jv = [ca.horzcat(*[dpos[i][k] - dcom[k] for k in range(j)]) for i in range(n)]
+    jw = [ca.horzcat(*[axes[k] if k < i else ca.SX.zeros(3) for k in range(j)]) for i in range(n)]
+
+    eye = ca.SX.eye(3)
+    a_mat = sum(inertia[i] + masses[i] * (ca.dot(rho[i], rho[i]) * eye - rho[i] @ rho[i].T)
+                for i in range(n))
+    b_mat = -sum(inertia[i] @ jw[i] + masses[i] * _skew(rho[i]) @ jv[i] for i in range(n))
+    omega = ca.solve(a_mat, b_mat @ dtheta)
+
+    # Independent route for the checks: differentiate positions with CasADi, sum momenta.
+    rho_all = ca.horzcat(*rho)
+    vel = [ca.cross(w1, rho[i]) + ca.jtimes(rho[i], theta, dtheta) for i in range(n)]
+    ang = [w1 + sum((axes[k] * dtheta[k] for k in range(i)), ca.SX.zeros(3)) for i in range(n)]
+    h = sum(inertia[i] @ ang[i] + masses[i] * ca.cross(rho[i], vel[i]) for i in range(n))
+    p = sum(masses[i] * vel[i] for i in range(n))
+
+    # The thesis's Euler-XYZ (world-frame) form, for the baselines.
+    q1 = _euler_xyz_matrix(beta)
+    phi, rho_ang = beta[0], beta[1]
+    s_mat = ca.vertcat(ca.horzcat(1, 0, ca.sin(rho_ang)),
+                       ca.horzcat(0, ca.cos(phi), -ca.sin(phi) * ca.cos(rho_ang)),
+                       ca.horzcat(0, ca.sin(phi), ca.cos(phi) * ca.cos(rho_ang)))
+    k_mat = ca.horzcat(q1 @ a_mat @ q1.T @ s_mat, -(q1 @ b_mat))
+    s_body = ca.SX.sym("s_body", 3, n)
+    s_target = ca.SX.sym("s_target", 3, n)
+    eta = 0.5 * sum(ca.norm_2(q1 @ rot[i] @ s_body[:, i] - s_target[:, i]) for i in range(n))
+
+    f = ca.Function
+    return MomentumModel(
+        robot=robot,
+        A=f("A", [theta], [a_mat], ["theta"], ["A"]),
+        B=f("B", [theta], [b_mat], ["theta"], ["B"]),
+        omega=f("omega", [theta, dtheta], [omega], ["theta", "dtheta"], ["w1"]),
+        rotations=f("rotations", [theta], [ca.horzcat(*rot)], ["theta"], ["R"]),
+        positions=f("positions", [theta], [rho_all], ["theta"], ["rho"]),
+        velocities=f("velocities", [theta, dtheta, w1], [ca.horzcat(*vel)],
+                     ["theta", "dtheta", "w1"], ["v"]),
+        angular_velocities=f("angular_velocities", [theta, dtheta, w1], [ca.horzcat(*ang)],
+                             ["theta", "dtheta", "w1"], ["w"]),
+        momentum=f("momentum", [theta, dtheta, w1], [h, p], ["theta", "dtheta", "w1"], ["h", "p"]),
+        qdot=f("qdot", [q, theta, dtheta], [_quat_times_vector(q, omega)], ["q", "theta", "dtheta"], ["dq"]),
+        Q1=f("Q1", [beta], [q1], ["beta"], ["Q1"]),
+        S=f("S", [beta], [s_mat], ["beta"], ["S"]),
+        K=f("K", [beta, theta], [k_mat], ["beta", "theta"], ["K"]),
+        eta=f("eta", [beta, theta, s_body, s_target], [eta],
+              ["beta", "theta", "s_body", "s_target"], ["eta"]),
+    )
+
+
+@lru_cache(maxsize=64)
+def momentum_model(robot: Robot) -> MomentumModel:
+    """The (cached) :class:`MomentumModel` of ``robot``; built once per distinct robot."""
+    return _build(robot)
+
+
+def base_angular_velocity(robot: Robot, theta, dtheta) -> np.ndarray:
+    """Angular velocity of link 1 in link 1's frame under zero angular momentum.
+
+    Parameters
+    ----------
+    robot : Robot
+    theta, dtheta : array_like, shape (j,)
+        Joint angles (rad) and rates (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (3,)
+        ``w1 = A(theta)^-1 B(theta) dtheta`` in rad/s.
+    """
+    model = momentum_model(robot)
+    return np.asarray(model.omega(np.asarray(theta, float), np.asarray(dtheta, float))).ravel()

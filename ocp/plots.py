@@ -1,0 +1,550 @@
+"""The thesis's figure types, written as PNG files (the only module importing matplotlib).
+
+Every plotting function builds a :class:`matplotlib.figure.Figure` directly (no pyplot, so no
+GUI backend and no global figure state is ever touched), saves it and returns the file's
+:class:`~pathlib.Path`. :func:`save_figure_set` writes the standard set for one
+:class:`~ocp.result.Result`.
+
+Units on the axes: time in s, joint angles and Euler angles in deg, joint rates in rad/s,
+accelerations in rad/s^2, positions in m.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Sequence
+
+import numpy as np
+from matplotlib import colormaps, patheffects
+from matplotlib.cm import ScalarMappable
+from matplotlib.colors import ListedColormap, Normalize
+from matplotlib.figure import Figure
+from scipy.spatial.transform import Rotation, Slerp
+
+from ocp.dynamics import momentum_model
+from ocp.errors import InputError
+from ocp.result import Limits, Result
+from ocp.robot import Robot
+from ocp.rotations import euler_xyz_from_quat, quat_to_matrix
+from ocp.simulate import Pointing, eta_series
+
+__all__ = ["plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
+           "plot_joint_path", "link_polylines", "is_planar", "save_figure_set"]
+
+DPI = 120
+_LIMIT_STYLE = {"linestyle": "--", "linewidth": 1.0, "alpha": 0.8}
+
+EtaSeries = Sequence[tuple[str, np.ndarray, np.ndarray]]
+PathSeries = Sequence[tuple[str, np.ndarray]]
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+
+def _save(fig: Figure, path: str | Path) -> Path:
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=DPI)
+    return path
+
+
+def _time(t) -> np.ndarray:
+    t = np.asarray(t, float).ravel()
+    if t.size < 2:
+        raise InputError(f"a time series needs at least 2 samples (got {t.size})")
+    return t
+
+
+def _series(t: np.ndarray, values, name: str, width: int | None = None) -> np.ndarray:
+    """``values`` as an (N, k) array on the grid ``t`` (N,)."""
+    arr = np.asarray(values, float)
+    if arr.ndim == 1:
+        arr = arr[:, None]
+    if arr.ndim != 2 or arr.shape[0] != len(t) or (width is not None and arr.shape[1] != width):
+        want = f"({len(t)}, {width if width is not None else 'k'})"
+        raise InputError(f"{name} must have shape {want} to match t (got {np.shape(values)})")
+    return arr
+
+
+def _position_limits(limits: Limits | np.ndarray | None, j: int) -> np.ndarray | None:
+    if limits is None:
+        return None
+    pos = limits.position if isinstance(limits, Limits) else np.asarray(limits, float)
+    pos = np.asarray(pos, float).reshape(-1, 2)
+    if pos.shape[0] != j:
+        raise InputError(f"position limits must have shape ({j}, 2) (got {pos.shape})")
+    return pos
+
+
+def _rate_limits(values: np.ndarray | None, j: int, name: str) -> np.ndarray | None:
+    if values is None:
+        return None
+    values = np.asarray(values, float).ravel()
+    if values.shape != (j,):
+        raise InputError(f"{name} limits must have shape ({j},) (got {values.shape})")
+    return values
+
+
+def _limit_lines(ax, bounds: np.ndarray, colours: list, mirror: bool = False) -> None:
+    """Dashed lines at finite limits ``bounds`` (j, m): one grey line when all joints share them."""
+    bounds = np.asarray(bounds, float).reshape(len(colours), -1)
+    if mirror:
+        bounds = np.hstack([bounds, -bounds])
+    shared = len(bounds) > 1 and np.all(bounds == bounds[0])
+    rows = [(bounds[0], "0.4")] if shared or len(bounds) == 1 else list(zip(bounds, colours))
+    labelled = False
+    for row, colour in rows:
+        for value in row:
+            if np.isfinite(value):
+                label = None if labelled else ("limit" if len(rows) == 1 else "limits (joint colour)")
+                ax.axhline(value, color=colour, label=label, **_LIMIT_STYLE)
+                labelled = True
+
+
+def _colours(k: int) -> list:
+    cycle = colormaps["tab10"]
+    return [cycle(i % 10) for i in range(k)]
+
+
+def _finish(ax, xlabel: str, ylabel: str, legend: bool = True) -> None:
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.grid(True, alpha=0.3)
+    if legend and ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize="small")
+
+
+def _continuous_quaternion(quaternion: np.ndarray) -> np.ndarray:
+    """Flip signs so consecutive quaternions agree (q and -q are one attitude); w(0) >= 0."""
+    q = np.array(quaternion, float)
+    if q[0, 0] < 0:
+        q[0] *= -1.0
+    for k in range(1, len(q)):
+        if np.dot(q[k], q[k - 1]) < 0:
+            q[k] *= -1.0
+    return q
+
+
+def _rotation_vector(q: np.ndarray) -> np.ndarray:
+    """Axis * angle (rad) of sign-continuous quaternions (N, 4); the angle may exceed pi.
+
+    Unlike scipy's ``as_rotvec`` (angle in [0, pi]) this does not jump when a reorientation
+    passes through a half turn.
+    """
+    w, v = q[:, 0], q[:, 1:]
+    s = np.linalg.norm(v, axis=1)
+    angle = 2.0 * np.arctan2(s, w)
+    scale = np.where(s > 1e-12, angle / np.where(s > 1e-12, s, 1.0), 2.0)  # small-angle limit
+    return v * scale[:, None]
+
+
+def _title(ax_or_fig, title: str | None) -> None:
+    if title:
+        ax_or_fig.suptitle(title) if isinstance(ax_or_fig, Figure) else ax_or_fig.set_title(title)
+
+
+# --------------------------------------------------------------------------------------------
+# time series
+# --------------------------------------------------------------------------------------------
+
+def plot_eta(series: EtaSeries, path: str | Path, title: str | None = None) -> Path:
+    """The thesis's potential eta (eq. 2.4) against time, several series overlaid.
+
+    Parameters
+    ----------
+    series : sequence of (str, ndarray (N,), ndarray (N,))
+        ``(label, t, eta)`` per method; each series has its own time grid.
+    path : str or Path
+        PNG file to write.
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    if not series:
+        raise InputError("plot_eta needs at least one (label, t, eta) series")
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for label, t, eta in series:
+        t = _time(t)
+        eta = _series(t, eta, f"eta of {label!r}", 1)[:, 0]
+        ax.plot(t, eta, label=label)
+    _finish(ax, "time (s)", r"$\eta$ (-)", legend=len(series) > 1 or bool(series[0][0]))
+    _title(ax, title or r"Potential $\eta$")
+    return _save(fig, path)
+
+
+def plot_euler(t, euler_xyz, path: str | Path, title: str | None = None) -> Path:
+    """Euler XYZ angles ``phi, rho, psi`` of link 1 (deg) against time.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+    euler_xyz : array_like, shape (N, 3)
+        ``[phi, rho, psi]`` in rad (unwrapped, as :class:`ocp.simulate.Simulation` gives them).
+    path : str or Path
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    t = _time(t)
+    angles = np.degrees(_series(t, euler_xyz, "euler_xyz", 3))
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for k, name in enumerate((r"$\phi$ (about x)", r"$\rho$ (about y)", r"$\psi$ (about z)")):
+        ax.plot(t, angles[:, k], label=name)
+    _finish(ax, "time (s)", "angle (deg)")
+    _title(ax, title or "Base attitude, Euler XYZ angles")
+    return _save(fig, path)
+
+
+def plot_joints(t, theta, path: str | Path, limits: Limits | np.ndarray | None = None,
+                title: str | None = None) -> Path:
+    """Joint angles (deg) against time, finite position limits as dashed lines.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+    theta : array_like, shape (N, j)
+        Joint angles in rad.
+    path : str or Path
+    limits : Limits or array_like of shape (j, 2), optional
+        Position limits in rad (``+-inf`` when free; only finite ones are drawn).
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    t = _time(t)
+    theta = _series(t, theta, "theta")
+    j = theta.shape[1]
+    pos = _position_limits(limits, j)
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for i, colour in enumerate(_colours(j)):
+        ax.plot(t, np.degrees(theta[:, i]), color=colour, label=rf"$\theta_{{{i + 1}}}$")
+    if pos is not None:
+        _limit_lines(ax, np.degrees(pos), _colours(j))
+    _finish(ax, "time (s)", "joint angle (deg)")
+    _title(ax, title or "Joint angles")
+    return _save(fig, path)
+
+
+def plot_rates(t, dtheta, path: str | Path, limits: Limits | None = None, ddtheta=None,
+               title: str | None = None) -> Path:
+    """Joint rates against time (speed limits dashed), and accelerations when given.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+    dtheta : array_like, shape (N, j)
+        Joint rates, rad/s.
+    path : str or Path
+    limits : Limits, optional
+        Finite ``velocity`` (and ``acceleration``) limits are drawn as dashed lines at +-limit.
+    ddtheta : array_like, shape (N, j), optional
+        Joint accelerations, rad/s^2, drawn in a second panel.
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    t = _time(t)
+    dtheta = _series(t, dtheta, "dtheta")
+    j = dtheta.shape[1]
+    panels = [(dtheta, None if limits is None else _rate_limits(limits.velocity, j, "velocity"),
+               r"$\dot\theta$", "joint rate (rad/s)")]
+    if ddtheta is not None:
+        panels.append((_series(t, ddtheta, "ddtheta", j),
+                       None if limits is None else _rate_limits(limits.acceleration, j, "acceleration"),
+                       r"$\ddot\theta$", "joint acceleration (rad/s$^2$)"))
+    fig = Figure(figsize=(7, 3.2 * len(panels) + 0.6), layout="constrained")
+    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+    for ax, (values, bound, symbol, ylabel) in zip(axes, panels):
+        for i, colour in enumerate(_colours(j)):
+            ax.plot(t, values[:, i], color=colour, label=rf"{symbol}$_{{{i + 1}}}$")
+        if bound is not None:
+            _limit_lines(ax, bound, _colours(j), mirror=True)
+        _finish(ax, "time (s)" if ax is axes[-1] else "", ylabel)
+    _title(fig, title or "Joint rates")
+    return _save(fig, path)
+
+
+def plot_attitude(t, quaternion, path: str | Path, title: str | None = None) -> Path:
+    """Quaternion components and the axis-angle rotation vector (deg) of link 1 against time.
+
+    Quaternions are made sign-continuous (``w >= 0`` at the start), and the rotation vector is
+    taken from them, so neither jumps when the attitude passes a half turn.
+
+    Parameters
+    ----------
+    t : array_like, shape (N,)
+    quaternion : array_like, shape (N, 4)
+        Unit quaternions, scalar first ``[w, x, y, z]``.
+    path : str or Path
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    t = _time(t)
+    q = _continuous_quaternion(_series(t, quaternion, "quaternion", 4))
+    rotvec = np.degrees(_rotation_vector(q))
+    fig = Figure(figsize=(7, 6.6), layout="constrained")
+    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
+    for k, name in enumerate("wxyz"):
+        ax_q.plot(t, q[:, k], label=f"$q_{name}$")
+    _finish(ax_q, "", "quaternion component (-)")
+    for k, name in enumerate("xyz"):
+        ax_v.plot(t, rotvec[:, k], label=rf"$\varphi\, e_{name}$")
+    ax_v.plot(t, np.linalg.norm(rotvec, axis=1), color="k", linestyle=":", label=r"$\varphi$ (angle)")
+    _finish(ax_v, "time (s)", "rotation vector (deg)")
+    _title(fig, title or "Base attitude")
+    return _save(fig, path)
+
+
+def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = None) -> Path:
+    """Joint paths in the ``theta1``-``theta2`` plane (deg), for 2-joint robots.
+
+    Parameters
+    ----------
+    series : sequence of (str, ndarray (N, 2))
+        ``(label, theta)`` per method, joint angles in rad. Each path's start is a dot, its
+        end a cross.
+    path : str or Path
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    if not series:
+        raise InputError("plot_joint_path needs at least one (label, theta) series")
+    fig = Figure(figsize=(5.5, 5.5), layout="constrained")
+    ax = fig.add_subplot()
+    for (label, theta), colour in zip(series, _colours(len(series))):
+        theta = np.degrees(np.asarray(theta, float))
+        if theta.ndim != 2 or theta.shape[1] != 2:
+            raise InputError(f"joint path {label!r} must have shape (N, 2) (got {theta.shape}); "
+                             "the theta1-theta2 plane needs a 2-joint robot")
+        ax.plot(theta[:, 0], theta[:, 1], color=colour, label=label)
+        ax.plot(*theta[0], "o", color=colour)
+        ax.plot(*theta[-1], "x", color=colour, markersize=8)
+    ax.set_aspect("equal", adjustable="datalim")
+    _finish(ax, r"$\theta_1$ (deg)", r"$\theta_2$ (deg)")
+    _title(ax, title or "Joint paths")
+    return _save(fig, path)
+
+
+# --------------------------------------------------------------------------------------------
+# stroboscopic drawing
+# --------------------------------------------------------------------------------------------
+
+def is_planar(robot: Robot, tol: float = 1e-9) -> bool:
+    """True when every joint axis is parallel to z (the robot then moves in x-y planes)."""
+    return bool(np.all(np.linalg.norm(np.cross(robot.axes, [0.0, 0.0, 1.0]), axis=1) < tol))
+
+
+def link_polylines(robot: Robot, quaternion, theta) -> list[np.ndarray]:
+    """World-frame drawing of every link, about the system CM, for one configuration.
+
+    Link i is drawn as three points ``[a, CM_i, b]`` (so vertex 1 is always the link's CM):
+    the first link from ``CM - to_next_joint`` through its CM to joint 1, a middle link from
+    its previous joint through its CM to its next joint, and the last link from its joint
+    through its CM to ``CM - to_prev_joint``. The vectors are turned by ``R1 R_i`` (the base
+    attitude times the link's rotation relative to link 1).
+
+    Parameters
+    ----------
+    robot : Robot
+    quaternion : array_like, shape (4,)
+        Attitude of link 1, scalar first.
+    theta : array_like, shape (j,)
+        Joint angles, rad.
+
+    Returns
+    -------
+    list of ndarray, each of shape (3, 3)
+        One ``(points, xyz)`` array per link, m. Joint i is the last point of polyline i-1
+        and the first of polyline i (0-based lists, 1-based joints).
+    """
+    theta = np.asarray(theta, float).ravel()
+    if theta.shape != (robot.n_joints,):
+        raise InputError(f"theta must have shape ({robot.n_joints},) (got {theta.shape})")
+    model = momentum_model(robot)
+    r1 = quat_to_matrix(np.asarray(quaternion, float).ravel())
+    rho = np.asarray(model.positions(theta), float)                      # (3, n), link-1 frame
+    rot = np.asarray(model.rotations(theta), float).reshape(3, -1, 3)    # (3, n, 3)
+    lines = []
+    n = robot.n_links
+    for i, link in enumerate(robot.links):
+        r_world = r1 @ rot[:, i, :]
+        cm = r1 @ rho[:, i]
+        prev = None if i == 0 else cm + r_world @ link.to_prev_joint
+        nxt = None if i == n - 1 else cm + r_world @ link.to_next_joint
+        start = prev if prev is not None else 2.0 * cm - nxt   # CM - to_next_joint
+        end = nxt if nxt is not None else 2.0 * cm - prev      # CM - to_prev_joint
+        lines.append(np.array([start, cm, end]))
+    return lines
+
+
+def _strobe_samples(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray,
+                    n_frames: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Evenly spaced times over ``t`` with the attitude (slerp) and joints (linear) there."""
+    times = np.linspace(t[0], t[-1], n_frames)
+    rots = Rotation.from_quat(quaternion, scalar_first=True)
+    q = Slerp(t, rots)(times).as_quat(scalar_first=True)
+    th = np.column_stack([np.interp(times, t, theta[:, i]) for i in range(theta.shape[1])])
+    return times, q, th
+
+
+def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: int = 10,
+                title: str | None = None) -> Path:
+    """Stroboscopic drawing of the robot in the world frame, about the system CM.
+
+    At ``n_frames`` evenly spaced times (attitude slerped, joints interpolated between
+    samples) every link is drawn by :func:`link_polylines`, lighter early and darker late;
+    the first and last frames are drawn thicker and opaque, and link 1 has its own colour so
+    that its rotation is visible. Joints are dots, the system CM a cross. A planar robot (all
+    joint axes along z) is drawn in top view (x-y); otherwise in two panels, x-y and x-z.
+
+    Parameters
+    ----------
+    robot : Robot
+    t : array_like, shape (N,)
+    quaternion : array_like, shape (N, 4)
+        Attitude of link 1, scalar first.
+    theta : array_like, shape (N, j)
+        Joint angles, rad.
+    path : str or Path
+    n_frames : int
+        Number of drawn configurations (>= 2), first and last included.
+    title : str, optional
+
+    Returns
+    -------
+    Path
+    """
+    t = _time(t)
+    quaternion = _series(t, quaternion, "quaternion", 4)
+    theta = _series(t, theta, "theta", robot.n_joints)
+    if int(n_frames) < 2:
+        raise InputError(f"n_frames must be >= 2 (got {n_frames})")
+    times, q, th = _strobe_samples(t, quaternion, theta, int(n_frames))
+    frames = [link_polylines(robot, q[k], th[k]) for k in range(len(times))]
+
+    views = [(0, 1, "x (m)", "y (m)")] if is_planar(robot) else \
+        [(0, 1, "x (m)", "y (m)"), (0, 2, "x (m)", "z (m)")]
+    fig = Figure(figsize=(6.5 * len(views) + 1.0, 6.0), layout="constrained")
+    axes = fig.subplots(1, len(views), squeeze=False)[0]
+    base_map = _faded(colormaps["Reds"])    # link 1
+    body_map = _faded(colormaps["Blues"])   # the other links and the joints
+    span = max(t[-1] - t[0], 1e-300)
+    for ax, (a, b, xlabel, ylabel) in zip(axes, views):
+        for k, (time, lines) in enumerate(zip(times, frames)):
+            edge = k in (0, len(times) - 1)
+            width, alpha, z = (2.6, 1.0, 3) if edge else (1.2, 0.6, 2)
+            level = (time - t[0]) / span
+            for i, pts in enumerate(lines):
+                colour = (base_map if i == 0 else body_map)(level)
+                lw = width + (0.8 if i == 0 else 0.0)
+                outline = [patheffects.withStroke(linewidth=lw + 1.6, foreground="0.15")] if edge else None
+                ax.plot(pts[:, a], pts[:, b], "-", color=colour, linewidth=lw, alpha=alpha, zorder=z,
+                        solid_capstyle="round", path_effects=outline)
+            joints = np.array([lines[i][2] for i in range(len(lines) - 1)])
+            ax.plot(joints[:, a], joints[:, b], "o", color=body_map(level), markersize=5 if edge else 3,
+                    markeredgecolor="k" if edge else "none", markeredgewidth=0.6, alpha=alpha, zorder=z + 1)
+        ax.plot(0.0, 0.0, "k+", markersize=10, zorder=5, label="system CM")
+        first = ax is axes[0]
+        if first:  # legend proxies, on the first panel only
+            ax.plot([], [], "-", color=base_map(0.8), linewidth=3, label="link 1")
+            ax.plot([], [], "-", color=body_map(0.8), linewidth=2, label="links 2..n, joints")
+            ax.plot([], [], "-", color="w", linewidth=2.6, label="first / last frame (outlined)",
+                    path_effects=[patheffects.withStroke(linewidth=4.2, foreground="0.15")])
+        ax.set_aspect("equal", adjustable="datalim")
+        _finish(ax, xlabel, ylabel, legend=first)
+    fig.colorbar(ScalarMappable(norm=Normalize(t[0], t[-1]), cmap=body_map), ax=list(axes),
+                 label="time (s)", shrink=0.8)
+    _title(fig, title or f"Stroboscopic view, {len(times)} frames over {t[-1] - t[0]:.3g} s")
+    return _save(fig, path)
+
+
+def _faded(cmap, lo: float = 0.3) -> ListedColormap:
+    """The upper part of a sequential colour map: light (early) to dark (late), never white."""
+    return ListedColormap(cmap(np.linspace(lo, 1.0, 256)))
+
+
+# --------------------------------------------------------------------------------------------
+# the standard set
+# --------------------------------------------------------------------------------------------
+
+def _on_grid(t_from: np.ndarray, values: np.ndarray, t_to: np.ndarray) -> np.ndarray:
+    if len(t_from) == len(t_to) and np.allclose(t_from, t_to, rtol=0, atol=1e-12):
+        return values
+    return np.column_stack([np.interp(t_to, t_from, values[:, i]) for i in range(values.shape[1])])
+
+
+def save_figure_set(result: Result, out_dir: str | Path, pointing: Pointing | None = None) -> list[Path]:
+    """Write the standard figures of one result into ``out_dir`` and return their paths.
+
+    Files: ``eta.png`` (when an eta series is available: the re-simulation's, the method's
+    own, or computed from ``pointing``), ``euler.png``, ``joints.png``, ``rates.png``,
+    ``attitude.png``, ``strobe.png``. The attitude and joint motion come from the
+    verification's independent re-simulation when present, else from the result's own arrays
+    (the title says which).
+
+    Parameters
+    ----------
+    result : Result
+    out_dir : str or Path
+        Created if missing.
+    pointing : Pointing, optional
+        Pointing vectors to compute eta with when neither the result nor its verification
+        carries an eta series.
+
+    Returns
+    -------
+    list of Path
+        The files written, in the order above.
+    """
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    sim = result.verification.simulation if result.verification is not None else None
+    if sim is not None:
+        t, quaternion, theta, dtheta = sim.t, sim.quaternion, sim.theta, sim.dtheta
+        euler = sim.euler_xyz
+        source = "re-simulated"
+    else:
+        t, quaternion, theta, dtheta = result.t, result.quaternion, result.theta, result.dtheta
+        euler = euler_xyz_from_quat(quaternion)
+        source = "as planned"
+    t = np.asarray(t, float)
+    ddtheta = _on_grid(np.asarray(result.t, float), np.asarray(result.ddtheta, float), t)
+    name = f"{result.method} on {result.robot.name}"
+    written: list[Path] = []
+
+    eta_lines: list[tuple[str, np.ndarray, np.ndarray]] = []
+    if result.eta is not None:
+        eta_lines.append((f"{result.method} (planned)", result.t, result.eta))
+    if sim is not None and sim.eta is not None:
+        eta_lines.append(("re-simulation", sim.t, sim.eta))
+    if not eta_lines and pointing is not None:
+        eta_lines.append((f"{result.method} ({source})", t, eta_series(result.robot, quaternion, theta, pointing)))
+    if eta_lines:
+        written.append(plot_eta(eta_lines, out / "eta.png", title=rf"Potential $\eta$: {name}"))
+    written.append(plot_euler(t, euler, out / "euler.png", title=f"Euler XYZ angles ({source}): {name}"))
+    written.append(plot_joints(t, theta, out / "joints.png", limits=result.limits,
+                               title=f"Joint angles: {name}"))
+    written.append(plot_rates(t, dtheta, out / "rates.png", limits=result.limits, ddtheta=ddtheta,
+                              title=f"Joint rates and accelerations: {name}"))
+    written.append(plot_attitude(t, quaternion, out / "attitude.png", title=f"Base attitude ({source}): {name}"))
+    written.append(plot_strobe(result.robot, t, quaternion, theta, out / "strobe.png",
+                               title=f"Stroboscopic view ({source}): {name}"))
+    return written

@@ -1,0 +1,290 @@
+"""Independent re-simulation of the base attitude under a prescribed joint motion.
+
+This is the check every trajectory is verified with: it integrates
+``dq/dt = 1/2 q (x) [0, w1(theta, dtheta)]`` at tight tolerances (scipy's DOP853, or CasADi's
+CVODES for sampled motions), where the joint motion is a callable or a C1 (cubic Hermite)
+interpolation of samples. It shares the momentum map with the planner but nothing of its
+discretisation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+from scipy.integrate import solve_ivp
+from scipy.interpolate import CubicHermiteSpline, CubicSpline
+
+from ocp.dynamics import momentum_model
+from ocp.errors import InputError
+from ocp.robot import Robot
+from ocp.rotations import euler_xyz_from_quat, normalize_quat, quat_to_matrix
+
+__all__ = ["JointMotion", "Simulation", "simulate", "Pointing", "eta_series"]
+
+MotionFunc = Callable[[float], tuple[np.ndarray, np.ndarray]]
+
+
+@dataclass(frozen=True)
+class JointMotion:
+    """A joint trajectory on ``[t0, t1]``: ``motion(t) -> (theta (j,), dtheta (j,))``.
+
+    Build it with :meth:`from_samples` (C1 cubic Hermite through sampled angles and rates, or a
+    C2 cubic spline when no rates are given) or :meth:`from_callable`.
+    ``knots`` lists the sample times, where the motion is only C1: the integrator restarts
+    there so that its error control is not fooled by the jump in acceleration. ``coefficients``
+    (4, N-1, j) holds the cubic pieces in powers of ``t - knots[k]``, highest first (scipy's
+    ``PPoly.c``), so that the simulator can evaluate them inside one compiled call.
+    """
+
+    t0: float
+    t1: float
+    func: MotionFunc = field(repr=False)
+    knots: np.ndarray | None = field(default=None, repr=False)
+    coefficients: np.ndarray | None = field(default=None, repr=False)
+
+    def __call__(self, t: float) -> tuple[np.ndarray, np.ndarray]:
+        return self.func(t)
+
+    @classmethod
+    def from_callable(cls, func: MotionFunc, t_span: tuple[float, float]) -> "JointMotion":
+        t0, t1 = (float(v) for v in t_span)
+        if not t1 > t0:
+            raise InputError(f"t_span must satisfy t0 < t1 (got {t_span})")
+        return cls(t0, t1, func)
+
+    @classmethod
+    def from_samples(cls, t, theta, dtheta=None) -> "JointMotion":
+        """Interpolate samples ``t (N,)``, ``theta (N, j)`` and optionally ``dtheta (N, j)``."""
+        t = np.asarray(t, float)
+        theta = np.asarray(theta, float).reshape(len(t), -1)
+        if len(t) < 2 or np.any(np.diff(t) <= 0):
+            raise InputError("sample times must be strictly increasing, with at least 2 samples")
+        if dtheta is None:
+            spline = CubicSpline(t, theta, axis=0)
+            deriv = spline.derivative()
+        else:
+            spline = CubicHermiteSpline(t, theta, np.asarray(dtheta, float).reshape(theta.shape), axis=0)
+            deriv = spline.derivative()
+        return cls(float(t[0]), float(t[-1]), lambda s: (spline(s), deriv(s)), knots=t,
+                   coefficients=np.asarray(spline.c))
+
+
+@dataclass(frozen=True)
+class Pointing:
+    """The thesis's eta vectors (eq. 2.4): per-link body vectors ``s_ir`` and targets ``s_i0``.
+
+    Attributes
+    ----------
+    body : ndarray, shape (n, 3)
+        ``s_ir`` in each link's own frame.
+    target : ndarray, shape (n, 3)
+        ``s_i0`` in the world frame.
+    """
+
+    body: np.ndarray
+    target: np.ndarray
+
+    @classmethod
+    def uniform(cls, n_links: int, body=(0.0, 1.0, 0.0), target=(0.0, -1.0, 0.0)) -> "Pointing":
+        """The same vectors for every link (the thesis's planar flip uses these defaults)."""
+        return cls(np.tile(np.asarray(body, float), (n_links, 1)),
+                   np.tile(np.asarray(target, float), (n_links, 1)))
+
+
+@dataclass(frozen=True)
+class Simulation:
+    """Output of :func:`simulate`; every array has the time grid as its first axis.
+
+    Attributes
+    ----------
+    t : (N,)
+    quaternion : (N, 4), attitude of link 1, scalar first
+    euler_xyz : (N, 3), unwrapped ``[phi, rho, psi]`` (rad)
+    theta, dtheta : (N, j)
+    omega_world : (N, 3), base angular velocity in the world frame
+    angular_momentum, linear_momentum : (N, 3), world frame, summed from the link velocities
+    eta : (N,) or None, the thesis's potential when pointing vectors were given
+    nfev : int, right-hand-side evaluations (-1 when CVODES did not report them)
+    """
+
+    t: np.ndarray
+    quaternion: np.ndarray
+    euler_xyz: np.ndarray
+    theta: np.ndarray
+    dtheta: np.ndarray
+    omega_world: np.ndarray
+    angular_momentum: np.ndarray
+    linear_momentum: np.ndarray
+    eta: np.ndarray | None
+    nfev: int
+
+    @property
+    def final_quaternion(self) -> np.ndarray:
+        return self.quaternion[-1]
+
+
+@lru_cache(maxsize=32)
+def _cubic_rhs(robot: Robot) -> ca.Function:
+    """``dq/dt`` with the joint motion one cubic piece: (q[4], s, coef[4j]) -> (4,).
+
+    ``coef`` is the (j, 4) block of one piece, row per joint, highest power first.
+    """
+    model = momentum_model(robot)
+    j = robot.n_joints
+    q = ca.SX.sym("q", 4)
+    s = ca.SX.sym("s")
+    c = ca.reshape(ca.SX.sym("c", 4 * j), 4, j)  # column per joint
+    theta = ((c[0, :] * s + c[1, :]) * s + c[2, :]) * s + c[3, :]
+    dtheta = (3 * c[0, :] * s + 2 * c[1, :]) * s + c[2, :]
+    return ca.Function("cubic_rhs", [q, s, ca.vec(c)], [model.qdot(q, theta.T, dtheta.T)])
+
+
+def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
+                      t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
+    """scipy DOP853, restarted at the motion's knots. Returns (N, 4) attitudes and nfev."""
+    qdot = momentum_model(robot).qdot
+    cubic_rhs = _cubic_rhs(robot) if motion.coefficients is not None else None
+
+    def rhs(t: float, q: np.ndarray) -> np.ndarray:
+        theta, dtheta = motion(t)
+        return np.asarray(qdot(q, theta, dtheta)).ravel()
+
+    edges = np.array([t0, t1]) if motion.knots is None else \
+        np.unique(np.concatenate([[t0, t1], motion.knots[(motion.knots > t0) & (motion.knots < t1)]]))
+    q_out = np.empty((len(t_eval), 4))
+    q = q0
+    nfev = 0
+    for a, b in zip(edges[:-1], edges[1:]):
+        last = b == edges[-1]
+        inside = (t_eval >= a) & ((t_eval <= b) if last else (t_eval < b))
+        fun = rhs
+        if cubic_rhs is not None:
+            k = int(np.clip(np.searchsorted(motion.knots, a, side="right") - 1, 0, len(motion.knots) - 2))
+            coef, origin = motion.coefficients[:, k, :].T.ravel(), motion.knots[k]
+            fun = lambda t, q, c=coef, o=origin: np.asarray(cubic_rhs(q, t - o, c)).ravel()  # noqa: E731
+        sol = solve_ivp(fun, (a, b), q, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+        if not sol.success:
+            raise RuntimeError(f"attitude integration failed on [{a}, {b}]: {sol.message}")
+        nfev += sol.nfev
+        if np.any(inside):
+            q_out[inside] = sol.sol(t_eval[inside]).T
+        q = sol.y[:, -1]
+    return q_out, nfev
+
+
+@lru_cache(maxsize=32)
+def _piece_integrator(robot: Robot, rtol: float, atol: float) -> ca.Function:
+    """CVODES over one cubic piece: (q0[4], [coef (4j); h]) -> q(h), time scaled to [0, 1]."""
+    rhs = _cubic_rhs(robot)
+    j = robot.n_joints
+    q = ca.SX.sym("q", 4)
+    s = ca.SX.sym("s")
+    c = ca.SX.sym("c", 4 * j)
+    h = ca.SX.sym("h")
+    f = ca.integrator("piece", "cvodes", {"x": q, "t": s, "p": ca.vertcat(c, h), "ode": h * rhs(q, h * s, c)},
+                      0.0, 1.0, {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
+                                 "max_num_steps": 100000})
+    return ca.Function("piece_step", [q, ca.vertcat(c, h)], [f(x0=q, p=ca.vertcat(c, h))["xf"]])
+
+
+def _integrate_pieces_cvodes(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
+                             t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
+    """CVODES chained over the cubic pieces (one compiled call), then to each output time."""
+    knots = motion.knots
+    if t0 != knots[0] or t1 != knots[-1]:
+        raise InputError("simulate: a sampled motion is integrated over its own span only")
+    step = _piece_integrator(robot, rtol, atol)
+    n_pieces = len(knots) - 1
+    coef = np.transpose(motion.coefficients, (1, 2, 0)).reshape(n_pieces, -1)  # (pieces, 4j)
+    params = np.column_stack([coef, np.diff(knots)]).T
+    at_knots = np.asarray(step.mapaccum(n_pieces)(ca.DM(q0), params)).T  # q at knots[1:]
+    at_knots = np.vstack([q0, at_knots])
+    piece = np.clip(np.searchsorted(knots, t_eval, side="right") - 1, 0, n_pieces - 1)
+    offset = t_eval - knots[piece]
+    q_out = at_knots[piece].copy()
+    partial = offset > 1e-15 * max(1.0, abs(t1))
+    if np.any(partial):
+        idx = np.flatnonzero(partial)
+        p = np.column_stack([coef[piece[idx]], offset[idx]]).T
+        q_out[idx] = np.asarray(step.map(len(idx))(at_knots[piece[idx]].T, p)).T
+    return q_out, -1
+
+
+def eta_series(robot: Robot, quaternion: np.ndarray, theta: np.ndarray, pointing: Pointing) -> np.ndarray:
+    """The thesis's potential eta (eq. 2.4) along a trajectory: (N, 4), (N, j) -> (N,)."""
+    model = momentum_model(robot)
+    beta = euler_xyz_from_quat(quaternion, unwrap=False)
+    f = model.eta.map(len(beta))
+    return np.asarray(f(beta.T, np.atleast_2d(theta).T, np.tile(pointing.body.T, len(beta)),
+                        np.tile(pointing.target.T, len(beta)))).ravel()
+
+
+def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
+             t_span: tuple[float, float] | None = None, t_eval=None,
+             pointing: Pointing | None = None, rtol: float = 1e-11, atol: float = 1e-12,
+             method: str = "auto") -> Simulation:
+    """Integrate the base attitude of ``robot`` under a prescribed joint motion.
+
+    Parameters
+    ----------
+    robot : Robot
+    motion : JointMotion or callable
+        ``motion(t) -> (theta (j,), dtheta (j,))``; a plain callable needs ``t_span``.
+    initial_attitude : array_like, shape (4,)
+        Unit quaternion ``[w, x, y, z]`` of link 1 at the start.
+    t_span : (float, float), optional
+        Defaults to the motion's own span.
+    t_eval : array_like, shape (N,), optional
+        Output times (default: 501 points over the span).
+    pointing : Pointing, optional
+        When given, eta (eq. 2.4) is reported along the trajectory.
+    rtol, atol : float
+        Integrator tolerances (defaults 1e-11 / 1e-12).
+    method : {"auto", "dop853", "cvodes"}
+        ``dop853``: scipy's ``solve_ivp`` (restarted at every sample of a sampled motion);
+        ``cvodes``: CasADi's CVODES (Adams), all pieces of a sampled motion chained in one
+        compiled call, about ten times faster; ``auto``: cvodes for sampled motions, dop853
+        for callables.
+
+    Returns
+    -------
+    Simulation
+    """
+    if not isinstance(motion, JointMotion):
+        if t_span is None:
+            raise InputError("simulate: a callable motion needs t_span=(t0, t1)")
+        motion = JointMotion.from_callable(motion, t_span)
+    t0, t1 = (motion.t0, motion.t1) if t_span is None else (float(t_span[0]), float(t_span[1]))
+    q0 = np.asarray(initial_attitude, float).ravel()
+    if q0.shape != (4,) or not np.all(np.isfinite(q0)) or abs(np.linalg.norm(q0) - 1.0) > 1e-6:
+        raise InputError(f"initial_attitude must be a unit quaternion [w, x, y, z] (got {q0.tolist()})")
+    t_eval = np.linspace(t0, t1, 501) if t_eval is None else np.asarray(t_eval, float)
+    if method not in ("auto", "dop853", "cvodes"):
+        raise InputError(f"simulate: method must be auto, dop853 or cvodes (got {method!r})")
+    if method == "cvodes" and motion.coefficients is None:
+        raise InputError("simulate: method 'cvodes' needs a sampled motion (JointMotion.from_samples)")
+    use_cvodes = motion.coefficients is not None and method in ("auto", "cvodes")
+    integrate = _integrate_pieces_cvodes if use_cvodes else _integrate_dop853
+    q_out, nfev = integrate(robot, motion, q0, t0, t1, t_eval, rtol, atol)
+    q_out = normalize_quat(q_out)
+
+    if motion.coefficients is not None:  # splines evaluate whole arrays at once
+        theta, dtheta = (np.asarray(v).reshape(len(t_eval), -1) for v in motion(t_eval))
+    else:
+        samples = [motion(t) for t in t_eval]
+        theta = np.array([s[0] for s in samples]).reshape(len(t_eval), -1)
+        dtheta = np.array([s[1] for s in samples]).reshape(len(t_eval), -1)
+    n = len(t_eval)
+    model = momentum_model(robot)
+    w_body = np.asarray(model.omega.map(n)(theta.T, dtheta.T)).T
+    h_body, p_body = (np.asarray(v).T for v in model.momentum.map(n)(theta.T, dtheta.T, w_body.T))
+    rot = quat_to_matrix(q_out)
+    world = lambda v: np.einsum("nij,nj->ni", rot, v)  # noqa: E731 - tiny local helper
+    eta = eta_series(robot, q_out, theta, pointing) if pointing is not None else None
+    return Simulation(t=t_eval, quaternion=q_out, euler_xyz=euler_xyz_from_quat(q_out), theta=theta,
+                      dtheta=dtheta, omega_world=world(w_body), angular_momentum=world(h_body),
+                      linear_momentum=world(p_body), eta=eta, nfev=nfev)

@@ -1,0 +1,118 @@
+"""Verification: re-simulate an exported joint trajectory and measure what a user relies on."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ocp.result import Limits, Result, Verification
+from ocp.rotations import attitude_error_deg, quat_conjugate, quat_multiply
+from ocp.simulate import JointMotion, Pointing, simulate
+
+__all__ = ["verify", "limit_excess", "shape_error", "split_error", "DEFAULT_TOLERANCE_DEG", "LIMIT_TOLERANCE"]
+
+DEFAULT_TOLERANCE_DEG = 0.01
+LIMIT_TOLERANCE = 1e-6
+
+
+def limit_excess(limits: Limits, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> dict[str, float]:
+    """Worst relative excess over each kind of limit; 0 when it holds. Arrays (N, j)."""
+    lo, hi = limits.position[:, 0], limits.position[:, 1]
+    width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    over = np.maximum(theta - hi, lo - theta) / width
+    pos = float(np.max(over[:, np.isfinite(lo) | np.isfinite(hi)], initial=0.0))
+
+    def ratio(values: np.ndarray, bound: np.ndarray) -> float:
+        finite = np.isfinite(bound)
+        if not np.any(finite):
+            return 0.0
+        return float(np.max(np.abs(values[:, finite]) / bound[finite] - 1.0, initial=0.0))
+
+    return {"position": max(pos, 0.0), "velocity": max(ratio(dtheta, limits.velocity), 0.0),
+            "acceleration": max(ratio(ddtheta, limits.acceleration), 0.0)}
+
+
+def shape_error(theta_end: np.ndarray, theta_start: np.ndarray, wrap: np.ndarray | None = None) -> float:
+    """Max ``|theta_end - theta_start|`` (rad); modulo 2 pi on joints flagged in ``wrap``."""
+    d = np.asarray(theta_end, float) - np.asarray(theta_start, float)
+    if wrap is not None:
+        w = np.asarray(wrap, bool)
+        d = np.where(w, (d + np.pi) % (2 * np.pi) - np.pi, d)
+    return float(np.max(np.abs(d), initial=0.0))
+
+
+def split_error(q_end: np.ndarray, q_target: np.ndarray, axis) -> dict[str, float]:
+    """Split the attitude error ``R_end R_target^T`` into a twist about world ``axis`` and a tilt.
+
+    Returns ``turn_error_deg`` (signed twist) and ``tilt_error_deg`` (the swing's angle).
+    """
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    err = quat_multiply(q_end, quat_conjugate(q_target))
+    if err[0] < 0:
+        err = -err
+    twist = 2.0 * np.arctan2(float(np.dot(err[1:], u)), float(err[0]))
+    twist_q = np.concatenate([[np.cos(twist / 2)], np.sin(twist / 2) * u])
+    swing = quat_multiply(err, quat_conjugate(twist_q))
+    tilt = 2.0 * np.arctan2(np.linalg.norm(swing[1:]), abs(swing[0]))
+    return {"turn_error_deg": float(np.degrees(twist)), "tilt_error_deg": float(np.degrees(tilt))}
+
+
+def verify(result: Result, pointing: Pointing | None = None, theta_start: np.ndarray | None = None,
+           wrap: np.ndarray | None = None, tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
+           limit_tolerance: float = LIMIT_TOLERANCE, shape_tolerance: float = 1e-6,
+           turn_axis=None) -> Result:
+    """Re-simulate ``result``'s sampled joint motion and attach a :class:`Verification`.
+
+    The joint motion is rebuilt from the exported samples only (C1 cubic Hermite through
+    ``theta`` and ``dtheta``), integrated from ``result.initial_quaternion`` by the
+    independent simulator (DOP853, rtol 1e-11).
+
+    Parameters
+    ----------
+    result : Result
+    pointing : Pointing, optional
+        For ``eta_final``.
+    theta_start : ndarray, shape (j,), optional
+        The shape the motion must return to (default: ``result.theta[0]``).
+    wrap : ndarray of bool, shape (j,), optional
+        Joints whose final angle may differ from the start by a multiple of 2 pi.
+    tolerance_deg : float
+        Largest final attitude error counted as success.
+    limit_tolerance : float
+        Largest relative limit excess counted as success.
+    shape_tolerance : float
+        Largest final shape error (rad) counted as success.
+    turn_axis : array_like, shape (3,), optional
+        World axis of the requested turn: the attitude error is then also split into its part
+        about that axis (``turn_error_deg``, signed) and the rest (``tilt_error_deg``).
+
+    Returns
+    -------
+    Result
+        A copy with ``verification`` set.
+    """
+    motion = JointMotion.from_samples(result.t, result.theta, result.dtheta)
+    sim = simulate(result.robot, motion, result.initial_quaternion, t_eval=result.t, pointing=pointing)
+    q_end = sim.final_quaternion
+    err = float(attitude_error_deg(q_end, result.target_quaternion))
+    start = result.theta[0] if theta_start is None else np.asarray(theta_start, float)
+    shape = max(shape_error(result.theta[-1], start, wrap), shape_error(result.theta[0], start, wrap))
+    excess = limit_excess(result.limits, result.theta, result.dtheta, result.ddtheta)
+    worst = max(excess.values())
+    drift = float(np.max(np.linalg.norm(sim.angular_momentum, axis=1)))
+    reasons = []
+    if not err <= tolerance_deg:
+        reasons.append(f"final attitude off by {err:.4g} deg (tolerance {tolerance_deg:g})")
+    if worst > limit_tolerance:
+        kind = max(excess, key=excess.get)
+        reasons.append(f"{kind} limit exceeded by {100 * excess[kind]:.3g}%")
+    if shape > shape_tolerance:
+        reasons.append(f"final shape off by {shape:.3g} rad")
+    extra = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
+    ver = Verification(success=not reasons, attitude_error_deg=err, shape_error=shape,
+                       momentum_drift=drift, max_limit_excess=worst, limit_excess=excess,
+                       eta_final=None if sim.eta is None else float(sim.eta[-1]),
+                       final_quaternion=q_end, tolerance_deg=tolerance_deg, reasons=tuple(reasons),
+                       extra=extra, simulation=sim)
+    return dataclasses.replace(result, verification=ver)

@@ -1,0 +1,89 @@
+"""The ``reorient`` command line: exit codes, one-line errors, the files it writes."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from ocp.cli import main
+from ocp.io import read_trajectory, trajectory_header
+
+
+def run_cli(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300)
+
+
+BAD_ROBOT = """
+name = "bad"
+[[link]]
+mass = -1.0
+inertia = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+to_next_joint = [0.1, 0, 0]
+[[link]]
+mass = 1.0
+inertia = [[1, 0, 0], [0, 1, 0], [0, 0, 1]]
+to_prev_joint = [-0.1, 0, 0]
+[[joint]]
+axis = [0, 0, 1]
+"""
+
+
+def test_bad_robot_file_exits_2_with_one_line(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text(BAD_ROBOT)
+    proc = run_cli("baseline", "sinusoid", "--robot", str(path), "--out", str(tmp_path / "out"))
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert str(path) in lines[0] and "link[1].mass" in lines[0]
+    assert not (tmp_path / "out").exists()
+    assert path.read_text() == BAD_ROBOT  # the user's file is untouched
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["baseline", "sinusoid", "--robot", "nosuchrobot", "--out", "x"], "unknown robot"),
+    (["baseline", "sinusoid", "--omega", "-3", "--out", "x"], "--omega"),
+    (["baseline", "sinusoid", "--robot", "planar3"], "--out"),
+    (["baseline", "nosuchmethod", "--out", "x"], "invalid choice"),
+])
+def test_usage_errors_exit_2(args, needle, capsys):
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err
+
+
+def test_sinusoid_cli_writes_verified_outputs(tmp_path, capsys):
+    out = tmp_path / "run"
+    # fixed thesis parameters (Table 2.4), 2 cycles: fast, and the exit code says verification failed
+    code = main(["baseline", "sinusoid", "--robot", "planar3", "--amplitude", "1.9971", "--omega", "2.0433",
+                 "--ratio", "2", "--target-angle", "-20.6", "--rate", "125", "--out", str(out)])
+    printed = capsys.readouterr().out
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["schema_version"] == 1 and summary["method"] == "sinusoid"
+    assert summary["params"]["cycles"] == 2
+    assert summary["duration"] == pytest.approx(2 * 2 * np.pi / 2.0433, abs=1e-12)
+    assert code == (0 if summary["success"] else 1)
+    assert "attitude error" in printed
+    header = (out / "trajectory.csv").read_text().splitlines()[0]
+    assert header == ",".join(trajectory_header(2))
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(summary["duration"], abs=1e-12)
+    assert np.allclose(traj.theta[:, 0], 1.9971 * np.sin(2.0433 * traj.t), atol=1e-12)
+    assert np.allclose(np.linalg.norm(traj.quaternion, axis=1), 1.0, atol=1e-12)
+    for name in ("eta.png", "euler.png", "joints.png", "rates.png", "attitude.png", "strobe.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    # verification fields are all present and numeric
+    for key in ("attitude_error_deg", "shape_error", "max_limit_excess", "momentum_drift", "eta_final"):
+        assert isinstance(summary[key], float)
+    assert summary["momentum_drift"] < 1e-12
+
+
+def test_sinusoid_wrong_direction_is_reported(tmp_path, capsys):
+    code = main(["baseline", "sinusoid", "--amplitude", "1.9971", "--omega", "2.0433", "--ratio", "2",
+                 "--target-angle", "20.6", "--no-plots", "--out", str(tmp_path)])
+    assert code == 1
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert summary["status"] == "no_turn" and "negate" in summary["message"]

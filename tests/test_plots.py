@@ -1,0 +1,124 @@
+"""Figures: the standard set is written as real PNGs, matplotlib stays out of the core modules,
+and the stroboscopic geometry is consistent (joints shared, CM at the origin)."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import ocp
+from ocp import plots
+from ocp.result import Limits, Result
+from ocp.simulate import JointMotion, Pointing, simulate
+from ocp.verify import verify
+
+PNG = b"\x89PNG\r\n\x1a\n"
+MIN_BYTES = 5_000
+ALL_FILES = ["eta.png", "euler.png", "joints.png", "rates.png", "attitude.png", "strobe.png"]
+
+
+def _sinusoid_result(n: int = 81) -> Result:
+    """planar3 under theta = [2 sin 2t, 2 sin t] over one cycle, attitude from the simulator."""
+    robot = ocp.load_robot("planar3")
+    t = np.linspace(0.0, 2 * np.pi, n)
+    theta = np.column_stack([2 * np.sin(2 * t), 2 * np.sin(t)])
+    dtheta = np.column_stack([4 * np.cos(2 * t), 2 * np.cos(t)])
+    ddtheta = np.column_stack([-8 * np.sin(2 * t), -2 * np.sin(t)])
+    motion = JointMotion.from_callable(
+        lambda s: (np.array([2 * np.sin(2 * s), 2 * np.sin(s)]),
+                   np.array([4 * np.cos(2 * s), 2 * np.cos(s)])), (0.0, 2 * np.pi))
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    sim = simulate(robot, motion, q0, t_eval=t, rtol=1e-9, atol=1e-10)
+    return Result(method="sinusoid", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
+                  quaternion=sim.quaternion, initial_quaternion=q0, target_quaternion=sim.final_quaternion,
+                  converged=True, status="ok", message="hand-made test result",
+                  limits=Limits.from_robot(robot))
+
+
+@pytest.fixture(scope="module")
+def result() -> Result:
+    return _sinusoid_result()
+
+
+def _assert_pngs(paths, out_dir, names):
+    assert [p.name for p in paths] == names
+    for name in names:
+        f = out_dir / name
+        assert f.is_file(), name
+        data = f.read_bytes()
+        assert data.startswith(PNG), name
+        assert len(data) > MIN_BYTES, (name, len(data))
+
+
+def test_figure_set_from_own_arrays(result, tmp_path):
+    paths = plots.save_figure_set(result, tmp_path / "own")
+    # no eta anywhere and no pointing: no eta.png
+    _assert_pngs(paths, tmp_path / "own", ALL_FILES[1:])
+    assert not (tmp_path / "own" / "eta.png").exists()
+
+
+def test_figure_set_with_pointing(result, tmp_path):
+    paths = plots.save_figure_set(result, tmp_path, pointing=Pointing.uniform(3))
+    _assert_pngs(paths, tmp_path, ALL_FILES)
+
+
+def test_figure_set_from_verification(result, tmp_path):
+    checked = verify(result, pointing=Pointing.uniform(3))
+    assert checked.verification.simulation.eta is not None
+    paths = plots.save_figure_set(checked, tmp_path)
+    _assert_pngs(paths, tmp_path, ALL_FILES)
+
+
+def test_comparison_plots(result, tmp_path):
+    eta = np.linspace(3.0, 0.5, len(result.t))
+    p1 = plots.plot_eta([("a", result.t, eta), ("b", result.t[::2], eta[::2] + 0.1)], tmp_path / "e.png")
+    p2 = plots.plot_joint_path([("a", result.theta), ("b", 0.5 * result.theta)], tmp_path / "jp.png")
+    for p in (p1, p2):
+        assert p.read_bytes().startswith(PNG) and p.stat().st_size > MIN_BYTES
+    limited = result.limits.with_position([[-2.5, 2.5], [-1.0, 3.0]])
+    p3 = plots.plot_joints(result.t, result.theta, tmp_path / "j.png", limits=limited)
+    assert p3.read_bytes().startswith(PNG)
+    with pytest.raises(ocp.InputError):
+        plots.plot_joint_path([("3 joints", np.zeros((5, 3)))], tmp_path / "bad.png")
+
+
+def test_spatial_strobe_has_two_panels(tmp_path):
+    robot = ocp.load_robot("spatial4")
+    assert not plots.is_planar(robot) and plots.is_planar(ocp.load_robot("planar3"))
+    t = np.linspace(0.0, 1.0, 11)
+    theta = np.outer(t, [1.0, 0.7, -1.2])
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    p = plots.plot_strobe(robot, t, q, theta, tmp_path / "s.png", n_frames=4)
+    assert p.read_bytes().startswith(PNG) and p.stat().st_size > MIN_BYTES
+
+
+def test_core_modules_do_not_import_matplotlib():
+    code = ("import sys, ocp, ocp.dynamics, ocp.simulate, ocp.robot; "
+            "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]", out.stdout
+
+
+@pytest.mark.parametrize("name", ["planar3", "spatial4"])
+def test_link_polylines_geometry(name):
+    robot = ocp.load_robot(name)
+    rng = np.random.default_rng(7)
+    theta = rng.uniform(-np.pi, np.pi, robot.n_joints)
+    q = rng.normal(size=4)
+    q /= np.linalg.norm(q)
+    lines = plots.link_polylines(robot, q, theta)
+    assert len(lines) == robot.n_links
+    for i in range(robot.n_joints):
+        # joint i+1 (1-based): the end of link i's drawing and the start of link i+1's
+        np.testing.assert_allclose(lines[i][-1], lines[i + 1][0], rtol=0, atol=1e-12)
+    cms = np.array([line[1] for line in lines])
+    np.testing.assert_allclose(robot.masses @ cms / robot.total_mass, 0.0, rtol=0, atol=1e-12)
+    # the free ends are the CM mirrored through the joint: each end link is drawn symmetric
+    np.testing.assert_allclose(lines[0].mean(axis=0), lines[0][1], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(lines[-1].mean(axis=0), lines[-1][1], rtol=0, atol=1e-12)
+    # lengths are preserved by the rotations
+    r = robot.links[0].to_next_joint
+    assert np.linalg.norm(lines[0][2] - lines[0][1]) == pytest.approx(np.linalg.norm(r), abs=1e-12)
