@@ -33,6 +33,7 @@ from scipy.optimize import brentq, minimize
 
 from ocp.dynamics import momentum_model
 from ocp.errors import InputError
+from ocp.periodic import cycle_integrator, twist_angle, twist_angle_sx
 from ocp.result import Limits, Result
 from ocp.robot import Robot
 from ocp.rotations import quat_multiply
@@ -116,48 +117,21 @@ def _ratios_for(n_joints: int, ratio: float) -> np.ndarray:
     return np.array([ratio ** i for i in range(n_joints)], float)
 
 
-@dataclass
 class _CycleIntegrator:
-    """CVODES integration of the body-frame attitude over ``cycles`` shape cycles at w_1 = 1."""
+    """Body-frame attitude over ``cycles`` shape cycles at ``w_1 = 1``, amplitudes as parameters."""
 
-    robot: Robot
-    ratios: np.ndarray
-    theta0: np.ndarray
-    n_grid: int = 0
-    _fun: ca.Function = field(init=False, repr=False)
+    def __init__(self, robot: Robot, ratios: np.ndarray, theta0: np.ndarray) -> None:
+        w = ca.DM(1.0 / ratios)
+        start = ca.DM(theta0)
 
-    def __post_init__(self) -> None:
-        model = momentum_model(self.robot)
-        j = self.robot.n_joints
-        tau = ca.SX.sym("tau")
-        q = ca.SX.sym("q", 4)
-        amp = ca.SX.sym("A", j)
-        cycles = ca.SX.sym("k")
-        period = shape_cycle_period(1.0, self.ratios)
-        horizon = cycles * period
-        w = ca.DM(1.0 / self.ratios)
-        t = horizon * tau
-        theta = ca.DM(self.theta0) + amp * ca.sin(w * t)
-        dtheta = amp * w * ca.cos(w * t)
-        ode = horizon * model.qdot(q, theta, dtheta)
-        grid = [1.0] if self.n_grid == 0 else list(np.linspace(0.0, 1.0, self.n_grid + 1)[1:])
-        self._fun = ca.integrator("cycle", "cvodes", {"x": q, "p": ca.vertcat(amp, cycles), "t": tau, "ode": ode},
-                                  0.0, grid, {"abstol": 1e-11, "reltol": 1e-11, "max_num_steps": 1000000})
+        def motion(t, amp):
+            return start + amp * ca.sin(w * t), amp * w * ca.cos(w * t)
+
+        self.function = cycle_integrator(robot, motion, robot.n_joints, shape_cycle_period(1.0, ratios))
 
     def final(self, amplitudes: np.ndarray, cycles: int) -> np.ndarray:
         """Body-frame attitude after ``cycles`` cycles, from identity: (4,)."""
-        out = self._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(ca.DM(amplitudes), cycles))["xf"]
-        return np.asarray(out)[:, -1]
-
-    def grid(self, amplitudes: np.ndarray, cycles: int) -> np.ndarray:
-        """Body-frame attitude on the integrator grid, (n_grid, 4)."""
-        out = self._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(ca.DM(amplitudes), cycles))["xf"]
-        return np.asarray(out).T
-
-
-def _twist(q: np.ndarray, axis: np.ndarray) -> float:
-    """Signed angle of the twist part of rotation ``q`` about unit ``axis`` (rad)."""
-    return 2.0 * math.atan2(float(np.dot(q[1:], axis)), float(q[0]))
+        return np.asarray(self.function(ca.DM(amplitudes), cycles)).ravel()
 
 
 def cycle_turn(robot: Robot, amplitudes, ratio: float = 2.0, axis=(0.0, 0.0, 1.0), theta0=None,
@@ -166,7 +140,7 @@ def cycle_turn(robot: Robot, amplitudes, ratio: float = 2.0, axis=(0.0, 0.0, 1.0
     j = robot.n_joints
     theta0 = np.zeros(j) if theta0 is None else np.asarray(theta0, float)
     integ = _CycleIntegrator(robot, _ratios_for(j, ratio), theta0)
-    return _twist(integ.final(np.asarray(amplitudes, float), cycles), np.asarray(axis, float))
+    return twist_angle(integ.final(np.asarray(amplitudes, float), cycles), np.asarray(axis, float))
 
 
 @dataclass(frozen=True)
@@ -241,8 +215,7 @@ def search_sinusoid(robot: Robot, limits: Limits, axis_body: np.ndarray, theta0:
             continue  # equal frequencies trace a line segment: no net turn
         integ = _CycleIntegrator(robot, _ratios_for(j, ratio), theta0)
         amp = ca.MX.sym("A", j)
-        turn_expr = _twist_mx(integ._fun(x0=ca.DM([1, 0, 0, 0]), p=ca.vertcat(amp, 1))["xf"][:, -1],
-                              axis_body) * direction
+        turn_expr = twist_angle_sx(integ.function(amp, 1), axis_body) * direction
         fun = ca.Function("turn", [amp], [turn_expr, ca.jacobian(turn_expr, amp)])
 
         def objective(a: np.ndarray) -> tuple[float, np.ndarray]:
@@ -271,10 +244,6 @@ def search_sinusoid(robot: Robot, limits: Limits, axis_body: np.ndarray, theta0:
         raise InputError("no usable frequency ratio (ratio 1 traces a line and cannot turn)", field="ratio")
     return SinusoidSearch(best.amplitudes, best.ratio, best.turn_per_cycle,
                           starts=len(history), evaluations=evaluations, history=history)
-
-
-def _twist_mx(q, axis: np.ndarray):
-    return 2.0 * ca.atan2(ca.dot(q[1:4], ca.DM(axis)), q[0])
 
 
 def max_omega(amplitudes: np.ndarray, ratios: np.ndarray, limits: Limits,
@@ -386,7 +355,7 @@ def plan_sinusoid(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, 
         elif fixed is None:
             # Scale the amplitudes so that k cycles land exactly on the target angle.
             def miss(c: float) -> float:
-                return _twist(integ.final(c * found.amplitudes, cycles), axis_body) * direction - abs(target_angle)
+                return twist_angle(integ.final(c * found.amplitudes, cycles), axis_body) * direction - abs(target_angle)
             if miss(1.0) > 0:
                 amps = brentq(miss, 1e-3, 1.0, xtol=1e-13) * found.amplitudes
     w1 = omega if omega is not None else max_omega(amps, ratio_vec, limits)
@@ -394,7 +363,7 @@ def plan_sinusoid(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, 
         raise InputError(f"omega {omega} rad/s exceeds the speed/acceleration limits for these "
                          f"amplitudes (max {max_omega(amps, ratio_vec, limits, np.inf):.4g})", field="omega")
     params = SinusoidParams(amplitudes=amps, omega=w1, ratios=ratio_vec, theta0=theta0, cycles=cycles)
-    turn = _twist(integ.final(amps, cycles), axis_body)
+    turn = twist_angle(integ.final(amps, cycles), axis_body)
     if not message:
         message = (f"{cycles} cycles of {params.cycle_period:.4g} s ({math.degrees(per_cycle):.3f} deg/cycle "
                    f"at full amplitude), {params.duration:.4g} s in total")

@@ -74,7 +74,152 @@ def build_parser() -> argparse.ArgumentParser:
     sin.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     sin.add_argument("--out", required=True, type=Path, help="output directory")
     sin.set_defaults(handler=_run_sinusoid)
+
+    sol = sub.add_parser("solve", help="plan an optimal reorientation (direct collocation + IPOPT)")
+    sol.add_argument("scenario", help="built-in scenario name or scenario TOML file")
+    sol.add_argument("--robot", help="use this robot instead of the scenario's (built-in name or TOML file)")
+    sol.add_argument("--objective", type=_objective, help="time | energy | acceleration | jerk, or weights "
+                                                          "like time=1,energy=0.01")
+    sol.add_argument("--duration", type=_floats, metavar="S", help="fixed duration S, or bounds LO,HI (s)")
+    sol.add_argument("--joint-limit", type=_positive, metavar="DEG", help="symmetric joint range about the start, deg")
+    sol.add_argument("--no-joint-limits", action="store_true", help="drop the position limits")
+    sol.add_argument("--control", choices=("acceleration", "jerk"), help="piecewise-constant accelerations "
+                                                                         "(default) or jerks")
+    sol.add_argument("--jerk-limit", type=_positive, metavar="RAD_S3", help="|jerk| bound with --control jerk")
+    sol.add_argument("--wrap", action="store_true", help="joints may end whole turns away from the start")
+    sol.add_argument("--transcription", default="radau", help="radau (default), legendre or trapezoidal")
+    sol.add_argument("--nodes", type=int, help="mesh intervals (default: from the duration, refined as needed)")
+    sol.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
+    sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|FILE.csv",
+                     help="initial guess (default auto: elliptic joint loops, both ways round)")
+    sol.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    sol.add_argument("--controller-exact", action="store_true",
+                     help="align the mesh with the export grid so that linear rate interpolation is exact")
+    sol.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                     help="final attitude error counted as success (default 0.01)")
+    sol.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit (default 3000)")
+    sol.add_argument("--ipopt", action="append", default=[], metavar="KEY=VALUE",
+                     help="extra IPOPT option, repeatable (e.g. --ipopt linear_solver=ma57)")
+    sol.add_argument("--seed", type=int, default=0, help="seed of the warm start search (default 0)")
+    sol.add_argument("--verbose", action="store_true", help="show IPOPT's full log")
+    sol.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    sol.add_argument("--out", type=Path, help="output directory (default out/SCENARIO)")
+    sol.set_defaults(handler=_run_solve)
+
+    bench = sub.add_parser("bench", help="time the planner on the built-in scenarios")
+    bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
+    bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
+    bench.add_argument("--out", type=Path, default=Path("results/bench.md"), help="markdown table (default results/bench.md)")
+    bench.set_defaults(handler=_run_bench)
     return parser
+
+
+def _objective(text: str) -> dict[str, float]:
+    weights: dict[str, float] = {}
+    for part in text.split(","):
+        name, _, value = part.partition("=")
+        try:
+            weights[name.strip()] = float(value) if value else 1.0
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"bad weight in {part!r}; use NAME or NAME=NUMBER") from None
+    return weights
+
+
+def _ipopt_options(pairs: list[str]) -> dict:
+    options: dict = {}
+    for pair in pairs:
+        key, sep, value = pair.partition("=")
+        if not sep or not key:
+            raise InputError(f"--ipopt needs KEY=VALUE (got {pair!r})")
+        for cast in (int, float):
+            try:
+                options[key] = cast(value)
+                break
+            except ValueError:
+                continue
+        else:
+            options[key] = value
+    return options
+
+
+def _problem_from_args(args: argparse.Namespace):
+    from ocp.result import Limits
+    from ocp.robot import load_robot
+    from ocp.scenario import load_scenario
+
+    problem = load_scenario(args.scenario)
+    changes: dict = {}
+    if args.robot:
+        robot = load_robot(args.robot)
+        if robot.n_joints != problem.n_joints:
+            raise InputError(f"--robot {args.robot} has {robot.n_joints} joints but the scenario's joint_start has "
+                             f"{problem.n_joints}")
+        changes.update(robot=robot, limits=Limits.from_robot(robot))
+    limits = changes.get("limits", problem.limits)
+    if args.no_joint_limits:
+        limits = limits.with_position(np.tile([-np.inf, np.inf], (problem.n_joints, 1)))
+    if args.joint_limit is not None:
+        half = math.radians(args.joint_limit)
+        limits = limits.with_position(np.column_stack([problem.joint_start - half, problem.joint_start + half]))
+    changes["limits"] = limits
+    if args.objective is not None:
+        changes["objective"] = args.objective
+    if args.duration is not None:
+        if len(args.duration) not in (1, 2):
+            raise InputError("--duration takes S or LO,HI")
+        changes["duration"] = args.duration[0] if len(args.duration) == 1 else tuple(args.duration)
+    if args.control is not None:
+        changes["control"] = args.control
+    if args.jerk_limit is not None:
+        changes["jerk_limit"] = args.jerk_limit
+    if args.wrap:
+        changes["wrap"] = np.ones(problem.n_joints, bool)
+    return problem.replace(**changes) if changes else problem
+
+
+def _run_solve(args: argparse.Namespace) -> int:
+    from ocp.io import write_result
+    from ocp.solve import GUESS_STRATEGIES, SolverSettings, solve
+
+    started = time.perf_counter()
+    problem = _problem_from_args(args)
+    warm = args.warm_start
+    if warm not in GUESS_STRATEGIES and not Path(warm).is_file():
+        raise InputError(f"--warm-start must be {', '.join(GUESS_STRATEGIES)} or an existing trajectory.csv "
+                         f"(got {warm!r})")
+    settings = SolverSettings(transcription=args.transcription, degree=args.degree, nodes=args.nodes,
+                              tolerance_deg=args.tolerance, rate_hz=args.rate, controller_exact=args.controller_exact,
+                              max_iter=args.max_iter, ipopt=_ipopt_options(args.ipopt), verbose=args.verbose,
+                              seed=args.seed)
+    out = args.out or Path("out") / problem.name
+    _check_out(out, [Path(warm)] if warm not in GUESS_STRATEGIES else [])
+    print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
+          f"objective {problem.objective}", file=sys.stderr)
+    result = solve(problem, settings, guess=warm, progress=_progress)
+    summary = write_result(out, result, extra={"scenario": problem.name, "wall_time_s": time.perf_counter() - started})
+    figures = []
+    if not args.no_plots:
+        from ocp.plots import plot_joint_path, save_figure_set
+        figures = save_figure_set(result, out, pointing=problem.pointing)
+        if problem.n_joints == 2:
+            figures.append(plot_joint_path([("ocp", result.theta)], out / "joint_path.png",
+                                           title=f"Joint path: {problem.name}"))
+    _print_summary(result, summary, out, figures)
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _check_out(out: Path, inputs: list[Path]) -> None:
+    """Refuse an --out that would overwrite one of the inputs."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory; choose another --out")
+    for path in inputs:
+        if path.resolve().parent == out.resolve() and path.name in ("trajectory.csv", "summary.json"):
+            raise InputError(f"--out {out} would overwrite the input {path}; choose another --out")
+
+
+def _run_bench(args: argparse.Namespace) -> int:
+    from ocp.bench import run_bench
+    return run_bench(args.scenarios, args.repeat, args.out, progress=_progress)
 
 
 def _run_sinusoid(args: argparse.Namespace) -> int:
@@ -126,6 +271,12 @@ def _rotate(v, axis, angle: float) -> tuple[float, float, float]:
 def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
     p, ver = result.params, result.verification
     lines = [f"  method: {result.method} on {result.robot.name}: {result.message}"]
+    if result.method == "ocp":
+        obj = ", ".join(f"{k} {v:.4g}" for k, v in result.objective.items() if v)
+        lines.append(f"  mesh: {p['transcription']}, {p['nodes']} intervals; warm start {p['warm_start']}; "
+                     f"{result.iterations} IPOPT iterations; build {result.build_time_s:.2f} s, "
+                     f"solve {result.solve_time_s:.2f} s")
+        lines.append(f"  plan: duration {result.duration:.4f} s; objective terms: {obj}")
     if "amplitudes" in p:
         amps = ", ".join(f"{a:.4f}" for a in np.ravel(p["amplitudes"]))
         lines.append(f"  motion: amplitudes [{amps}] rad, ratio {np.ravel(p['ratios'])[-1]:g}, "
@@ -145,6 +296,10 @@ def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
         lines.append(f"  verified by re-simulation: attitude error {ver.attitude_error_deg:.4f} deg{split}, "
                      f"shape error {ver.shape_error:.2g} rad{eta}, momentum drift {ver.momentum_drift:.1e}, "
                      f"limit excess {ver.max_limit_excess:.2g}")
+        if "linear_rate_error_deg" in ver.extra:
+            lines.append(f"  a controller interpolating the {p.get('rate_hz', 125):g} Hz rates linearly would end "
+                         f"{ver.extra['linear_rate_error_deg']:.4f} deg off (shape {ver.extra['linear_rate_shape_error']:.2g} rad)"
+                         + ("" if p.get("controller_exact") else "; --controller-exact removes that"))
     verdict = "SUCCESS" if result.success else "FAILED: " + summary["message"]
     lines.append(f"  {verdict}")
     names = ["trajectory.csv", "summary.json"] + [f.name for f in figures]

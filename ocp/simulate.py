@@ -16,7 +16,7 @@ from typing import Callable
 import casadi as ca
 import numpy as np
 from scipy.integrate import solve_ivp
-from scipy.interpolate import CubicHermiteSpline, CubicSpline
+from scipy.interpolate import CubicHermiteSpline, CubicSpline, PPoly
 
 from ocp.dynamics import momentum_model
 from ocp.errors import InputError
@@ -71,6 +71,24 @@ class JointMotion:
             deriv = spline.derivative()
         return cls(float(t[0]), float(t[-1]), lambda s: (spline(s), deriv(s)), knots=t,
                    coefficients=np.asarray(spline.c))
+
+    @classmethod
+    def from_linear_rates(cls, t, dtheta, theta0) -> "JointMotion":
+        """What a velocity-controlled joint does with these samples: rates linear in between.
+
+        ``dtheta (N, j)`` is interpolated linearly between the sample times ``t (N,)`` and the
+        angles are its integral from ``theta0 (j,)`` (piecewise quadratic, C1).
+        """
+        t = np.asarray(t, float)
+        rates = np.asarray(dtheta, float).reshape(len(t), -1)
+        h = np.diff(t)[:, None]
+        acc = np.diff(rates, axis=0) / h
+        start = np.vstack([np.asarray(theta0, float), np.asarray(theta0, float) +
+                           np.cumsum(rates[:-1] * h + 0.5 * acc * h ** 2, axis=0)])[:-1]
+        coef = np.stack([np.zeros_like(acc), 0.5 * acc, rates[:-1], start])  # (4, N-1, j)
+        poly = PPoly(coef, t)
+        deriv = poly.derivative()
+        return cls(float(t[0]), float(t[-1]), lambda s: (poly(s), deriv(s)), knots=t, coefficients=coef)
 
 
 @dataclass(frozen=True)

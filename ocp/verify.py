@@ -65,8 +65,10 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
     """Re-simulate ``result``'s sampled joint motion and attach a :class:`Verification`.
 
     The joint motion is rebuilt from the exported samples only (C1 cubic Hermite through
-    ``theta`` and ``dtheta``), integrated from ``result.initial_quaternion`` by the
-    independent simulator (DOP853, rtol 1e-11).
+    ``theta`` and ``dtheta``) and integrated from ``result.initial_quaternion`` by the
+    independent simulator (rtol 1e-11). A second re-simulation interpolates the exported rates
+    linearly between samples, as a velocity-controlled motor would, and reports its final
+    attitude and shape errors as ``linear_rate_error_deg`` / ``linear_rate_shape_error``.
 
     Parameters
     ----------
@@ -110,6 +112,11 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
     if shape > shape_tolerance:
         reasons.append(f"final shape off by {shape:.3g} rad")
     extra = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
+    # What a controller that interpolates the exported rates linearly would get.
+    linear = JointMotion.from_linear_rates(result.t, result.dtheta, result.theta[0])
+    q_lin = simulate(result.robot, linear, result.initial_quaternion, t_eval=result.t[[0, -1]]).final_quaternion
+    extra["linear_rate_error_deg"] = float(attitude_error_deg(q_lin, result.target_quaternion))
+    extra["linear_rate_shape_error"] = shape_error(linear(result.t[-1])[0], start, wrap)
     ver = Verification(success=not reasons, attitude_error_deg=err, shape_error=shape,
                        momentum_drift=drift, max_limit_excess=worst, limit_excess=excess,
                        eta_final=None if sim.eta is None else float(sim.eta[-1]),

@@ -1,0 +1,311 @@
+"""The nonlinear program of a reorientation: variables, constraints, bounds, pack/unpack.
+
+Decision vector layout (written down once; :class:`Layout` is the only code computing indices)::
+
+    w = [ T                      duration, only when it is free                (1,)
+          vec(Zs)                mesh states, scaled                           (nx, N + 1)
+          vec(Zc)                stage states per interval, scaled             (nx * ns, N)
+          vec(Zu)                controls per interval, scaled                 (nu, N) ]
+
+``vec`` is column-major (CasADi's). Column k of ``Zc`` stacks the ``ns`` stage states of interval
+k (first stage first). Physical values are ``x = sx * z`` and ``u = su * zu`` with per-row scale
+factors ``sx`` (nx,) and ``su`` (nu,).
+
+State ``x = [q (4), theta (j), dtheta (j)]``, plus ``ddtheta (j)`` with jerk control; control
+``u`` = ``ddtheta`` (acceleration control) or the jerk (jerk control), constant per interval.
+Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states per interval (the
+transcription's), ``j`` joints, ``nx = 4 + 2 j`` (``4 + 3 j`` with jerk control), ``nu = j``.
+
+Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), continuity
+``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, and the terminal attitude as **3**
+equations, the vector part of ``conj(q_target) (x) q(T)``; then, for joints with a finite
+range, rows >= 0 that keep each interval's position polynomial inside the range between the
+points too (see ``_range_rows``). Start and end states (attitude, shape, rest) and every other limit are
+bounds on ``w`` at every mesh and stage point (rates are linear and accelerations constant per
+interval with acceleration control, so their bounds hold everywhere).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+
+from ocp.dynamics import momentum_model
+from ocp.problem import ReorientationProblem
+from ocp.transcription import Transcription
+
+__all__ = ["Layout", "NLP", "build_nlp", "dynamics_function"]
+
+_Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
+# Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
+# feasibility tolerance cannot push exported positions past the true limit (checked at 1e-6).
+RANGE_MARGIN = 1e-5
+
+
+def _nlp_ranges(problem: ReorientationProblem) -> np.ndarray:
+    """Position limits (j, 2) as the NLP enforces them: the true ones, tightened by RANGE_MARGIN."""
+    pos = problem.limits.position.copy()
+    width = pos[:, 1] - pos[:, 0]
+    margin = np.where(np.isfinite(width), RANGE_MARGIN * width, 0.0)
+    return np.column_stack([pos[:, 0] + margin, pos[:, 1] - margin])
+
+
+@dataclass(frozen=True)
+class Layout:
+    """Sizes and scales of the decision vector, with the one pack/unpack pair."""
+
+    n_intervals: int
+    n_stage: int
+    nx: int
+    nu: int
+    free_time: bool
+    sx: np.ndarray
+    su: np.ndarray
+
+    @property
+    def size(self) -> int:
+        n, ns = self.n_intervals, self.n_stage
+        return int(self.free_time) + self.nx * (n + 1) + self.nx * ns * n + self.nu * n
+
+    def split(self, w):
+        """Symbolic or numeric views ``(T or None, Zs, Zc, Zu)`` of a decision vector."""
+        n, ns, nx, nu = self.n_intervals, self.n_stage, self.nx, self.nu
+        i = int(self.free_time)
+        t = w[0] if self.free_time else None
+        zs = ca.reshape(w[i:i + nx * (n + 1)], nx, n + 1)
+        i += nx * (n + 1)
+        zc = ca.reshape(w[i:i + nx * ns * n], nx * ns, n)
+        i += nx * ns * n
+        zu = ca.reshape(w[i:i + nu * n], nu, n)
+        return t, zs, zc, zu
+
+    def pack(self, duration: float, states: np.ndarray, stages: np.ndarray, controls: np.ndarray) -> np.ndarray:
+        """Physical values -> scaled ``w``.
+
+        Parameters
+        ----------
+        duration : float
+        states : (nx, N + 1)
+        stages : (nx, ns, N)  stage states per interval
+        controls : (nu, N)
+        """
+        zs = states / self.sx[:, None]
+        zc = (stages / self.sx[:, None, None]).reshape(self.nx * self.n_stage, self.n_intervals, order="F")
+        zu = controls / self.su[:, None]
+        parts = ([np.array([duration])] if self.free_time else []) + \
+            [zs.ravel(order="F"), zc.ravel(order="F"), zu.ravel(order="F")]
+        return np.concatenate(parts)
+
+    def unpack(self, w: np.ndarray, fixed_duration: float | None = None):
+        """Scaled ``w`` -> ``(T, states (nx, N+1), stages (nx, ns, N), controls (nu, N))``."""
+        t, zs, zc, zu = self.split(ca.DM(w))
+        duration = float(t) if self.free_time else float(fixed_duration)
+        states = np.asarray(zs) * self.sx[:, None]
+        stages = np.asarray(zc).reshape(self.nx, self.n_stage, self.n_intervals, order="F") * self.sx[:, None, None]
+        controls = np.asarray(zu) * self.su[:, None]
+        return duration, states, stages, controls
+
+
+@dataclass
+class NLP:
+    """Everything IPOPT needs, plus the functions to read a solution back."""
+
+    problem: ReorientationProblem
+    transcription: Transcription
+    layout: Layout
+    nlp: dict
+    lbx: np.ndarray
+    ubx: np.ndarray
+    lbg: np.ndarray
+    ubg: np.ndarray
+    terms: ca.Function          # w -> [T, energy, acceleration, jerk]
+    dynamics: ca.Function       # (x, u) -> dx/dt
+    wrap_turns: np.ndarray      # final shape = start + 2 pi * wrap_turns
+    build_time_s: float
+
+    @property
+    def n_intervals(self) -> int:
+        return self.layout.n_intervals
+
+
+def dynamics_function(problem: ReorientationProblem) -> ca.Function:
+    """``f(x, u)``: zero-momentum attitude rate and joint integrators (state layout above)."""
+    model = momentum_model(problem.robot)
+    j = problem.n_joints
+    jerk = problem.control == "jerk"
+    nx = 4 + (3 if jerk else 2) * j
+    x = ca.SX.sym("x", nx)
+    u = ca.SX.sym("u", j)
+    q, theta, dtheta = x[0:4], x[4:4 + j], x[4 + j:4 + 2 * j]
+    rates = [model.qdot(q, theta, dtheta), dtheta]
+    rates += [x[4 + 2 * j:4 + 3 * j], u] if jerk else [u]
+    return ca.Function("f", [x, u], [ca.vertcat(*rates)], ["x", "u"], ["dx"])
+
+
+def _scales(problem: ReorientationProblem) -> tuple[np.ndarray, np.ndarray]:
+    j = problem.n_joints
+    lim = problem.limits
+
+    def finite_or(values: np.ndarray, default: float) -> np.ndarray:
+        return np.where(np.isfinite(values), values, default)
+
+    vel = finite_or(lim.velocity, 10.0)
+    acc = finite_or(lim.acceleration, 100.0)
+    sx = [np.ones(4), np.ones(j), vel]
+    if problem.control == "jerk":
+        sx.append(acc)
+        jerk = finite_or(problem.jerk_limit, 10.0 * acc) if problem.jerk_limit is not None else 10.0 * acc
+        su = jerk
+    else:
+        su = acc
+    return np.concatenate(sx), np.asarray(su, float)
+
+
+def _terminal_attitude(q, q_target: np.ndarray):
+    """Vector part of ``conj(q_target) (x) q``: 3 independent equations."""
+    tw, tv = float(q_target[0]), ca.DM(q_target[1:])
+    return tw * q[1:4] - q[0] * tv - ca.cross(tv, q[1:4])
+
+
+def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_intervals: int,
+              wrap_turns: np.ndarray | None = None) -> NLP:
+    """Transcribe ``problem`` on ``n_intervals`` equal intervals.
+
+    Parameters
+    ----------
+    wrap_turns : ndarray of int, shape (j,), optional
+        For ``wrap`` joints: the final angle is ``start + 2 pi * wrap_turns`` (chosen from the
+        initial guess); zero elsewhere.
+    """
+    started = time.perf_counter()
+    j = problem.n_joints
+    n = int(n_intervals)
+    f = dynamics_function(problem)
+    nx, nu = f.size1_in(0), f.size1_in(1)
+    ns = transcription.n_stage
+    sx, su = _scales(problem)
+    layout = Layout(n, ns, nx, nu, not problem.is_fixed_duration, sx, su)
+
+    # One interval as an SX function, mapped over all intervals.
+    x0 = ca.SX.sym("x0", nx)
+    xc = ca.SX.sym("xc", nx, ns)
+    u = ca.SX.sym("u", nu)
+    h = ca.SX.sym("h")
+    defects = transcription.defects(f, x0, xc, u, h) / ca.DM(sx)
+    x_end = transcription.end_state(x0, xc)
+    pts = ca.horzcat(x0, xc)
+    wq = ca.DM(transcription.quadrature)
+    dth = pts[4 + j:4 + 2 * j, :]
+    energy = h * ca.sum2(ca.sum1(dth ** 2) * wq.T)
+    if problem.control == "jerk":
+        acc_sq = h * ca.sum2(ca.sum1(pts[4 + 2 * j:4 + 3 * j, :] ** 2) * wq.T)
+        jerk_sq = h * ca.sumsqr(u)
+    else:
+        acc_sq = h * ca.sumsqr(u)
+        jerk_sq = ca.SX(0)
+    # Position limits between the points: each joint's position is a polynomial on the interval
+    # (a quadratic with acceleration control, a cubic with jerk control); see _range_rows.
+    range_rows = _range_rows(problem, x0, x_end, h)
+    interval = ca.Function("interval", [x0, ca.vec(xc), u, h],
+                           [ca.vec(defects), x_end, energy, acc_sq, jerk_sq, range_rows])
+    mapped = interval.map(n, "serial")
+
+    w = ca.MX.sym("w", layout.size)
+    t_sym, zs, zc, zu = layout.split(w)
+    duration = t_sym if layout.free_time else problem.duration
+    states = zs * ca.DM(np.tile(sx[:, None], (1, n + 1)))
+    stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
+    controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
+    step = duration / n
+    dfc, xend, e_k, a_k, j_k, ctrl_k = mapped(states[:, :n], stages, controls, step)
+    continuity = (states[:, 1:] - xend) / ca.DM(np.tile(sx[:, None], (1, n)))
+    terminal = _terminal_attitude(states[0:4, n], problem.target_quaternion)
+    g = ca.vertcat(ca.vec(dfc), ca.vec(continuity), terminal)
+    n_eq = g.size1()
+    lbg_range = np.tile(_range_lower(problem), n)
+    if lbg_range.size:
+        g = ca.vertcat(g, ca.vec(ctrl_k))
+    terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k))
+    weights = problem.objective
+    cost = sum(weights.get(name, 0.0) * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk")))
+
+    lbx, ubx = _bounds(problem, layout, np.zeros(j) if wrap_turns is None else np.asarray(wrap_turns, float))
+    built = NLP(problem=problem, transcription=transcription, layout=layout,
+                nlp={"x": w, "f": cost, "g": g}, lbx=lbx, ubx=ubx,
+                lbg=np.concatenate([np.zeros(n_eq), lbg_range]),
+                ubg=np.concatenate([np.zeros(n_eq), np.full(lbg_range.size, np.inf)]),
+                terms=ca.Function("terms", [w], [terms]), dynamics=f,
+                wrap_turns=np.zeros(j, int) if wrap_turns is None else np.asarray(wrap_turns, int),
+                build_time_s=0.0)
+    built.build_time_s = time.perf_counter() - started
+    return built
+
+
+def _range_rows(problem: ReorientationProblem, x0, x_end, h) -> ca.SX:
+    """Rows that keep each range-limited joint inside its range on the *whole* interval.
+
+    With acceleration control the position is the quadratic with Bernstein coefficients
+    ``p0 = hi - theta0``, ``pm = hi - (theta0 + dtheta0 h / 2)``, ``p1 = hi - theta1`` (and the
+    same from ``lo``). With ``p0, p1 >= 0`` (bounds at the mesh points) it stays >= 0 on the
+    interval exactly when ``p0 p1 - min(pm, 0)^2 >= 0``: a C1 row, exact, not conservative.
+    With jerk control (a cubic) the two inner Bezier control points are kept inside the range:
+    sufficient, slightly conservative.
+    """
+    j = problem.n_joints
+    ranges = _nlp_ranges(problem)
+    limited = [i for i in range(j) if np.isfinite(ranges[i]).any()]
+    th0, th1 = x0[4:4 + j], x_end[4:4 + j]
+    dth0, dth1 = x0[4 + j:4 + 2 * j], x_end[4 + j:4 + 2 * j]
+    rows = []
+    for i in limited:
+        lo, hi = ranges[i]
+        if problem.control == "jerk":
+            for ctrl in (th0[i] + dth0[i] * h / 3, th1[i] - dth1[i] * h / 3):
+                rows += ([hi - ctrl] if np.isfinite(hi) else []) + ([ctrl - lo] if np.isfinite(lo) else [])
+            continue
+        mid = th0[i] + dth0[i] * h / 2
+        if np.isfinite(hi):
+            rows.append((hi - th0[i]) * (hi - th1[i]) - ca.fmin(hi - mid, 0) ** 2)
+        if np.isfinite(lo):
+            rows.append((th0[i] - lo) * (th1[i] - lo) - ca.fmin(mid - lo, 0) ** 2)
+    return ca.vertcat(*rows) if rows else ca.SX(0, 1)
+
+
+def _range_lower(problem: ReorientationProblem) -> np.ndarray:
+    """Lower bounds (all 0) of :func:`_range_rows`, one per row."""
+    count = 0
+    for lo, hi in problem.limits.position:
+        count += (int(np.isfinite(lo)) + int(np.isfinite(hi))) * (2 if problem.control == "jerk" else 1)
+    return np.zeros(count)
+
+
+def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Physical bounds on every state, stage and control, packed and scaled like ``w``."""
+    j, n, ns, nx = problem.n_joints, layout.n_intervals, layout.n_stage, layout.nx
+    lim = problem.limits
+    jerk = problem.control == "jerk"
+    ranges = _nlp_ranges(problem)
+    lo = np.concatenate([np.full(4, -_Q_BOUND), ranges[:, 0], -lim.velocity] + ([-lim.acceleration] if jerk else []))
+    hi = np.concatenate([np.full(4, _Q_BOUND), ranges[:, 1], lim.velocity] + ([lim.acceleration] if jerk else []))
+    s_lo = np.tile(lo[:, None], (1, n + 1))
+    s_hi = np.tile(hi[:, None], (1, n + 1))
+    start = np.concatenate([problem.initial_quaternion, problem.joint_start, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    s_lo[:, 0] = s_hi[:, 0] = start
+    end = problem.joint_start + 2 * math.pi * wrap_turns
+    s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    c_lo = np.tile(lo[:, None, None], (1, ns, n))
+    c_hi = np.tile(hi[:, None, None], (1, ns, n))
+    if jerk:
+        ulim = problem.jerk_limit if problem.jerk_limit is not None else np.full(j, np.inf)
+    else:
+        ulim = lim.acceleration
+    u_lo = np.tile(-ulim[:, None], (1, n))
+    u_hi = np.tile(ulim[:, None], (1, n))
+    t_lo, t_hi = problem.duration_bounds
+    lbx = layout.pack(t_lo, s_lo, c_lo, u_lo)
+    ubx = layout.pack(t_hi, s_hi, c_hi, u_hi)
+    return lbx, ubx

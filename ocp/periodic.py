@@ -1,0 +1,74 @@
+"""Closed joint loops repeated in time, and the turn of the base they produce.
+
+The net turn of a closed joint loop is a geometric phase: it depends on the path in joint
+space, not on the speed along it. This module integrates the body-frame attitude over a number
+of repetitions of a parameterised periodic joint motion with CasADi's CVODES (with forward
+sensitivities, for gradient-based searches). The sinusoid baseline and the loop warm starts
+both build on it.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Callable
+
+import casadi as ca
+import numpy as np
+
+from ocp.dynamics import momentum_model
+from ocp.robot import Robot
+
+__all__ = ["cycle_integrator", "twist_angle", "twist_angle_sx"]
+
+# (t, params) -> (theta, dtheta): a periodic joint motion as CasADi expressions.
+MotionSX = Callable[[ca.SX, ca.SX], tuple[ca.SX, ca.SX]]
+
+
+def cycle_integrator(robot: Robot, motion: MotionSX, n_params: int, period: float,
+                     grid: int = 0, tol: float = 1e-11) -> ca.Function:
+    """CVODES over ``cycles`` periods of ``motion``, from the identity attitude.
+
+    Parameters
+    ----------
+    robot : Robot
+    motion : callable
+        ``motion(t, p) -> (theta (j,), dtheta (j,))`` as SX expressions of time ``t`` and the
+        parameters ``p`` (n_params,).
+    n_params : int
+    period : float
+        Length (s) of one cycle of ``motion``.
+    grid : int
+        0: return the final attitude only; M > 0: the attitude at M equal steps of the horizon.
+    tol : float
+        CVODES relative and absolute tolerance.
+
+    Returns
+    -------
+    casadi.Function
+        ``(p (n_params,), cycles) -> q (4, max(1, grid))``: body-frame attitude of link 1.
+    """
+    model = momentum_model(robot)
+    tau = ca.SX.sym("tau")
+    q = ca.SX.sym("q", 4)
+    p = ca.SX.sym("p", n_params)
+    cycles = ca.SX.sym("cycles")
+    horizon = cycles * period
+    theta, dtheta = motion(horizon * tau, p)
+    ode = horizon * model.qdot(q, theta, dtheta)
+    times = [1.0] if grid == 0 else list(np.linspace(0.0, 1.0, grid + 1)[1:])
+    integ = ca.integrator("cycles", "cvodes", {"x": q, "p": ca.vertcat(p, cycles), "t": tau, "ode": ode},
+                          0.0, times, {"abstol": tol, "reltol": tol, "max_num_steps": 1000000})
+    p_in = ca.MX.sym("p", n_params)
+    k_in = ca.MX.sym("cycles")
+    out = integ(x0=ca.DM([1.0, 0.0, 0.0, 0.0]), p=ca.vertcat(p_in, k_in))["xf"]
+    return ca.Function("cycle_attitude", [p_in, k_in], [out], ["p", "cycles"], ["q"])
+
+
+def twist_angle(q: np.ndarray, axis: np.ndarray) -> float:
+    """Signed angle (rad) of the twist of rotation ``q`` (4,) about the unit ``axis``."""
+    return 2.0 * math.atan2(float(np.dot(q[1:4], axis)), float(q[0]))
+
+
+def twist_angle_sx(q, axis: np.ndarray):
+    """:func:`twist_angle` as a CasADi expression."""
+    return 2.0 * ca.atan2(ca.dot(q[1:4], ca.DM(axis)), q[0])

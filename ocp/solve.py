@@ -1,0 +1,460 @@
+"""Solving a :class:`~ocp.problem.ReorientationProblem`: guess, IPOPT, mesh refinement, verification.
+
+``solve(problem)`` is the one entry point. It checks that the target is structurally reachable,
+builds an initial guess (by default the sinusoid baseline: repeated cycles that already turn the
+body the right way), solves on a coarse mesh, refines the mesh to the solution's duration, and
+verifies the exported samples by independent re-simulation, refining again while the
+collocation error is what fails.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Mapping
+
+import casadi as ca
+import numpy as np
+
+from ocp.errors import InputError, ReorientError
+from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
+from ocp.nlp import NLP, build_nlp
+from ocp.problem import ReorientationProblem
+from ocp.reachability import check_reachable
+from ocp.result import Result
+from ocp.rotations import normalize_quat
+from ocp.transcription import make_transcription
+from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
+
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "NLPSolution",
+           "describe_status"]
+
+Progress = Callable[[str], None]
+
+
+@dataclass(frozen=True)
+class SolverSettings:
+    """How to solve (not what): transcription, mesh, IPOPT options, verification.
+
+    Attributes
+    ----------
+    transcription : str
+        ``radau`` (default), ``legendre`` or ``trapezoidal``.
+    degree : int
+        Collocation degree (default 3).
+    nodes : int or None
+        Number of mesh intervals; None picks it from the duration (``interval_s``) and refines.
+    interval_s : float
+        Target interval length (s) when ``nodes`` is None.
+    min_nodes, max_nodes : int
+    max_refinements : int
+        Mesh refinements allowed when verification fails on the attitude error.
+    tolerance_deg : float
+        Final attitude error counted as success.
+    rate_hz : float
+        Export (controller) sample rate.
+    controller_exact : bool
+        Make the exported trajectory exact under linear interpolation of the rates between
+        samples: the mesh is aligned with the export grid (duration rounded up to whole samples),
+        so accelerations are constant between samples.
+    max_iter : int
+    tol : float
+        IPOPT ``tol``.
+    ipopt : mapping
+        Extra IPOPT options, passed through (``{"linear_solver": "ma57"}``, ...).
+    verbose : bool
+        Show IPOPT's own log instead of the compact progress line.
+    seed : int
+        Seed of any randomised guess.
+    """
+
+    transcription: str = "radau"
+    degree: int = 3
+    nodes: int | None = None
+    interval_s: float = 0.05
+    min_nodes: int = 40
+    max_nodes: int = 2000
+    max_refinements: int = 3
+    tolerance_deg: float = DEFAULT_TOLERANCE_DEG
+    rate_hz: float = 125.0
+    controller_exact: bool = False
+    max_iter: int = 3000
+    tol: float = 1e-8
+    ipopt: Mapping[str, Any] = field(default_factory=dict)
+    verbose: bool = False
+    seed: int = 0
+
+    def __post_init__(self) -> None:
+        make_transcription(self.transcription, self.degree)  # validates both
+        if self.nodes is not None and not (isinstance(self.nodes, int) and self.nodes >= 2):
+            raise InputError(f"must be an integer >= 2 (got {self.nodes!r})", field="nodes")
+        if not self.rate_hz > 0:
+            raise InputError(f"must be > 0 Hz (got {self.rate_hz})", field="rate")
+        if not self.tolerance_deg > 0:
+            raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
+
+
+@dataclass(frozen=True)
+class NLPSolution:
+    """One IPOPT run: the solution vector, its status and IPOPT's statistics."""
+
+    nlp: NLP
+    w: np.ndarray
+    success: bool
+    status: str
+    iterations: int
+    solve_time_s: float
+    stats: dict
+
+
+_STATUS_WORDS = {
+    "Solve_Succeeded": "IPOPT converged",
+    "Solved_To_Acceptable_Level": "IPOPT converged to its acceptable tolerance",
+    "Infeasible_Problem_Detected": "no motion meets the target within these limits and duration bounds "
+                                   "(IPOPT found the constraints locally infeasible); widen the limits or the duration",
+    "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration limit before converging; try another warm start "
+                                   "or more iterations",
+    "Restoration_Failed": "IPOPT could not restore feasibility from this start; try another warm start",
+    "Maximum_CpuTime_Exceeded": "IPOPT ran out of time",
+    "Search_Direction_Becomes_Too_Small": "IPOPT stalled (search direction too small)",
+    "Error_In_Step_Computation": "IPOPT's linear algebra failed (singular KKT system)",
+    "Invalid_Number_Detected": "a NaN or Inf appeared in the model evaluation",
+}
+
+
+def describe_status(status: str) -> str:
+    """One human line for an IPOPT return status."""
+    return _STATUS_WORDS.get(status, f"IPOPT stopped with status {status}")
+
+
+class _ProgressCallback(ca.Callback):
+    """Prints a compact line per iteration (iteration, objective, infeasibility, elapsed)."""
+
+    def __init__(self, nx: int, ng: int, n_eq: int, report: Progress, label: str) -> None:
+        ca.Callback.__init__(self)
+        self.nx, self.ng, self.n_eq = nx, ng, n_eq
+        self.report, self.label = report, label
+        self.iteration = -1
+        self.started = time.perf_counter()
+        self.construct("progress", {})
+
+    def get_n_in(self) -> int:
+        return ca.nlpsol_n_out()
+
+    def get_n_out(self) -> int:
+        return 1
+
+    def get_name_in(self, i: int) -> str:
+        return ca.nlpsol_out(i)
+
+    def get_name_out(self, i: int) -> str:
+        return "ret"
+
+    def get_sparsity_in(self, i: int) -> ca.Sparsity:
+        name = ca.nlpsol_out(i)
+        if name == "f":
+            return ca.Sparsity.scalar()
+        if name in ("x", "lam_x"):
+            return ca.Sparsity.dense(self.nx)
+        if name in ("g", "lam_g"):
+            return ca.Sparsity.dense(self.ng)
+        return ca.Sparsity(0, 0)
+
+    def eval(self, arg):
+        self.iteration += 1
+        if self.iteration % 10 == 0:
+            g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
+            infeas = float(np.max(np.abs(g[:self.n_eq]), initial=0.0))
+            self.report(f"{self.label} iter {self.iteration:4d}  objective {float(arg[ca.nlpsol_out().index('f')]):.6g}"
+                        f"  infeasibility {infeas:.1e}  {time.perf_counter() - self.started:.1f} s")
+        return [0]
+
+
+def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,
+              label: str = "") -> NLPSolution:
+    """Run IPOPT on ``nlp`` from ``w0``."""
+    opts: dict[str, Any] = {"print_time": False, "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
+                            "ipopt.print_level": 5 if settings.verbose else 0, "ipopt.sb": "yes"}
+    callback = None
+    n_eq = int(np.sum(nlp.lbg == nlp.ubg))
+    if progress is not None and not settings.verbose:
+        callback = _ProgressCallback(nlp.layout.size, len(nlp.lbg), n_eq, progress, label)
+        opts["iteration_callback"] = callback
+    opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
+    solver = ca.nlpsol("reorient", "ipopt", nlp.nlp, opts)
+    started = time.perf_counter()
+    sol = solver(x0=w0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    elapsed = time.perf_counter() - started
+    stats = solver.stats()
+    status = stats.get("return_status", "unknown")
+    ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+    keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool)) and k.startswith(("t_", "n_", "iter", "return", "success"))}
+    return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
+                       iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep)
+
+
+def _export_grid(duration: float, rate_hz: float) -> np.ndarray:
+    n = int(math.floor(duration * rate_hz + 1e-9))
+    t = np.arange(n + 1) / rate_hz
+    if duration - t[-1] > 1e-9:
+        t = np.append(t, duration)
+    t[-1] = duration
+    return t
+
+
+def sample_solution(solution: NLPSolution, times: np.ndarray) -> tuple[np.ndarray, ...]:
+    """Evaluate the collocation polynomials at ``times`` (M,).
+
+    Returns ``quaternion (M, 4), theta, dtheta, ddtheta (M, j)``.
+    """
+    nlp = solution.nlp
+    problem = nlp.problem
+    layout = nlp.layout
+    duration, states, stages, controls = layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)
+    n, j = layout.n_intervals, problem.n_joints
+    h = duration / n
+    k = np.clip((np.asarray(times) / h).astype(int), 0, n - 1)
+    tau = np.clip(np.asarray(times) / h - k, 0.0, 1.0)
+    out = np.empty((len(times), layout.nx))
+    f = nlp.dynamics
+    for interval in np.unique(k):
+        sel = k == interval
+        x0, xc, u = states[:, interval], stages[:, :, interval], controls[:, interval]
+        pts = np.column_stack([x0, xc])
+        fx = np.asarray(f.map(pts.shape[1])(pts, np.tile(u[:, None], (1, pts.shape[1]))))
+        out[sel] = nlp.transcription.interpolate(x0, xc, fx, tau[sel], h)
+    quat = normalize_quat(out[:, 0:4])
+    theta, dtheta = out[:, 4:4 + j], out[:, 4 + j:4 + 2 * j]
+    if problem.control == "jerk":
+        ddtheta = out[:, 4 + 2 * j:4 + 3 * j]
+    else:
+        ddtheta = controls[:, k].T
+    return quat, theta, dtheta, ddtheta
+
+
+GUESS_STRATEGIES = ("auto", "loops", "sinusoid")
+
+
+def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "auto", seed: int = 0,
+                 progress: Progress | None = None) -> list[Guess]:
+    """Initial guesses to try, best first.
+
+    A turn of ``phi`` about ``u`` is also one of ``phi - 2 pi``; at 180 deg both ways round are
+    equally long and lead to different local optima, so the strategies below try both and the
+    solver keeps the better solution.
+
+    ``auto`` / ``loops``: repeated elliptic joint loops (:mod:`ocp.loops`), fastest turn rate;
+    ``sinusoid``: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`); a path: that
+    ``trajectory.csv``; a :class:`Guess`: itself.
+    """
+    if isinstance(strategy, Guess):
+        return [strategy]
+    name = str(strategy)
+    if name not in GUESS_STRATEGIES:
+        from ocp.io import read_trajectory
+        traj = read_trajectory(name, n_joints=problem.n_joints)
+        return [guess_from_arrays(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta, f"file {name}")]
+    angle = problem.turn_angle
+    turns = [turn for turn in (angle, angle - 2 * math.pi) if abs(turn) <= math.radians(359.0)]
+    found: list[Guess] = []
+    failures = []
+    base_loop = None
+    for turn in turns:
+        try:
+            if name in ("auto", "loops"):
+                guess, base_loop = _loop_guess(problem, turn, seed, base_loop)
+                found.append(guess)
+            else:
+                found.append(_sinusoid_guess(problem, turn, seed, progress))
+        except ReorientError as exc:
+            failures.append(str(exc))
+    if not found:
+        raise ReorientError(f"the {name} warm start found nothing turning the body toward the target "
+                            f"({'; '.join(failures)}); give a warm start trajectory (--warm-start FILE.csv)")
+    found.sort(key=lambda g: g.duration)
+    return found
+
+
+def _loop_guess(problem: ReorientationProblem, turn: float, seed: int, base=None):
+    """Loops turning ``turn`` rad; ``base``: a loop found already (reused, reversed if needed)."""
+    from ocp.loops import plan_loops
+    found, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
+                                                  problem.turn_axis_world, turn, problem.joint_start, seed=seed,
+                                                  loop=base)
+    guess = guess_from_arrays(t, q, th, dth, ddth, f"loops ({math.degrees(turn):+.0f} deg, {loop.loops} loops, "
+                                                   f"{loop.duration:.3g} s)")
+    return guess, found
+
+
+def _sinusoid_guess(problem: ReorientationProblem, turn: float, seed: int, progress: Progress | None) -> Guess:
+    from baselines.sinusoid import plan_sinusoid  # baselines build on ocp, not the reverse
+    res = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world,
+                        turn, theta0=problem.joint_start, starts=1, seed=seed, progress=progress)
+    if res.status != "ok":
+        raise ReorientError(res.message)
+    return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
+                             f"sinusoid ({math.degrees(turn):+.0f} deg, {res.params['cycles']} cycles, {res.duration:.3g} s)")
+
+
+def _guess_from_solution(solution: NLPSolution, samples: int = 2000) -> Guess:
+    problem = solution.nlp.problem
+    duration = solution.nlp.layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)[0]
+    t = np.linspace(0.0, duration, samples)
+    q, th, dth, ddth = sample_solution(solution, t)
+    return guess_from_arrays(t, q, th, dth, ddth, "previous solution")
+
+
+def _duration_of(solution: NLPSolution) -> float:
+    problem = solution.nlp.problem
+    return solution.nlp.layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)[0]
+
+
+def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
+          guess: str | Path | Guess = "auto", progress: Progress | None = None) -> Result:
+    """Plan ``problem``: an optimal, verified joint trajectory.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+    settings : SolverSettings, optional
+    guess : {"auto", "sinusoid"}, path to a ``trajectory.csv``, or a :class:`~ocp.guess.Guess`
+    progress : callable, optional
+        Receives one line per report (IPOPT iterations, mesh refinements).
+
+    Returns
+    -------
+    Result
+        Verified (``result.verification``); ``result.success`` says whether it converged and
+        verified. Structural impossibilities raise :class:`~ocp.reachability.UnreachableError`.
+    """
+    settings = settings or SolverSettings()
+    say = progress or (lambda line: None)
+    check_reachable(problem, settings.tolerance_deg)
+    transcription = make_transcription(settings.transcription, settings.degree)
+    started = time.perf_counter()
+    guesses = make_guesses(problem, guess, settings.seed, progress)
+    guess_time = time.perf_counter() - started
+
+    build_time, solve_time, iterations = 0.0, 0.0, 0
+    history: list[dict[str, Any]] = []
+
+    def run(n: int, start: Guess, duration: float | None, label: str, fixed: float | None = None,
+            turns: np.ndarray | None = None) -> NLPSolution:
+        nonlocal build_time, solve_time, iterations
+        prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
+        if turns is None:
+            turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
+        nlp = build_nlp(prob, transcription, n, turns)
+        build_time += nlp.build_time_s
+        w0 = guess_to_w(nlp, start, duration)
+        sol = solve_nlp(nlp, w0, settings, progress, label)
+        solve_time += sol.solve_time_s
+        iterations += sol.iterations
+        history.append({"nodes": n, "status": sol.status, "iterations": sol.iterations,
+                        "solve_time_s": sol.solve_time_s, "duration": _duration_of(sol), "label": label})
+        say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
+            f"T = {_duration_of(sol):.4g} s ({sol.solve_time_s:.2f} s)")
+        return sol
+
+    sol, start_guess = None, guesses[0]
+    for k, candidate in enumerate(guesses):
+        n0 = settings.nodes or _coarse_nodes(candidate, settings)
+        label = f"mesh {n0}" + (f" (start {k + 1}/{len(guesses)}: {candidate.source})" if len(guesses) > 1 else "")
+        trial = run(n0, candidate, None, label)
+        if sol is None or (trial.success and (not sol.success or _cost(trial) < _cost(sol))):
+            sol, start_guess = trial, candidate
+    n0 = sol.nlp.n_intervals
+    if settings.nodes is None and sol.success:
+        want = int(np.clip(math.ceil(_duration_of(sol) / settings.interval_s), settings.min_nodes, settings.max_nodes))
+        want = n0 * max(1, round(want / n0))  # a multiple: old mesh points stay mesh points
+        if want > n0:
+            sol = run(want, _guess_from_solution(sol), _duration_of(sol), f"mesh {want}")
+    result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
+    refinements = 0
+    while (sol.success and not result.verification.success and refinements < settings.max_refinements
+           and result.verification.attitude_error_deg > settings.tolerance_deg
+           and sol.nlp.n_intervals < settings.max_nodes):
+        refinements += 1
+        err = result.verification.attitude_error_deg
+        factor = max(2, math.ceil(1.3 * (err / settings.tolerance_deg) ** (1.0 / (2 * settings.degree - 1))))
+        n = int(min(settings.max_nodes, sol.nlp.n_intervals * factor))
+        say(f"verification: attitude error {err:.3g} deg > {settings.tolerance_deg:g}: refining the mesh to {n} intervals")
+        sol = run(n, _guess_from_solution(sol), _duration_of(sol), f"mesh {n}")
+        result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
+    if settings.controller_exact and sol.success:
+        sol, result = _controller_exact(problem, sol, settings, run, start_guess, history,
+                                        lambda: (build_time, solve_time, iterations), guess_time)
+    return result
+
+
+def _coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
+    """Intervals enough to follow the guess: about 4 per stroke (reversal of a joint rate)."""
+    signs = np.sign(guess.dtheta)
+    strokes = int(np.max(np.sum(np.abs(np.diff(signs, axis=0)) > 1, axis=0), initial=0)) + 1
+    return int(np.clip(4 * strokes, settings.min_nodes, settings.max_nodes))
+
+
+def _cost(sol: NLPSolution) -> float:
+    terms = np.asarray(sol.nlp.terms(sol.w)).ravel()
+    weights = sol.nlp.problem.objective
+    return float(sum(weights.get(name, 0.0) * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk"))))
+
+
+def _fixed_time_objective(problem: ReorientationProblem) -> dict[str, float]:
+    weights = {k: v for k, v in problem.objective.items() if k != "time" and v > 0}
+    return weights or {"acceleration": 1e-6}
+
+
+def _controller_exact(problem, sol, settings, run, start_guess, history, totals, guess_time):
+    """Re-solve on a mesh aligned with the export grid (duration rounded up to whole samples)."""
+    rate = settings.rate_hz
+    # a little slack (0.5 %) over the optimum, and intervals no longer than the solved mesh's:
+    # the aligned mesh's own minimum time must fit in the rounded duration
+    samples = math.ceil(_duration_of(sol) * (1.0 if problem.is_fixed_duration else 1.005) * rate - 1e-9)
+    per = max(1, samples // sol.nlp.n_intervals)
+    samples = math.ceil(samples / per) * per
+    duration = samples / rate
+    n = samples // per
+    fixed = None if problem.is_fixed_duration else duration
+    if problem.is_fixed_duration and abs(problem.duration * rate - round(problem.duration * rate)) > 1e-9:
+        raise InputError("--controller-exact with a fixed duration needs a whole number of samples "
+                         f"(duration * rate = {problem.duration * rate:.6g})", field="duration")
+    sol = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed)
+    build_time, solve_time, iterations = totals()
+    result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time,
+                     extra={"controller_exact": True, "samples_per_interval": per})
+    return sol, result
+
+
+def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSettings, start_guess: Guess,
+            history: list, build_time: float, solve_time: float, iterations: int, guess_time: float,
+            extra: dict | None = None) -> Result:
+    """Sample, package and verify one solution."""
+    duration = _duration_of(sol)
+    t = _export_grid(duration, settings.rate_hz)
+    q, th, dth, ddth = sample_solution(sol, t)
+    terms = np.asarray(sol.nlp.terms(sol.w)).ravel()
+    objective = dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
+    params = {"transcription": sol.nlp.transcription.describe(), "degree": settings.degree,
+              "nodes": sol.nlp.n_intervals, "control": problem.control, "objective_weights": dict(problem.objective),
+              "warm_start": start_guess.source, "warm_start_duration": start_guess.duration,
+              "guess_time_s": guess_time, "rate_hz": settings.rate_hz, "wrap_turns": sol.nlp.wrap_turns.tolist(),
+              "history": list(history), "ipopt_stats": sol.stats, "scenario": problem.name}
+    params.update(extra or {})
+
+    def interpolant(s):
+        out = sample_solution(sol, np.atleast_1d(s))
+        return out[1][0], out[2][0], out[3][0]
+
+    result = Result(method="ocp", robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
+                    initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
+                    converged=sol.success, status=sol.status, message=describe_status(sol.status),
+                    limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time,
+                    solve_time_s=solve_time, objective=objective, interpolant=interpolant)
+    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
+                    tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
+    return result
