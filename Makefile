@@ -17,11 +17,8 @@ $(STAMP): pyproject.toml
 
 install: $(STAMP)
 
-# The sinusoid baseline turns planar3 exactly 180 deg about z but the prototype's off-plane
-# inertia terms tilt it about 4 deg, so its verification at 0.01 deg fails (exit code 1) by
-# design; any other non-zero code is a real error.
 demo: $(STAMP)
-	$(VENV)/bin/reorient baseline sinusoid --robot planar3 --out results/demo || [ $$? -eq 1 ]
+	$(VENV)/bin/reorient solve planar3-flip --out results/demo
 
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q

@@ -1,13 +1,18 @@
-"""Elliptic joint loops: the default warm start of the planner.
+"""Repeated closed joint loops: the default warm start of the planner.
 
-``theta(t) = theta0 + a (1 - cos w t) + b sin w t`` traces an ellipse through the start shape in
-joint space (vectors ``a``, ``b`` of shape (j,)). Repeating it ``m`` times turns the base by ``m``
-times its geometric phase. The search maximises the turn *rate*, the turn per loop times
-``w / 2 pi``, with ``w`` as fast as the speed and acceleration limits allow for that loop size,
-inside the position limits (scipy SLSQP, seeded random starts). The loop is then repeated and
-scaled to land on the target angle. Big loops along the directions where the robot's
-connection is strong are what time-optimal solutions look like, so this start lands IPOPT near
-good optima; the thesis's sinusoids (a fixed 2:1 Lissajous figure) are kept as a baseline.
+A loop is a truncated Fourier series through the start shape::
+
+    theta(t) = theta0 + sum_h a_h (1 - cos(h w t)) + b_h sin(h w t),   h = 1..H
+
+(``a_h``, ``b_h`` of shape (j,)). One harmonic traces an ellipse; two also trace figure-eights
+like the thesis's 2:1 sinusoids. Repeating a loop ``m`` times turns the base by ``m`` times its
+geometric phase, so the search (scipy SLSQP, seeded random starts) maximises the turn *rate*:
+the turn per loop about the target axis times ``w / 2 pi``, with ``w`` as fast as the speed and
+acceleration limits allow for that loop, inside the position limits. Loops also tilt the body a
+little each time (off-plane inertia; a geometric phase as well) and the tilt adds up over the
+repetitions; IPOPT removes it. The loop is then repeated, scaled to land on the target angle,
+and given rest-to-rest ramps. Big loops where the robot's connection is strong are what
+time-optimal solutions look like, so this start lands IPOPT near good optima.
 """
 
 from __future__ import annotations
@@ -25,18 +30,24 @@ from ocp.result import Limits
 from ocp.robot import Robot
 from ocp.rotations import quat_multiply, quat_to_matrix
 
-__all__ = ["EllipseLoop", "search_loop", "plan_loops"]
+__all__ = ["FourierLoop", "search_loop", "plan_loops"]
 
-RADIUS_BOUND = math.pi  # |a_i|, |b_i| <= pi: loops wider than a turn repeat the connection
+COEF_BOUND = math.pi   # |a_h,i|, |b_h,i| <= pi: loops wider than a turn repeat the connection
+# Weight of the per-loop tilt against the turn in the search. Tried 2.0: on planar3 the tilt is
+# tied to the turn (off-plane CM offsets), the penalty only made the search slower; the planner
+# removes the accumulated tilt instead.
+TILT_PENALTY = 0.0
 
 
 @dataclass(frozen=True)
-class EllipseLoop:
-    """``loops`` repetitions of one elliptic joint loop.
+class FourierLoop:
+    """``loops`` repetitions of one closed joint loop.
 
     Attributes
     ----------
-    theta0, a, b : ndarray, shape (j,)
+    theta0 : ndarray, shape (j,)
+    a, b : ndarray, shape (H, j)
+        Cosine and sine coefficients per harmonic.
     omega : float
         rad/s; one loop lasts ``2 pi / omega``.
     loops : int
@@ -55,136 +66,174 @@ class EllipseLoop:
     def duration(self) -> float:
         return self.loops * 2 * math.pi / self.omega
 
+    @property
+    def params(self) -> np.ndarray:
+        return _pack(self.a, self.b)
+
+    def reversed(self) -> "FourierLoop":
+        """The same loop traversed backwards: it turns the body back by exactly as much."""
+        return FourierLoop(self.theta0, self.a, -self.b, self.omega, self.loops, -self.turn_per_loop)
+
     def joint_state(self, t) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``theta, dtheta, ddtheta`` at ``t (N,)``, each (N, j)."""
-        wt = self.omega * np.atleast_1d(np.asarray(t, float))[:, None]
-        c, s = np.cos(wt), np.sin(wt)
-        w = self.omega
-        return (self.theta0 + self.a * (1 - c) + self.b * s, w * (self.a * s + self.b * c),
-                w * w * (self.a * c - self.b * s))
+        t = np.atleast_1d(np.asarray(t, float))[:, None]
+        theta = np.tile(self.theta0, (len(t), 1)).astype(float)
+        dtheta = np.zeros_like(theta)
+        ddtheta = np.zeros_like(theta)
+        for k, (a, b) in enumerate(zip(self.a, self.b), start=1):
+            w = k * self.omega
+            c, s = np.cos(w * t), np.sin(w * t)
+            theta += a * (1 - c) + b * s
+            dtheta += w * (a * s + b * c)
+            ddtheta += w * w * (a * c - b * s)
+        return theta, dtheta, ddtheta
+
+
+def _pack(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    return np.concatenate([np.ravel(a), np.ravel(b)])
+
+
+def _unpack(p: np.ndarray, harmonics: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+    n = harmonics * j
+    return np.reshape(p[:n], (harmonics, j)), np.reshape(p[n:2 * n], (harmonics, j))
+
+
+def _envelope(a: np.ndarray, b: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Per joint: centre offset, amplitude bound, and speed / acceleration bounds at w = 1."""
+    r = np.hypot(a, b)                                    # (H, j)
+    h = np.arange(1, len(a) + 1)[:, None]
+    return a.sum(axis=0), r.sum(axis=0), (h * r).sum(axis=0), (h * h * r).sum(axis=0)
 
 
 def _fastest(a: np.ndarray, b: np.ndarray, limits: Limits) -> float:
-    """Largest ``w`` keeping ``w r_i <= v_i`` and ``w^2 r_i <= acc_i`` (``r_i = |(a_i, b_i)|``)."""
-    r = np.hypot(a, b)
+    """Largest ``w`` with the loop's speed and acceleration bounds inside the limits."""
+    _, _, v1, a1 = _envelope(a, b)
     with np.errstate(divide="ignore"):
-        w = np.minimum(np.where(r > 0, limits.velocity / r, np.inf), np.where(r > 0, np.sqrt(limits.acceleration / r), np.inf))
+        w = np.minimum(np.where(v1 > 0, limits.velocity / v1, np.inf), np.where(a1 > 0, np.sqrt(limits.acceleration / a1), np.inf))
     w_min = float(np.min(w))
     return w_min if math.isfinite(w_min) else 2 * math.pi  # no limits: one loop a second
 
 
-def _loop_function(robot: Robot, theta0: np.ndarray, grid: int = 0) -> ca.Function:
-    """Attitude after ``loops`` loops of ``p = [a, b]`` (see :func:`ocp.periodic.cycle_integrator`)."""
+def _inside(theta0: np.ndarray, a: np.ndarray, b: np.ndarray, limits: Limits, tol: float = 1e-6) -> bool:
+    centre, amp, _, _ = _envelope(a, b)
+    return bool(np.all(theta0 + centre + amp <= limits.position[:, 1] + tol)
+                and np.all(theta0 + centre - amp >= limits.position[:, 0] - tol))
+
+
+def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0) -> ca.Function:
+    """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.periodic.cycle_integrator`)."""
     j = robot.n_joints
     start = ca.DM(theta0)
 
     def motion(t, p):
-        a, b = p[:j], p[j:]
-        return start + a * (1 - ca.cos(t)) + b * ca.sin(t), a * ca.sin(t) + b * ca.cos(t)
+        theta, dtheta = start, ca.DM.zeros(j)
+        for k in range(harmonics):
+            a = p[k * j:(k + 1) * j]
+            b = p[(harmonics + k) * j:(harmonics + k + 1) * j]
+            h = k + 1
+            theta = theta + a * (1 - ca.cos(h * t)) + b * ca.sin(h * t)
+            dtheta = dtheta + h * (a * ca.sin(h * t) + b * ca.cos(h * t))
+        return theta, dtheta
 
-    return cycle_integrator(robot, motion, 2 * j, 2 * math.pi, grid=grid)
-
-
-def _loop_turn_function(robot: Robot, theta0: np.ndarray, axis_body: np.ndarray) -> ca.Function:
-    """``p = [a, b] -> (twist, d twist/dp)``: the turn of one loop about ``axis_body``."""
-    j = robot.n_joints
-    f = _loop_function(robot, theta0)
-    p = ca.MX.sym("p", 2 * j)
-    twist = twist_angle_sx(f(p, 1), axis_body)
-    return ca.Function("loop_turn", [p], [twist, ca.jacobian(twist, p)])
+    return cycle_integrator(robot, motion, 2 * harmonics * j, 2 * math.pi, grid=grid)
 
 
-class _LoopProblem:
-    """SLSQP pieces over ``x = [a (j), b (j), w]`` for loops inside the limits (smooth forms)."""
+def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    u = axis / np.linalg.norm(axis)
+    e1 = np.cross(u, np.eye(3)[int(np.argmin(np.abs(u)))])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(u, e1)
 
-    def __init__(self, robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray) -> None:
-        self.j = robot.n_joints
-        self.fun = _loop_turn_function(robot, theta0, axis_body)
+
+class _LoopSearch:
+    """SLSQP pieces over ``x = [vec(a), vec(b), w]``: the loop's turn, tilt and limit rows."""
+
+    def __init__(self, robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, harmonics: int):
+        self.j, self.harmonics = robot.n_joints, harmonics
+        self.limits, self.theta0 = limits, theta0
+        f = _loop_function(robot, theta0, harmonics)
+        p = ca.MX.sym("p", 2 * harmonics * self.j)
+        q = f(p, 1)
+        twist = twist_angle_sx(q, axis_body)
+        e1, e2 = _perpendicular_basis(axis_body)
+        tilt = 2 * ca.sqrt(ca.dot(q[1:4], ca.DM(e1)) ** 2 + ca.dot(q[1:4], ca.DM(e2)) ** 2 + 1e-12)
+        self.fun = ca.Function("loop", [p], [twist, ca.jacobian(twist, p), tilt, ca.jacobian(tilt, p)])
+        self.n = 2 * harmonics * self.j
         self._cache: tuple[bytes, tuple] | None = None
-        j = self.j
-        vmax = np.where(np.isfinite(limits.velocity), limits.velocity, 1e3)
-        amax = np.where(np.isfinite(limits.acceleration), limits.acceleration, 1e5)
-        r2 = lambda x: x[:j] ** 2 + x[j:2 * j] ** 2  # noqa: E731
-        self.limit_rows = [{"type": "ineq", "fun": lambda x: (vmax / x[-1]) ** 2 - r2(x)},
-                           {"type": "ineq", "fun": lambda x: (amax / x[-1] ** 2) ** 2 - r2(x)}]
-        self.limit_rows += _position_constraints(theta0, limits, j)
-        self.bounds = [(-RADIUS_BOUND, RADIUS_BOUND)] * (2 * j) + [(1e-3, 1e3)]
+        self.bounds = [(-COEF_BOUND, COEF_BOUND)] * self.n + [(1e-3, 1e3)]
+        self.rows = self._limit_rows()
 
     def eval(self, x: np.ndarray) -> tuple:
-        key = x[:2 * self.j].tobytes()
+        key = x[:self.n].tobytes()
         if self._cache is None or self._cache[0] != key:
-            out = self.fun(x[:2 * self.j])
-            self._cache = (key, tuple(np.asarray(v) for v in out))
+            self._cache = (key, tuple(np.asarray(v) for v in self.fun(x[:self.n])))
         return self._cache[1]
+
+    def _limit_rows(self) -> list[dict]:
+        """Smooth rows: speed and acceleration bounds of the loop, and the position envelope."""
+        j, hs, lim = self.j, self.harmonics, self.limits
+        vmax = np.where(np.isfinite(lim.velocity), lim.velocity, 1e3)
+        amax = np.where(np.isfinite(lim.acceleration), lim.acceleration, 1e5)
+        h = np.arange(1, hs + 1)[:, None]
+
+        def env(x):
+            a, b = _unpack(x, hs, j)
+            r = np.sqrt(a ** 2 + b ** 2 + 1e-12)
+            return a.sum(axis=0), r.sum(axis=0), (h * r).sum(axis=0), (h * h * r).sum(axis=0)
+
+        rows = [{"type": "ineq", "fun": lambda x: vmax - x[-1] * env(x)[2]},
+                {"type": "ineq", "fun": lambda x: amax - x[-1] ** 2 * env(x)[3]}]
+        hi = lim.position[:, 1] - self.theta0
+        lo = lim.position[:, 0] - self.theta0
+        up, dn = np.isfinite(hi), np.isfinite(lo)
+        if np.any(up):
+            rows.append({"type": "ineq", "fun": lambda x: (hi - env(x)[0] - env(x)[1])[up]})
+        if np.any(dn):
+            rows.append({"type": "ineq", "fun": lambda x: (env(x)[0] - env(x)[1] - lo)[dn]})
+        return rows
 
 
 def search_loop(robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, direction: float,
-                starts: int = 4, seed: int = 0, rate_weight: float = 1.0) -> EllipseLoop:
+                harmonics: int = 1, starts: int = 4, seed: int = 0) -> FourierLoop:
     """Best single loop (``loops = 1``) for turning toward ``direction`` about ``axis_body``.
 
-    Maximises ``turn * w ** rate_weight`` (1: the fastest turn rate; 0: the largest turn per
-    loop). Loops also tilt the body a little each time (off-plane inertia, a geometric phase
-    too); loops with no tilt at all turn much less, so the tilt is left for the planner to
-    remove.
+    Maximises ``w (turn - TILT_PENALTY * tilt)`` per loop within the limits.
     """
     j = robot.n_joints
     rng = np.random.default_rng(seed)
-    lp = _LoopProblem(robot, limits, theta0, axis_body)
+    ls = _LoopSearch(robot, limits, theta0, axis_body, harmonics)
 
     def objective(x):
-        twist, grad = lp.eval(x)[0].item(), lp.eval(x)[1].ravel()
-        speed = x[-1] ** rate_weight
-        g = np.append(grad * speed, twist * rate_weight * x[-1] ** (rate_weight - 1))
-        return -direction * twist * speed, -direction * g
+        twist, d_twist, tilt, d_tilt = ls.eval(x)
+        gain = direction * twist.item() - TILT_PENALTY * tilt.item()
+        d_gain = direction * d_twist.ravel() - TILT_PENALTY * d_tilt.ravel()
+        return -x[-1] * gain, -np.append(x[-1] * d_gain, gain)
 
-    room = np.minimum(np.minimum(np.where(np.isfinite(limits.position[:, 1]), limits.position[:, 1] - theta0, RADIUS_BOUND),
-                                 np.where(np.isfinite(limits.position[:, 0]), theta0 - limits.position[:, 0], RADIUS_BOUND)),
-                      RADIUS_BOUND)
+    room = np.minimum(np.where(np.isfinite(limits.position[:, 1]), limits.position[:, 1] - theta0, COEF_BOUND),
+                      np.where(np.isfinite(limits.position[:, 0]), theta0 - limits.position[:, 0], COEF_BOUND))
+    room = np.minimum(room, COEF_BOUND)
     best = None
     for _ in range(starts):
-        ab = rng.uniform(-0.5, 0.5, 2 * j) * np.tile(room, 2)
-        x0 = np.append(ab, 0.5 * _fastest(ab[:j], ab[j:], limits))
+        a = rng.uniform(-0.3, 0.3, (harmonics, j)) * room
+        b = rng.uniform(-0.3, 0.3, (harmonics, j)) * room
+        x0 = np.append(_pack(a, b), 0.5 * _fastest(a, b, limits))
         try:
-            sol = minimize(objective, x0, jac=True, method="SLSQP", bounds=lp.bounds,
-                           constraints=lp.limit_rows, options={"maxiter": 200, "ftol": 1e-10})
+            sol = minimize(objective, x0, jac=True, method="SLSQP", bounds=ls.bounds, constraints=ls.rows,
+                           options={"maxiter": 200, "ftol": 1e-10})
         except (RuntimeError, ValueError):
             continue  # an integrator failure at a wild iterate: try the next start
         if not np.all(np.isfinite(sol.x)):
             continue
-        a, b = sol.x[:j], sol.x[j:2 * j]
+        a, b = _unpack(sol.x, harmonics, j)
         w = _fastest(a, b, limits)
-        twist = lp.eval(sol.x)[0].item() * direction
-        score = twist * w ** rate_weight
-        if _inside(theta0, a, b, limits) and (best is None or score > best[0]):
+        twist = ls.eval(sol.x)[0].item() * direction
+        score = w * (twist - TILT_PENALTY * ls.eval(sol.x)[2].item())
+        if _inside(theta0, a, b, limits) and twist > 1e-9 and (best is None or score > best[0]):
             best = (score, a, b, w, twist)
-    if best is None or best[4] <= 1e-9:
-        raise ReorientError("no elliptic joint loop turns the body toward the target")
+    if best is None:
+        raise ReorientError("no closed joint loop turns the body toward the target")
     _, a, b, w, twist = best
-    return EllipseLoop(theta0, a, b, w, 1, twist * direction)
-
-
-def _inside(theta0, a, b, limits: Limits, tol: float = 1e-6) -> bool:
-    r = np.hypot(a, b)
-    return bool(np.all(theta0 + a + r <= limits.position[:, 1] + tol) and np.all(theta0 + a - r >= limits.position[:, 0] - tol))
-
-
-def _position_constraints(theta0: np.ndarray, limits: Limits, j: int) -> list[dict]:
-    """SLSQP rows keeping the ellipse ``theta0 + a (1 - cos) + b sin`` inside the ranges; x = [a, b, ...]."""
-    lo = limits.position[:, 0] - theta0
-    hi = limits.position[:, 1] - theta0
-    up, dn = np.isfinite(hi), np.isfinite(lo)
-
-    def r2(x):
-        return x[:j] ** 2 + x[j:2 * j] ** 2
-
-    cons = []
-    if np.any(up):
-        cons.append({"type": "ineq", "fun": lambda x: hi[up] - x[:j][up]})
-        cons.append({"type": "ineq", "fun": lambda x: (hi[up] - x[:j][up]) ** 2 - r2(x)[up]})
-    if np.any(dn):
-        cons.append({"type": "ineq", "fun": lambda x: x[:j][dn] - lo[dn]})
-        cons.append({"type": "ineq", "fun": lambda x: (x[:j][dn] - lo[dn]) ** 2 - r2(x)[dn]})
-    return cons
+    return FourierLoop(theta0, a, b, w, 1, twist * direction)
 
 
 def _rest_warp(duration: float, ramp: float, times: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -208,17 +257,15 @@ def _rest_warp(duration: float, ramp: float, times: np.ndarray) -> tuple[np.ndar
 
 
 def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axis_world, angle: float,
-               theta0: np.ndarray, starts: int = 4, seed: int = 0, rate_hz: float = 125.0,
-               rate_weight: float = 1.0, loop: EllipseLoop | None = None):
-    """Repeat, scale and fit the best loop to turn ``angle`` (rad) about ``axis_world``.
+               theta0: np.ndarray, harmonics: int = 1, starts: int = 4, seed: int = 0, rate_hz: float = 125.0,
+               loop: FourierLoop | None = None):
+    """Repeat and scale the best loop to turn ``angle`` (rad) about ``axis_world``, from rest to rest.
 
     The loop is scaled so that the repetitions turn exactly ``angle`` about the axis (their
-    small tilt remains). The loops start and end at rest (a smooth time warp adds ramps, at no
-    cost in attitude: the turn is geometric).
-
-    ``loop``: a loop found before (e.g. for the other way round); it is traversed backwards when
-    it turns the wrong way (a reversed loop turns the body back by exactly as much), and the
-    search is skipped.
+    small tilt remains for the planner). Ramps at both ends (a smooth time warp) start and stop
+    the motion at rest, at no cost in attitude: the turn is geometric. ``loop``: one found
+    before (e.g. for the other way round), reversed when it turns the wrong way; the search is
+    then skipped.
 
     Returns ``(found, loop, t, quaternion, theta, dtheta, ddtheta)`` sampled at ``rate_hz``:
     ``found`` is the single loop searched (before scaling, for reuse), ``loop`` the repeated one.
@@ -227,32 +274,31 @@ def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axi
     axis_body = quat_to_matrix(initial_quaternion).T @ axis_world
     direction = 1.0 if angle >= 0 else -1.0
     if loop is None:
-        loop = search_loop(robot, limits, theta0, axis_body, direction, starts, seed, rate_weight)
+        loop = search_loop(robot, limits, theta0, axis_body, direction, harmonics, starts, seed)
     found = loop
     if loop.turn_per_loop * direction < 0:
-        loop = EllipseLoop(loop.theta0, loop.a, -loop.b, loop.omega, loop.loops, -loop.turn_per_loop)
+        loop = loop.reversed()
+    hs = len(loop.a)
     loops = max(1, math.ceil(abs(angle) / abs(loop.turn_per_loop) - 1e-9))
-    f = _loop_function(robot, theta0)
+    f = _loop_function(robot, theta0, hs)
 
     def miss(c: float) -> float:
-        q = np.asarray(f(np.concatenate([c * loop.a, c * loop.b]), loops)).ravel()
+        q = np.asarray(f(c * loop.params, loops)).ravel()
         return twist_angle(q, axis_body) * direction - abs(angle)
 
     # the turn grows with the loop's area: shrink the loop until the repetitions land on the angle
     scale = brentq(miss, 1e-3, 1.0, xtol=1e-12) if miss(1.0) > 0 and miss(1e-3) < 0 else 1.0
     a, b = scale * loop.a, scale * loop.b
-    loop = EllipseLoop(theta0, a, b, _fastest(a, b, limits), loops, loop.turn_per_loop)
-    period = 2 * math.pi / loop.omega
-    acc_lim = np.where(np.isfinite(limits.acceleration), limits.acceleration, np.inf)
-    vel_peak = loop.omega * np.hypot(a, b)
-    ramp = float(max(0.25 * period, np.max(np.pi * vel_peak / np.minimum(acc_lim, 1e12))))
+    loop = FourierLoop(theta0, a, b, _fastest(a, b, limits), loops, loop.turn_per_loop)
+    _, _, v1, _ = _envelope(a, b)
+    acc_lim = np.where(np.isfinite(limits.acceleration), limits.acceleration, 1e12)
+    ramp = float(max(0.25 * 2 * math.pi / loop.omega, np.max(np.pi * loop.omega * v1 / acc_lim)))
     total = loop.duration + ramp
     n = max(2, int(total * rate_hz) + 1)
     t = np.linspace(0.0, total, n)
     s, ds, dds = _rest_warp(loop.duration, ramp, t)
     fine = 8 * n
-    grid = _loop_function(robot, theta0, grid=fine)
-    body = np.vstack([[1.0, 0.0, 0.0, 0.0], np.asarray(grid(np.concatenate([a, b]), loops)).T])
+    body = np.vstack([[1.0, 0.0, 0.0, 0.0], np.asarray(_loop_function(robot, theta0, hs, grid=fine)(loop.params, loops)).T])
     s_grid = np.linspace(0.0, loop.duration, fine + 1)
     body = np.column_stack([np.interp(s, s_grid, body[:, i]) for i in range(4)])
     body /= np.linalg.norm(body, axis=1, keepdims=True)

@@ -1,0 +1,119 @@
+"""The planner end to end: solved, exported, independently re-simulated; unreachable requests."""
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ocp
+from ocp.chains import random_chain
+from ocp.cli import main
+from ocp.io import read_trajectory
+from ocp.problem import ReorientationProblem
+from ocp.reachability import UnreachableError
+from ocp.result import Limits
+from ocp.scenario import load_scenario
+from ocp.simulate import JointMotion, simulate
+from ocp.solve import SolverSettings, solve
+from ocp.rotations import attitude_error_deg
+
+
+@pytest.fixture(scope="module")
+def flip(tmp_path_factory):
+    out = tmp_path_factory.mktemp("flip")
+    code = main(["solve", "planar3-flip", "--no-plots", "--out", str(out)])
+    return code, out, json.loads((out / "summary.json").read_text())
+
+
+def test_planar3_flip_solves_and_verifies(flip):
+    code, out, summary = flip
+    assert code == 0 and summary["success"] is True
+    assert summary["attitude_error_deg"] <= 0.01
+    assert summary["shape_error"] <= 1e-6
+    assert summary["max_limit_excess"] <= 1e-6
+    # the time-optimal flip is about 3 s (thesis gradient method: 98 % of the turn, no exact end)
+    assert 2.8 <= summary["duration"] <= 3.3
+    assert summary["eta_final"] < 1e-4
+
+
+def test_planar3_flip_export_replays_independently(flip):
+    _, out, summary = flip
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    robot = ocp.load_robot("planar3")
+    assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(summary["duration"], abs=1e-12)
+    assert np.allclose(np.diff(traj.t)[:-1], 1 / 125)
+    # every exported sample within the limits
+    assert np.max(np.abs(traj.dtheta)) <= 7.0 * (1 + 1e-6)
+    assert np.max(np.abs(traj.ddtheta)) <= 300.0 * (1 + 1e-6)
+    # re-simulated with scipy's DOP853 (not the CVODES path the verification used)
+    sim = simulate(robot, JointMotion.from_samples(traj.t, traj.theta, traj.dtheta), traj.quaternion[0],
+                   t_eval=traj.t, method="dop853")
+    assert attitude_error_deg(sim.final_quaternion, [0, 0, 0, 1]) <= 0.01
+    # the planner's own attitude (collocation polynomials) agrees with the re-simulation
+    assert np.max(attitude_error_deg(traj.quaternion, sim.quaternion)) <= 0.01
+
+
+def test_controller_exact_makes_linear_rates_exact(tmp_path):
+    problem = load_scenario("planar3-flip")
+    plain = solve(problem, SolverSettings(nodes=40))
+    exact = solve(problem, SolverSettings(nodes=40, controller_exact=True))
+    lin_plain = plain.verification.extra["linear_rate_error_deg"]
+    lin_exact = exact.verification.extra["linear_rate_error_deg"]
+    assert lin_plain > 0.05          # a few tenths of a degree at 125 Hz
+    assert lin_exact < 1e-3
+    assert exact.success
+    n = round(exact.duration * 125)
+    assert exact.duration == pytest.approx(n / 125, abs=1e-12)  # whole samples
+    assert exact.duration <= 1.03 * plain.duration
+
+
+def test_spatial4_flip_solves_and_verifies():
+    result = solve(load_scenario("spatial4-flip"))
+    assert result.success, result.verification.reasons
+    assert result.verification.attitude_error_deg <= 0.01
+    assert result.verification.eta_final < 1e-3   # thesis: 0.0805 with its gradient method
+    assert result.duration < 10.0
+
+
+def test_two_link_chain_is_unreachable():
+    robot = random_chain(2, seed=1)
+    problem = ReorientationProblem(robot, [1, 0, 0, 0], [math.cos(0.5), 0, 0, math.sin(0.5)], np.zeros(1),
+                                   Limits.from_robot(robot))
+    with pytest.raises(UnreachableError, match="2-link chain"):
+        solve(problem)
+
+
+def test_planar_chain_cannot_tilt():
+    robot = random_chain(4, seed=2, planar=True)
+    target = [math.cos(math.pi / 4), math.sin(math.pi / 4), 0, 0]  # 90 deg about x: out of the plane
+    problem = ReorientationProblem(robot, [1, 0, 0, 0], target, np.zeros(3), Limits.from_robot(robot))
+    with pytest.raises(UnreachableError, match="only turn about"):
+        solve(problem)
+
+
+def test_duration_bound_too_short_is_unreachable():
+    problem = load_scenario("planar3-flip").replace(duration=(0.001, 0.01))
+    with pytest.raises(UnreachableError, match="allow a longer duration"):
+        solve(problem)
+
+
+def test_infeasible_fixed_duration_is_reported_in_words(tmp_path, capsys):
+    code = main(["solve", "planar3-flip", "--duration", "1.0", "--objective", "energy", "--nodes", "30",
+                 "--no-plots", "--out", str(tmp_path)])
+    summary = json.loads((tmp_path / "summary.json").read_text())
+    assert code == 1 and summary["success"] is False
+    assert "no motion meets the target" in summary["message"] or "final attitude off" in summary["message"]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["solve", "nosuchscenario"], "unknown"),
+    (["solve", "planar3-flip", "--warm-start", "nosuchfile.csv"], "--warm-start"),
+    (["solve", "planar3-flip", "--duration", "3.0"], "objective"),   # time objective with fixed duration
+    (["solve", "planar3-flip", "--degree", "12"], "degree"),
+    (["solve", "planar3-flip", "--transcription", "euler"], "transcription"),
+])
+def test_solve_bad_input_exits_2(args, needle, capsys, tmp_path):
+    assert main(args + ["--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0]
