@@ -10,7 +10,8 @@ geometric phase, so the search (scipy SLSQP, seeded random starts) maximises the
 the turn per loop about the target axis times ``w / 2 pi``, with ``w`` as fast as the speed and
 acceleration limits allow for that loop, inside the position limits. Loops also tilt the body a
 little each time (off-plane inertia; a geometric phase as well) and the tilt adds up over the
-repetitions; IPOPT removes it. The loop is then repeated, scaled to land on the target angle,
+repetitions; IPOPT removes it (penalising the tilt in the search was tried: on planar3 it is
+tied to the turn, and the search only got slower). The loop is then repeated, scaled to land on the target angle,
 and given rest-to-rest ramps. Big loops where the robot's connection is strong are what
 time-optimal solutions look like, so this start lands IPOPT near good optima.
 """
@@ -33,10 +34,6 @@ from ocp.rotations import quat_multiply, quat_to_matrix
 __all__ = ["FourierLoop", "search_loop", "plan_loops"]
 
 COEF_BOUND = math.pi   # |a_h,i|, |b_h,i| <= pi: loops wider than a turn repeat the connection
-# Weight of the per-loop tilt against the turn in the search. Tried 2.0: on planar3 the tilt is
-# tied to the turn (off-plane CM offsets), the penalty only made the search slower; the planner
-# removes the accumulated tilt instead.
-TILT_PENALTY = 0.0
 
 
 @dataclass(frozen=True)
@@ -120,7 +117,11 @@ def _inside(theta0: np.ndarray, a: np.ndarray, b: np.ndarray, limits: Limits, to
                 and np.all(theta0 + centre - amp >= limits.position[:, 0] - tol))
 
 
-def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0) -> ca.Function:
+SEARCH_TOL = 1e-8  # integrator tolerance inside the searches: a warm start needs no more
+
+
+def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0,
+                   tol: float = SEARCH_TOL) -> ca.Function:
     """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.periodic.cycle_integrator`)."""
     j = robot.n_joints
     start = ca.DM(theta0)
@@ -135,38 +136,33 @@ def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int =
             dtheta = dtheta + h * (a * ca.sin(h * t) + b * ca.cos(h * t))
         return theta, dtheta
 
-    return cycle_integrator(robot, motion, 2 * harmonics * j, 2 * math.pi, grid=grid)
-
-
-def _perpendicular_basis(axis: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    u = axis / np.linalg.norm(axis)
-    e1 = np.cross(u, np.eye(3)[int(np.argmin(np.abs(u)))])
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(u, e1)
+    return cycle_integrator(robot, motion, 2 * harmonics * j, 2 * math.pi, grid=grid, tol=tol)
 
 
 class _LoopSearch:
-    """SLSQP pieces over ``x = [vec(a), vec(b), w]``: the loop's turn, tilt and limit rows."""
+    """SLSQP pieces over ``x = [vec(a), vec(b), w]``: the loop's turn and the limit rows."""
 
     def __init__(self, robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, harmonics: int):
         self.j, self.harmonics = robot.n_joints, harmonics
         self.limits, self.theta0 = limits, theta0
+        self.axis = np.asarray(axis_body, float) / np.linalg.norm(axis_body)
         f = _loop_function(robot, theta0, harmonics)
         p = ca.MX.sym("p", 2 * harmonics * self.j)
-        q = f(p, 1)
-        twist = twist_angle_sx(q, axis_body)
-        e1, e2 = _perpendicular_basis(axis_body)
-        tilt = 2 * ca.sqrt(ca.dot(q[1:4], ca.DM(e1)) ** 2 + ca.dot(q[1:4], ca.DM(e2)) ** 2 + 1e-12)
-        self.fun = ca.Function("loop", [p], [twist, ca.jacobian(twist, p), tilt, ca.jacobian(tilt, p)])
+        twist = twist_angle_sx(f(p, 1), self.axis)
+        # the gradient of one scalar: a single adjoint sweep of CVODES (measured 4x cheaper than
+        # the attitude's full Jacobian on a 5-link chain)
+        self.fun = ca.Function("loop", [p], [twist, ca.jacobian(twist, p)])
         self.n = 2 * harmonics * self.j
-        self._cache: tuple[bytes, tuple] | None = None
+        self._cache: tuple[bytes, tuple[float, np.ndarray]] | None = None
         self.bounds = [(-COEF_BOUND, COEF_BOUND)] * self.n + [(1e-3, 1e3)]
         self.rows = self._limit_rows()
 
-    def eval(self, x: np.ndarray) -> tuple:
+    def turn(self, x: np.ndarray) -> tuple[float, np.ndarray]:
+        """Turn of one loop about the axis (rad) and its gradient w.r.t. ``[vec(a), vec(b)]``."""
         key = x[:self.n].tobytes()
         if self._cache is None or self._cache[0] != key:
-            self._cache = (key, tuple(np.asarray(v) for v in self.fun(x[:self.n])))
+            twist, grad = self.fun(x[:self.n])
+            self._cache = (key, (float(twist), np.asarray(grad).ravel()))
         return self._cache[1]
 
     def _limit_rows(self) -> list[dict]:
@@ -197,17 +193,15 @@ def search_loop(robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.
                 harmonics: int = 1, starts: int = 4, seed: int = 0) -> FourierLoop:
     """Best single loop (``loops = 1``) for turning toward ``direction`` about ``axis_body``.
 
-    Maximises ``w (turn - TILT_PENALTY * tilt)`` per loop within the limits.
+    Maximises the turn rate ``w * turn`` within the limits.
     """
     j = robot.n_joints
     rng = np.random.default_rng(seed)
     ls = _LoopSearch(robot, limits, theta0, axis_body, harmonics)
 
     def objective(x):
-        twist, d_twist, tilt, d_tilt = ls.eval(x)
-        gain = direction * twist.item() - TILT_PENALTY * tilt.item()
-        d_gain = direction * d_twist.ravel() - TILT_PENALTY * d_tilt.ravel()
-        return -x[-1] * gain, -np.append(x[-1] * d_gain, gain)
+        twist, d_twist = ls.turn(x)
+        return -direction * x[-1] * twist, -direction * np.append(x[-1] * d_twist, twist)
 
     room = np.minimum(np.where(np.isfinite(limits.position[:, 1]), limits.position[:, 1] - theta0, COEF_BOUND),
                       np.where(np.isfinite(limits.position[:, 0]), theta0 - limits.position[:, 0], COEF_BOUND))
@@ -218,16 +212,17 @@ def search_loop(robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.
         b = rng.uniform(-0.3, 0.3, (harmonics, j)) * room
         x0 = np.append(_pack(a, b), 0.5 * _fastest(a, b, limits))
         try:
+            # a warm start needs no precision: few iterations, loose tolerance
             sol = minimize(objective, x0, jac=True, method="SLSQP", bounds=ls.bounds, constraints=ls.rows,
-                           options={"maxiter": 200, "ftol": 1e-10})
+                           options={"maxiter": 60, "ftol": 1e-7})
         except (RuntimeError, ValueError):
             continue  # an integrator failure at a wild iterate: try the next start
         if not np.all(np.isfinite(sol.x)):
             continue
         a, b = _unpack(sol.x, harmonics, j)
         w = _fastest(a, b, limits)
-        twist = ls.eval(sol.x)[0].item() * direction
-        score = w * (twist - TILT_PENALTY * ls.eval(sol.x)[2].item())
+        twist = ls.turn(sol.x)[0] * direction
+        score = w * twist
         if _inside(theta0, a, b, limits) and twist > 1e-9 and (best is None or score > best[0]):
             best = (score, a, b, w, twist)
     if best is None:
