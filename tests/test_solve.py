@@ -117,3 +117,24 @@ def test_solve_bad_input_exits_2(args, needle, capsys, tmp_path):
     assert main(args + ["--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0]
+
+
+def test_warm_start_from_an_exported_file(flip, tmp_path, capsys):
+    _, out, summary = flip
+    code = main(["solve", "planar3-flip", "--warm-start", str(out / "trajectory.csv"), "--no-plots",
+                 "--out", str(tmp_path)])
+    again = json.loads((tmp_path / "summary.json").read_text())
+    assert code == 0 and again["success"]
+    assert again["params"]["warm_start"].startswith("file ")
+    # starting from the optimum: no worse, and far fewer iterations than from scratch
+    assert again["duration"] <= summary["duration"] * (1 + 1e-3)
+    assert again["iterations"] < summary["iterations"]
+
+
+def test_warm_start_file_that_is_the_output_is_refused(flip, tmp_path, capsys):
+    _, out, _ = flip
+    target = tmp_path / "run"
+    target.mkdir()
+    (target / "trajectory.csv").write_text((out / "trajectory.csv").read_text())
+    assert main(["solve", "planar3-flip", "--warm-start", str(target / "trajectory.csv"), "--out", str(target)]) == 2
+    assert "overwrite" in capsys.readouterr().err
