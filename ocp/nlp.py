@@ -285,7 +285,7 @@ def _range_lower(problem: ReorientationProblem) -> np.ndarray:
 
 def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Physical bounds on every state, stage and control, packed and scaled like ``w``."""
-    j, n, ns, nx = problem.n_joints, layout.n_intervals, layout.n_stage, layout.nx
+    j, n, ns = problem.n_joints, layout.n_intervals, layout.n_stage
     lim = problem.limits
     jerk = problem.control == "jerk"
     ranges = _nlp_ranges(problem)

@@ -83,25 +83,17 @@ def _check_single_joint(problem: ReorientationProblem, turn_deg: float, toleranc
     g = simulate(problem.robot, motion, np.array([1.0, 0.0, 0.0, 0.0]), t_span=(0.0, 2 * math.pi),
                  t_eval=np.array([0.0, 2 * math.pi])).final_quaternion
     per_turn = float(attitude_error_deg(g, [1.0, 0.0, 0.0, 0.0]))
-    q = problem.initial_quaternion
-    for n in range(1, 1001):
-        q_plus = quat_multiply(problem.initial_quaternion, _power(g, n))
-        q_minus = quat_multiply(problem.initial_quaternion, _power(quat_conjugate(g), n))
+    q_plus = q_minus = problem.initial_quaternion
+    g_inv = quat_conjugate(g)
+    for _ in range(1000):  # whole revolutions either way: q0 G^n, q0 G^-n
+        q_plus, q_minus = quat_multiply(q_plus, g), quat_multiply(q_minus, g_inv)
         if min(attitude_error_deg(q_plus, problem.target_quaternion),
                attitude_error_deg(q_minus, problem.target_quaternion)) <= tolerance_deg:
             return
-        q = q_plus
     raise UnreachableError(
         f"unreachable: a 2-link chain with a continuous joint only reaches the start attitude turned by "
         f"whole joint revolutions ({per_turn:.4g} deg each, about a fixed axis); the target is not among them",
         field="target_attitude")
-
-
-def _power(q: np.ndarray, n: int) -> np.ndarray:
-    out = np.array([1.0, 0.0, 0.0, 0.0])
-    for _ in range(n):
-        out = quat_multiply(out, q)
-    return out / np.linalg.norm(out)
 
 
 def _check_duration(problem: ReorientationProblem, turn_deg: float) -> None:

@@ -9,9 +9,7 @@ collocation error is what fails.
 
 from __future__ import annotations
 
-import dataclasses
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path

@@ -138,3 +138,19 @@ def test_warm_start_file_that_is_the_output_is_refused(flip, tmp_path, capsys):
     (target / "trajectory.csv").write_text((out / "trajectory.csv").read_text())
     assert main(["solve", "planar3-flip", "--warm-start", str(target / "trajectory.csv"), "--out", str(target)]) == 2
     assert "overwrite" in capsys.readouterr().err
+
+
+def test_two_link_chain_with_a_continuous_joint_reaches_whole_revolutions():
+    from ocp.reachability import check_reachable
+    robot = random_chain(2, seed=1)
+    start = np.zeros(1)
+    one_turn = simulate(robot, lambda t: (start + t, np.ones(1)), np.array([1.0, 0, 0, 0]),
+                        t_span=(0.0, 2 * math.pi), t_eval=np.array([0.0, 2 * math.pi])).final_quaternion
+    assert attitude_error_deg(one_turn, [1, 0, 0, 0]) > 1.0   # a revolution does turn the base
+    two_turns = ocp.rotations.quat_multiply(one_turn, one_turn)
+    reachable = ReorientationProblem(robot, [1, 0, 0, 0], two_turns, start, Limits.from_robot(robot), wrap=[True])
+    check_reachable(reachable)   # no error: two revolutions get there
+    other = ReorientationProblem(robot, [1, 0, 0, 0], [math.cos(0.3), 0, math.sin(0.3), 0], start,
+                                 Limits.from_robot(robot), wrap=[True])
+    with pytest.raises(UnreachableError, match="whole joint revolutions"):
+        check_reachable(other)
