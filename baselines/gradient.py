@@ -7,10 +7,13 @@ world frame, ``ocp.momentum_model(robot).K``). Every step of length ``dt``:
 
 1. ``eta = eta(beta, theta, s_i0)`` (eq. 2.4) and the moving-target update of ``gamma1``
    (eq. 2.13, with the clamp at 0). ``xi_mode = "step"`` reads eq. (2.13) literally
-   (``gamma1 += -sign(gamma10) xi (eta_prev - eta)`` per step); ``"rate"`` divides the decrease
-   by ``dt`` (``dgamma1/dt = -sign(gamma10) xi (-deta/dt)``). The thesis does not say which; the
-   planar tables only reproduce with ``"rate"``, the spatial one best with ``"step"`` (see the
-   ``TABLE_*`` constants).
+   (``gamma1 += -sign(gamma10) xi (eta_prev - eta)`` per step); ``"rate"`` (default) divides
+   the decrease by ``dt`` (``dgamma1/dt = sign(gamma10) xi deta/dt``). The thesis does not say
+   which. Read per step, the planar box ``xi <= 0.1`` of eq. (2.14) could move ``gamma1`` by
+   0.3 rad at most (``eta`` falls by at most 3), so the target would stay put and Table 2.1
+   stalls at a 90 degree turn (eta 2.16); read per second, the search of Fig. 2.7 finds
+   ``eta = 0.05-0.06`` on planar3 and 0.084 on spatial4, the thesis's 0.0649 and 0.0805. Only
+   Table 2.3's own values do better per step (0.118 against 0.182).
 2. The moving potential ``eta~`` of eq. (2.10) toward ``s_it = Qy(gamma2) Qz(gamma1) s_i0``
    (eq. 2.11) and ``lambdadot = -alpha (1 - K^+ K) d eta~/d lambda`` (eq. 2.3). ``K^+ K`` is
    formed as ``K^T (K K^T)^-1 K``, which equals it while ``K`` has full row rank (``A S``
@@ -37,9 +40,9 @@ world frame, ``ocp.momentum_model(robot).K``). Every step of length ``dt``:
 Stop rule: the run ends at a local minimum of ``eta``, detected when ``eta`` has not dropped more
 than ``stall_tol`` below its best value for ``stall_window`` seconds; the trajectory is then cut
 at the best sample (status ``"local_minimum"``). Otherwise it ends at ``t_cap`` (status
-``"time_cap"``). All ``t_cap / dt`` steps are evaluated in one compiled CasADi call (the step
-is an SX function folded with ``mapaccum``), so a 60 s run (12000 steps) takes milliseconds
-and the stop rule is applied afterwards.
+``"time_cap"``). The step is one SX function folded with ``mapaccum`` over chunks of 400 steps
+(2 s), the stop rule checked between chunks: a full 60 s run (12000 steps) takes about 70 ms for
+planar3 and 130 ms for spatial4 on one core, a run that stalls early a few milliseconds.
 
 Exported samples (``Result``): ``t_k = k dt``; ``theta[k]`` the Euler-integrated angles;
 ``dtheta[k]`` the rate applied on ``[t_k, t_k+1]`` (the last sample repeats the last rate);
@@ -71,11 +74,13 @@ from ocp.result import Result
 from ocp.rotations import euler_xyz_from_quat, quat_from_euler_xyz, quat_multiply
 
 __all__ = ["GradientParams", "GradientRun", "GradientSearch", "TABLE_2_1", "TABLE_2_2", "TABLE_2_3",
-           "PLANAR_BOUNDS", "SPATIAL_BOUNDS", "simulate_gradient", "run_gradient", "search_gradient",
-           "descent_result", "offset_attitude", "initial_beta", "DescentModel", "descent_model"]
+           "FOUND_PLANAR", "FOUND_LIMITED", "FOUND_SPATIAL", "PLANAR_BOUNDS", "SPATIAL_BOUNDS",
+           "simulate_gradient", "run_gradient", "search_gradient", "descent_result", "offset_attitude",
+           "initial_beta", "is_planar", "stall_index", "DescentModel", "descent_model"]
 
 XiMode = Literal["step", "rate"]
 LimitRule = Literal["brake", "stop"]
+_CHUNK_STEPS = 400  # steps per compiled call; the stall rule is checked between calls
 _BIG = 1e9  # stands in for an infinite limit inside the SX graph (inf * 0 would give NaN)
 
 
@@ -113,7 +118,7 @@ class GradientParams:
     alpha: float
     dt: float = 0.005
     t_cap: float = 60.0
-    xi_mode: XiMode = "step"
+    xi_mode: XiMode = "rate"
     limit_rule: LimitRule = "brake"
     stall_window: float = 1.0
     stall_tol: float = 1e-4
@@ -144,14 +149,29 @@ class GradientParams:
         return asdict(self)
 
 
-# The thesis's tuned values. xi_mode is the reading of eq. (2.13) that reproduces each run
-# best on our model (measured numbers in tests/test_gradient.py and the report):
+# The thesis's tuned values, with the reading of eq. (2.13) that brings each closest to the
+# thesis's own run on our model (measured in tests/test_gradient.py). gamma1 keeps the thesis's
+# sign: it turns a world-frame vector, and flipping it mirrors the planar runs (same eta) and
+# worsens the spatial one (0.193 against 0.118).
 TABLE_2_1 = GradientParams(gamma1=-1.5925, gamma2=0.0, xi=0.0084, alpha=6.6864, xi_mode="rate")
-"""Table 2.1: planar3, no joint limits (thesis final eta 0.0649)."""
+"""Table 2.1, planar3 without joint limits: thesis eta 0.0649; ours 0.715 (link 2 ends across)."""
 TABLE_2_2 = GradientParams(gamma1=-2.8300, gamma2=0.0, xi=0.0043, alpha=5.7753, xi_mode="rate")
-"""Table 2.2: planar3, joints limited to +-pi/2 (thesis final eta 2.4082)."""
+"""Table 2.2, planar3 with joints in +-pi/2: thesis eta 2.4082; ours 2.96 (stalls before the limits)."""
 TABLE_2_3 = GradientParams(gamma1=-1.1941, gamma2=1.5519, xi=0.7997, alpha=39.113, xi_mode="step")
-"""Table 2.3: spatial4 (thesis final eta 0.0805)."""
+"""Table 2.3, spatial4: thesis eta 0.0805, ``beta(T) = [-3.153, -0.011, -1.582]``; ours 0.118,
+``beta(T) = [-3.057, -0.013, -1.574]``."""
+
+# Our own searches (search_gradient, default settings, budget 8, seeds as noted) on the three
+# scenarios, for reproducible comparisons without re-running the search.
+FOUND_PLANAR = GradientParams(gamma1=-2.184426929823508, gamma2=0.0, xi=0.003877425944634201,
+                              alpha=8.149821550470985)
+"""planar3-flip, seed 2, 320 runs: eta 0.0506 (thesis's best 0.0649)."""
+FOUND_LIMITED = GradientParams(gamma1=-0.001967913427667334, gamma2=0.0, xi=0.066819921999598,
+                               alpha=28.233008804000303)
+"""planar3-flip-limited, seed 1, 871 runs: eta 2.694, joint 2 at its limit (thesis's best 2.4082)."""
+FOUND_SPATIAL = GradientParams(gamma1=2.02298653639029, gamma2=1.600972473132184, xi=0.24525260387228418,
+                               alpha=23.29307694145825)
+"""spatial4-flip, seed 0, 1633 runs: eta 0.0846 (thesis's best 0.0805)."""
 
 PLANAR_BOUNDS = {"gamma1": (-math.pi, math.pi), "xi": (0.0, 0.1), "alpha": (0.0, 30.0)}
 """Eq. (2.14): search box for a planar robot (gamma2 stays at 0)."""
@@ -377,6 +397,12 @@ class GradientRun:
         return self.rate[-1] if len(self.rate) else np.zeros(self.theta.shape[1])
 
 
+def is_planar(robot) -> bool:
+    """True when every joint axis is parallel (the chain moves in one plane)."""
+    axes = robot.axes
+    return bool(np.all(np.linalg.norm(np.cross(axes, axes[0]), axis=1) < 1e-12))
+
+
 def initial_beta(quaternion: np.ndarray) -> np.ndarray:
     """Euler XYZ angles (3,) of an attitude, the state the method integrates."""
     return np.asarray(euler_xyz_from_quat(quaternion, unwrap=False), float).ravel()
@@ -431,10 +457,28 @@ def simulate_gradient(problem: ReorientationProblem, params: GradientParams,
     sgn = float(np.sign(params.gamma1))
     p = np.array([params.gamma2, xi_step, params.alpha, sgn])
     n = params.n_steps
-    fold = dm.fold(n)
+    window = max(1, int(round(params.stall_window / params.dt)))
+    chunk = min(n, _CHUNK_STEPS)
     start = time.perf_counter()
-    xs, ys = fold(x0, p)
-    xs, ys = np.asarray(xs).T, np.asarray(ys).T
+    # Fold chunk by chunk and stop once the stall rule has fired: the record up to the stop
+    # is the same as one fold over all n steps.
+    xs_parts, ys_parts = [], []
+    x = x0
+    done = 0
+    while done < n:
+        steps = min(chunk, n - done)
+        xs, ys = dm.fold(steps)(x, p)
+        xs_parts.append(np.asarray(xs).T)
+        ys_parts.append(np.asarray(ys).T)
+        x = xs_parts[-1][-1]
+        done += steps
+        if not np.all(np.isfinite(x)):
+            break
+        eta_so_far = np.concatenate([part[:, 0] for part in ys_parts])
+        if stall_index(eta_so_far, window, params.stall_tol) is not None:
+            break
+    xs, ys = np.vstack(xs_parts), np.vstack(ys_parts)
+    n = len(xs)
     elapsed = time.perf_counter() - start
     states = np.vstack([x0, xs])                                     # (n+1, nx)
     eta = np.append(ys[:, 0], float(momentum_model(problem.robot).eta(
@@ -447,7 +491,7 @@ def simulate_gradient(problem: ReorientationProblem, params: GradientParams,
         keep = max(int(np.argmax(bad)) - 1, 0)
         status = "error"
     else:
-        stop = stall_index(eta, max(1, int(round(params.stall_window / params.dt))), params.stall_tol)
+        stop = stall_index(eta, window, params.stall_tol)
         if stop is not None:
             keep = int(np.argmin(eta[:stop + 1]))
             status = "local_minimum"
@@ -578,27 +622,24 @@ def search_gradient(problem: ReorientationProblem, bounds: dict | None = None, b
         Stop as soon as a feasible start reaches ``eta <= eta_threshold``.
     seed : int
     base : GradientParams, optional
-        Source of ``dt``, ``t_cap``, ``xi_mode``, ... and of unsearched values (default
-        :data:`TABLE_2_1`'s settings with ``gamma2 = 0``).
+        Source of ``dt``, ``t_cap``, ``xi_mode``, ... and of unsearched values (default: the
+        :class:`GradientParams` defaults with ``gamma2 = 0``).
     rate_tol : float
         The thesis's ``nlcon``: ``max_k |dtheta_k(T)| <= rate_tol`` (rad/s).
     maxiter : int
         SLSQP iterations per start.
     fd_step : float
-        Finite-difference step, relative to each parameter's range. Each SLSQP iteration costs
-        about one run per searched parameter plus the line search.
+        Finite-difference step, as a fraction of each parameter's range (SLSQP works on the
+        box scaled to ``[0, 1]``). Each SLSQP iteration costs one run per searched parameter
+        for the gradient plus the line search; a run costs milliseconds (module docstring).
     progress : callable, optional
         Receives one line per start.
     """
     start_time = time.perf_counter()
     if base is None:
-        base = TABLE_2_1
+        base = GradientParams(gamma1=0.0, gamma2=0.0, xi=0.0, alpha=0.0)
     if bounds is None:
-        axes = problem.robot.axes
-        planar = bool(np.all(np.linalg.norm(np.cross(axes, axes[0]), axis=1) < 1e-12))
-        bounds = PLANAR_BOUNDS if planar else SPATIAL_BOUNDS
-        if planar:
-            base = replace(base, gamma2=0.0)
+        bounds = PLANAR_BOUNDS if is_planar(problem.robot) else SPATIAL_BOUNDS
     names = [name for name in ("gamma1", "gamma2", "xi", "alpha") if name in bounds]
     unknown = set(bounds) - {"gamma1", "gamma2", "xi", "alpha"}
     if unknown:
@@ -626,14 +667,18 @@ def search_gradient(problem: ReorientationProblem, bounds: dict | None = None, b
             cache[key] = (value, float(np.max(np.abs(run.final_rate), initial=0.0)))
         return cache[key]
 
+    def to_params(u: np.ndarray) -> np.ndarray:  # SLSQP works on [0, 1] per parameter
+        return lo + np.clip(u, 0.0, 1.0) * width
+
     best = None
     history = []
     for k in range(budget):
-        z0 = lo + rng.uniform(size=len(names)) * width
-        sol = minimize(lambda z: evaluate(z)[0], z0, method="SLSQP", bounds=list(zip(lo, hi)),
-                       constraints=[{"type": "ineq", "fun": lambda z: rate_tol - evaluate(z)[1]}],
-                       options={"maxiter": maxiter, "eps": fd_step * float(np.min(width)), "ftol": 1e-6})
-        z = np.clip(sol.x, lo, hi)
+        u0 = rng.uniform(size=len(names))
+        z0 = to_params(u0)
+        sol = minimize(lambda u: evaluate(to_params(u))[0], u0, method="SLSQP", bounds=[(0.0, 1.0)] * len(names),
+                       constraints=[{"type": "ineq", "fun": lambda u: rate_tol - evaluate(to_params(u))[1]}],
+                       options={"maxiter": maxiter, "eps": fd_step, "ftol": 1e-6})
+        z = to_params(sol.x)
         eta, rate = evaluate(z)
         feasible = rate <= rate_tol
         history.append({"start": dict(zip(names, z0.tolist())), "end": dict(zip(names, z.tolist())),

@@ -75,6 +75,27 @@ def build_parser() -> argparse.ArgumentParser:
     sin.add_argument("--out", required=True, type=Path, help="output directory")
     sin.set_defaults(handler=_run_sinusoid)
 
+    for name, text in (("gradient", "offline gradient projection on the potential eta (thesis 2.1.2)"),
+                       ("adaptive", "offline start, then random targets with attitude feedback (thesis 2.1.3)")):
+        grad = methods.add_parser(name, help=text)
+        grad.add_argument("scenario", help="built-in scenario name or scenario TOML file")
+        for param in ("gamma1", "gamma2", "xi", "alpha"):
+            grad.add_argument(f"--{param}", type=float, help=f"{param} (default: the thesis's table for the "
+                                                             "built-in scenarios, else our search's)")
+        grad.add_argument("--search-budget", type=int, default=0, metavar="N",
+                          help="run the parameter search of Fig. 2.7 with up to N random starts first")
+        grad.add_argument("--seed", type=int, default=0, help="seed of the search and of the random targets")
+        grad.add_argument("--psi-offset", type=float, default=0.0, metavar="RAD",
+                          help="start turned by this angle about z (the disturbance of Fig. 2.27)")
+        if name == "adaptive":
+            grad.add_argument("--t-lim", type=_positive, default=10.0, metavar="S",
+                              help="longest random-target phase (default 10 s)")
+        grad.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                          help="final attitude error counted as success (default 0.01)")
+        grad.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+        grad.add_argument("--out", required=True, type=Path, help="output directory")
+        grad.set_defaults(handler=_run_gradient)
+
     sol = sub.add_parser("solve", help="plan an optimal reorientation (direct collocation + IPOPT)")
     sol.add_argument("scenario", help="built-in scenario name or scenario TOML file")
     sol.add_argument("--robot", help="use this robot instead of the scenario's (built-in name or TOML file)")
@@ -263,6 +284,59 @@ def _run_sinusoid(args: argparse.Namespace) -> int:
     return EXIT_OK if result.success else EXIT_FAILED
 
 
+_THESIS_TABLES = {"planar3-flip": "TABLE_2_1", "planar3-flip-limited": "TABLE_2_2", "spatial4-flip": "TABLE_2_3"}
+
+
+def _run_gradient(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from baselines import gradient
+    from ocp.io import write_result
+    from ocp.scenario import load_scenario
+    from ocp.verify import verify
+
+    started = time.perf_counter()
+    problem = load_scenario(args.scenario)
+    if args.search_budget < 0:
+        raise InputError("--search-budget must be >= 0")
+    table = _THESIS_TABLES.get(problem.name)
+    base = getattr(gradient, table) if table else (gradient.FOUND_PLANAR if gradient.is_planar(problem.robot)
+                                                   else gradient.FOUND_SPATIAL)
+    source = f"thesis {table.replace('TABLE_', 'Table ').replace('_', '.')}" if table else "our search's defaults"
+    print(f"reorient baseline {args.method}: {problem.name} on {problem.robot.name}", file=sys.stderr)
+    search = None
+    if args.search_budget:
+        search = gradient.search_gradient(problem, budget=args.search_budget, seed=args.seed, base=base,
+                                          progress=_progress)
+        base, source = search.params, f"search ({search.runs} runs, seed {args.seed})"
+    overrides = {k: getattr(args, k) for k in ("gamma1", "gamma2", "xi", "alpha") if getattr(args, k) is not None}
+    params = dataclasses.replace(base, **overrides) if overrides else base
+    q0 = gradient.offset_attitude(problem.initial_quaternion, args.psi_offset)
+    if args.method == "adaptive":
+        from baselines.adaptive import run_adaptive
+        result = run_adaptive(problem, params, t_lim=args.t_lim, seed=args.seed, initial_psi_offset=args.psi_offset)
+    else:
+        result = gradient.run_gradient(problem, params, initial_quaternion=q0)
+    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start,
+                    tolerance_deg=args.tolerance, turn_axis=problem.turn_axis_world)
+    extra = {"scenario": problem.name, "parameters_from": source, "wall_time_s": time.perf_counter() - started,
+             "eta_final": result.verification.eta_final}
+    if search is not None:
+        extra["search"] = {"eta": search.eta, "runs": search.runs, "elapsed_s": search.elapsed_s,
+                           "feasible": search.feasible}
+    summary = write_result(args.out, result, extra=extra)
+    figures = []
+    if not args.no_plots:
+        from ocp.plots import plot_joint_path, save_figure_set
+        figures = save_figure_set(result, args.out, pointing=problem.pointing)
+        if problem.n_joints == 2:
+            figures.append(plot_joint_path([(args.method, result.theta)], args.out / "joint_path.png"))
+    _print_summary(result, summary, args.out, figures)
+    print(f"  parameters ({source}): " + ", ".join(f"{k} {getattr(params, k):.5g}"
+                                                  for k in ("gamma1", "gamma2", "xi", "alpha")))
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
 def _rotate(v, axis, angle: float) -> tuple[float, float, float]:
     from scipy.spatial.transform import Rotation
     return tuple(Rotation.from_rotvec(np.asarray(axis) * angle).apply(np.asarray(v, float)))
@@ -299,7 +373,8 @@ def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
         if "linear_rate_error_deg" in ver.extra:
             lines.append(f"  a controller interpolating the {p.get('rate_hz', 125):g} Hz rates linearly would end "
                          f"{ver.extra['linear_rate_error_deg']:.4f} deg off (shape {ver.extra['linear_rate_shape_error']:.2g} rad)"
-                         + ("" if p.get("controller_exact") else "; --controller-exact removes that"))
+                         + ("; --controller-exact removes that" if result.method == "ocp" and not p.get("controller_exact")
+                            else ""))
     verdict = "SUCCESS" if result.success else "FAILED: " + summary["message"]
     lines.append(f"  {verdict}")
     names = ["trajectory.csv", "summary.json"] + [f.name for f in figures]

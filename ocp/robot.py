@@ -7,8 +7,12 @@ Conventions (SI units, radians)
 * All link frames coincide when every joint angle is zero. Joint i turns link i+1 relative to
   link i about ``axis_i`` (a unit vector in link i's frame, equal to it in link i+1's frame):
   ``R_{i+1} = R_i @ Rot(axis_i, +theta_i)`` (right-hand rule).
-  The thesis's eq. (1.9)/(A.2) matrix is ``Rot(e, -theta)``: its joint angles have the
-  opposite sign of ours.
+  The thesis prints eq. (1.9)/(A.2) as ``[[c, s, 0], [-s, c, 0], [0, 0, 1]]``, which read as an
+  active rotation is ``Rot(e, -theta)``, i.e. the opposite sign of ours. But its 3D example
+  (section 2.1.2.5: start shape ``[pi/2, 0, pi/2]`` with eta = 4, final state with eta = 0.0805)
+  is reproduced by our model only with the *same* sign (with the angles negated eta starts at 2),
+  so that matrix is best read as the change of frame from i to i - 1, and the thesis's joint
+  angles as meaning what ours do (tests/test_scenarios.py checks eta = 4).
 * ``to_next_joint`` (thesis ``r0_i``) points from link i's CM to joint i; ``to_prev_joint``
   (thesis ``l0_i``) from link i's CM to joint i-1; both in link i's frame.
 * ``inertia`` is the 3x3 inertia tensor about the link's CM, in the link frame. It must be

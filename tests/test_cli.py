@@ -87,3 +87,24 @@ def test_sinusoid_wrong_direction_is_reported(tmp_path, capsys):
     assert code == 1
     summary = json.loads((tmp_path / "summary.json").read_text())
     assert summary["status"] == "no_turn" and "negate" in summary["message"]
+
+
+@pytest.mark.parametrize("method", ["gradient", "adaptive"])
+def test_gradient_baselines_cli(method, tmp_path, capsys):
+    out = tmp_path / method
+    code = main(["baseline", method, "planar3-flip", "--no-plots", "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == (0 if summary["success"] else 1)
+    assert summary["method"] == method and summary["parameters_from"] == "thesis Table 2.1"
+    # Table 2.1 lowers eta from 3 well below 1.5 on our model (thesis: 0.0649, see baselines/gradient.py)
+    assert summary["eta_final"] < 1.5
+    if method == "gradient":
+        assert summary["params"]["momentum_residual_max"] < 1e-10   # K lambdadot = 0 at every step
+    assert summary["max_limit_excess"] <= 1e-6
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    assert traj.t[0] == 0.0 and traj.t[-1] == pytest.approx(summary["duration"], abs=1e-12)
+
+
+def test_gradient_cli_rejects_unknown_scenario(capsys, tmp_path):
+    assert main(["baseline", "gradient", "nosuch", "--out", str(tmp_path)]) == 2
+    assert len(capsys.readouterr().err.strip().splitlines()) == 1

@@ -111,3 +111,14 @@ def test_euler_convention_matches_thesis_q1(planar3):
     q = ocp.rotations.quat_from_euler_xyz(beta)
     assert np.allclose(np.asarray(model.Q1(beta)), ocp.rotations.quat_to_matrix(q), atol=1e-15)
     assert np.allclose(euler_xyz_from_quat(q, unwrap=False)[0], beta, atol=1e-12)
+
+
+def test_thesis_joint_sign_matches_ours_on_its_3d_example():
+    # Section 2.1.2.5: start shape [pi/2, 0, pi/2], attitude [0, 0, -90] deg, eta(0) = 4.
+    # Our convention reproduces it; with the angles negated eta would start at 2.
+    from ocp.scenario import load_scenario
+    from ocp.simulate import eta_series
+    problem = load_scenario("spatial4-flip")
+    q0 = problem.initial_quaternion[None]
+    assert eta_series(problem.robot, q0, problem.joint_start[None], problem.pointing)[0] == pytest.approx(4.0, abs=1e-12)
+    assert eta_series(problem.robot, q0, -problem.joint_start[None], problem.pointing)[0] == pytest.approx(2.0, abs=1e-9)
