@@ -397,6 +397,28 @@ class GradientRun:
         return self.rate[-1] if len(self.rate) else np.zeros(self.theta.shape[1])
 
 
+THESIS_TABLES = {"planar3-flip": TABLE_2_1, "planar3-flip-limited": TABLE_2_2, "spatial4-flip": TABLE_2_3}
+"""The thesis's parameters for each built-in scenario it ran."""
+
+
+FOUND_BY_SCENARIO = {"planar3-flip": FOUND_PLANAR, "planar3-flip-limited": FOUND_LIMITED, "spatial4-flip": FOUND_SPATIAL}
+"""Our stored search results for each built-in scenario."""
+
+
+def found_params(problem: ReorientationProblem) -> GradientParams:
+    """Our stored search result for the scenario (or for that kind of robot)."""
+    if problem.name in FOUND_BY_SCENARIO:
+        return FOUND_BY_SCENARIO[problem.name]
+    return FOUND_PLANAR if is_planar(problem.robot) else FOUND_SPATIAL
+
+
+def default_params(problem: ReorientationProblem) -> GradientParams:
+    """The thesis's table for its own scenarios, else our search's result for that kind of robot."""
+    if problem.name in THESIS_TABLES:
+        return THESIS_TABLES[problem.name]
+    return FOUND_PLANAR if is_planar(problem.robot) else FOUND_SPATIAL
+
+
 def is_planar(robot) -> bool:
     """True when every joint axis is parallel (the chain moves in one plane)."""
     axes = robot.axes

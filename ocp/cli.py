@@ -111,7 +111,7 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--transcription", default="radau", help="radau (default), legendre or trapezoidal")
     sol.add_argument("--nodes", type=int, help="mesh intervals (default: from the duration, refined as needed)")
     sol.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
-    sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|FILE.csv",
+    sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|gradient|adaptive|FILE.csv",
                      help="initial guess (default auto: elliptic joint loops, both ways round)")
     sol.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
     sol.add_argument("--controller-exact", action="store_true",
@@ -126,6 +126,60 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     sol.add_argument("--out", type=Path, help="output directory (default out/SCENARIO)")
     sol.set_defaults(handler=_run_solve)
+
+    smo = sub.add_parser("smooth", help="turn any joint trajectory into a smooth (jerk-limited, C2) verified one")
+    smo.add_argument("trajectory", type=Path, help="input trajectory.csv (any method's)")
+    smo.add_argument("--robot", required=True, help="built-in robot name or robot TOML file")
+    smo.add_argument("--scenario", help="take target, start shape and limits from this scenario (built-in name or "
+                                        "TOML file); default: from the file, keeping its own end attitude")
+    smo.add_argument("--jerk-limit", type=_positive, metavar="RAD_S3",
+                     help="|jerk| bound (default 20 x the largest acceleration limit)")
+    smo.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    smo.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                     help="final attitude error counted as success (default 0.01)")
+    smo.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit per solve (default 3000)")
+    smo.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    smo.add_argument("--out", type=Path, help="output directory (default out/smooth-<input's directory name>)")
+    smo.set_defaults(handler=_run_smooth)
+
+    cmp_ = sub.add_parser("compare", help="run every method on a scenario, verified alike, into one table")
+    cmp_.add_argument("scenario", help="built-in scenario name or scenario TOML file")
+    cmp_.add_argument("--methods", default="ocp,sinusoid,gradient,gradient-search,adaptive",
+                      help="comma-separated subset of ocp, sinusoid, gradient (thesis table), "
+                           "gradient-search (our search's parameters), adaptive")
+    cmp_.add_argument("--seed", type=int, default=0, help="seed of the randomised methods")
+    cmp_.add_argument("--out", required=True, type=Path, help="output directory")
+    cmp_.set_defaults(handler=_run_compare)
+
+    study = sub.add_parser("study", help="sensitivity studies: thesis Figs. 2.14, 2.27, 2.33 and mass/inertia errors")
+    studies = study.add_subparsers(dest="study", required=True, parser_class=_Parser)
+    for name, text, points, span, unit in (
+            ("delay", "final psi vs a delay of joint 2's rate profile (Fig. 2.14)", 21, (0.0, 1.0), "s"),
+            ("initial-offset", "final eta vs an initial psi offset, open loop and adaptive (Fig. 2.27)", 16,
+             (0.0, 1.5), "rad"),
+            ("amplitude", "sinusoid turn per cycle vs amplitude, ratio 2 (Fig. 2.33)", 20, (0.1, 2.0), "rad"),
+            ("parameters", "Monte-Carlo over link mass/inertia errors, nominal plans open loop", None, None, None)):
+        st = studies.add_parser(name, help=text)
+        st.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
+                                                                   "(default planar3-flip)")
+        if points is not None:
+            st.add_argument("--points", type=int, default=points, help=f"grid points (default {points})")
+            st.add_argument("--range", type=_floats, default=list(span), metavar="LO,HI",
+                            help=f"grid range, {unit} (default {span[0]:g},{span[1]:g})")
+        if name == "delay":
+            st.add_argument("--method", choices=("gradient", "ocp"), default="gradient",
+                            help="whose trajectory to delay (default gradient, thesis Table 2.1)")
+        if name == "parameters":
+            st.add_argument("--samples", type=int, default=20, help="perturbed robots (default 20)")
+            st.add_argument("--error", type=float, default=5.0, metavar="PERCENT",
+                            help="half-width of the uniform mass/inertia factors, %% (default 5)")
+            st.add_argument("--methods", default="ocp,sinusoid,gradient",
+                            help="comma-separated subset of ocp, sinusoid, gradient (default all three)")
+        if name != "amplitude":  # the amplitude study has nothing random
+            st.add_argument("--seed", type=int, default=0, help="seed of the randomised parts (default 0)")
+        st.add_argument("--out", type=Path, default=Path("results/studies"),
+                        help="output directory (default results/studies)")
+        st.set_defaults(handler=_run_study)
 
     bench = sub.add_parser("bench", help="time the planner on the built-in scenarios")
     bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
@@ -238,9 +292,144 @@ def _check_out(out: Path, inputs: list[Path]) -> None:
             raise InputError(f"--out {out} would overwrite the input {path}; choose another --out")
 
 
+def _run_smooth(args: argparse.Namespace) -> int:
+    from ocp.io import read_trajectory, write_result
+    from ocp.robot import load_robot
+    from ocp.scenario import load_scenario
+    from ocp.smooth import smooth_trajectory
+    from ocp.solve import SolverSettings
+
+    started = time.perf_counter()
+    path: Path = args.trajectory
+    if args.max_iter < 1:
+        raise InputError("--max-iter must be >= 1")
+    robot = load_robot(args.robot)
+    traj = read_trajectory(path, n_joints=robot.n_joints)
+    problem = None
+    if args.scenario:
+        problem = load_scenario(args.scenario)
+        if problem.n_joints != robot.n_joints:
+            raise InputError(f"--robot {args.robot} has {robot.n_joints} joints but scenario {args.scenario} has "
+                             f"{problem.n_joints}")
+    out = args.out or Path("out") / f"smooth-{path.resolve().parent.name or 'input'}"
+    _check_out(out, [path])
+    if out.exists() and out.resolve() == path.resolve().parent:
+        raise InputError(f"--out {out} is the input's own directory; choose another --out")
+    settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, max_iter=args.max_iter)
+    source = f"scenario {problem.name}" if problem is not None else "the file (smoothing keeps the input's own end attitude)"
+    print(f"reorient smooth: {path} on {robot.name}, {len(traj.t)} samples, {traj.t[-1]:.4g} s; target from {source}",
+          file=sys.stderr)
+    result, report = smooth_trajectory(robot, traj, problem=problem, jerk_limit=args.jerk_limit, settings=settings,
+                                       progress=_progress)
+    summary = write_result(out, result, extra={"input": str(path), "scenario": None if problem is None else problem.name,
+                                               "smoothing": report, "wall_time_s": time.perf_counter() - started})
+    figures = []
+    if not args.no_plots:
+        from ocp.plots import save_figure_set
+        from ocp.scenario import default_pointing
+        pointing = problem.pointing if problem is not None else default_pointing(
+            robot, result.initial_quaternion, result.target_quaternion, result.theta[0])
+        figures = save_figure_set(result, out, pointing=pointing)
+    _print_summary(result, summary, out, figures)
+    dev = report["deviation"]
+    print(f"  smoothing: duration {report['duration_in']:.4f} s -> {report['duration_out']:.4f} s "
+          f"({report['duration_change_s']:+.4f} s, bound {report['duration_bounds'][1]:.4g} s); deviation from the "
+          f"input (time-normalised) max {dev['max_deg']:.4g} deg, RMS {dev['rms_deg']:.4g} deg; max |jerk| "
+          + ", ".join(f"{v:.4g}" for v in report["max_jerk_rad_s3"]) + " rad/s^3 (limit "
+          + ", ".join(f"{v:g}" for v in report["jerk_limit"]) + f"); {report['wall_time_s']:.1f} s")
+    for note in report["notes"]:
+        print(f"  note: {note}")
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from ocp.compare import METHODS, compare
+    from ocp.scenario import load_scenario
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(METHODS)}")
+    problem = load_scenario(args.scenario)
+    rows = compare(problem, args.out, methods, args.seed, progress=_progress)
+    print((args.out / "comparison.md").read_text(encoding="utf-8"))
+    return EXIT_OK if any(r["success"] for r in rows) else EXIT_FAILED
+
+
 def _run_bench(args: argparse.Namespace) -> int:
     from ocp.bench import run_bench
     return run_bench(args.scenarios, args.repeat, args.out, progress=_progress)
+
+
+def _run_study(args: argparse.Namespace) -> int:
+    from ocp import studies
+    from ocp.compare import run_method
+    from ocp.rotations import quat_to_matrix
+    from ocp.scenario import load_scenario
+
+    started = time.perf_counter()
+    grid = None
+    if hasattr(args, "points"):
+        if args.points < 1:
+            raise InputError(f"--points must be >= 1 (got {args.points})")
+        if len(args.range) != 2 or not args.range[0] <= args.range[1] or not all(map(math.isfinite, args.range)):
+            raise InputError(f"--range needs LO,HI with LO <= HI (got {','.join(f'{v:g}' for v in args.range)})")
+        if args.study == "delay" and args.range[0] < 0:
+            raise InputError(f"--range: delays must be >= 0 s (got {args.range[0]:g})")
+        grid = np.linspace(args.range[0], args.range[1], args.points)
+    if args.study == "parameters":
+        if args.samples < 1:
+            raise InputError(f"--samples must be >= 1 (got {args.samples})")
+        if not (math.isfinite(args.error) and 0 <= args.error < 100):
+            raise InputError(f"--error must be a percentage in [0, 100) (got {args.error:g})")
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        unknown = [m for m in methods if m not in ("ocp", "sinusoid", "gradient")]
+        if unknown or not methods:
+            raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; "
+                             "choose from ocp, sinusoid, gradient")
+    _check_out(args.out, [])
+    problem = load_scenario(args.scenario)
+    seed = getattr(args, "seed", 0)
+    print(f"reorient study {args.study}: {problem.name} on {problem.robot.name}", file=sys.stderr)
+    lines = []
+    if args.study == "delay":
+        plan = run_method(problem, args.method, seed, progress=_progress)
+        sweep = studies.delay_study(plan, grid, joint=2, progress=_progress)
+        files = studies.write_sweep(sweep, args.out, f"delay_{args.method}")
+        psi = sweep.series["final_psi_rad"]
+        lines.append(f"  {args.method} ({plan.duration:.3f} s): final psi {psi[0]:.4f} rad at d = {grid[0]:g} s "
+                     f"(undelayed {sweep.meta['psi_undelayed_rad']:.4f}) -> {psi[-1]:.4f} rad at d = {grid[-1]:g} s; "
+                     f"range {np.min(psi):.4f}..{np.max(psi):.4f} rad")
+    elif args.study == "initial-offset":
+        plan = run_method(problem, "ocp", seed, progress=_progress)
+        if not plan.success:
+            lines.append(f"  warning: the planner's nominal plan is not verified ({plan.message})")
+        sweep = studies.initial_offset_study(problem, grid, seed=seed, replays={"ocp": plan}, progress=_progress)
+        files = studies.write_sweep(sweep, args.out, "initial_offset")
+        for name, values in sweep.series.items():
+            lines.append(f"  {name}: final eta {values[0]:.4f} at psi0 = {grid[0]:g} rad, {values[-1]:.4f} at "
+                         f"{grid[-1]:g} rad (worst {np.max(values):.4f})")
+    elif args.study == "amplitude":
+        axis = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
+        sweep = studies.amplitude_study(problem.robot, grid, ratio=2.0, axis=axis, theta0=problem.joint_start,
+                                        progress=_progress)
+        files = studies.write_sweep(sweep, args.out, "amplitude")
+        turn = sweep.series["turn_per_cycle_rad"]
+        lines.append(f"  |delta psi| per cycle {turn[0]:.4f} rad at A = {grid[0]:g} rad -> {turn[-1]:.4f} rad at "
+                     f"A = {grid[-1]:g} rad")
+    else:
+        nominal = {}
+        for k, method in enumerate(methods):
+            _progress(f"study parameters: nominal plan {k + 1}/{len(methods)}: {method}")
+            nominal[method] = run_method(problem, method, seed, progress=_progress)
+        mc = studies.parameters_study(problem, nominal, args.error / 100.0, args.samples, seed, progress=_progress)
+        files = studies.write_monte_carlo(mc, args.out)
+        for method in methods:
+            lines.append(f"  {method}: nominal {mc.nominal[method]:.4g} deg; with +-{args.error:g} % errors median "
+                         f"{mc.percentile(method, 50):.4g} deg, 90th percentile {mc.percentile(method, 90):.4g} deg")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files)
+                 + f" ({time.perf_counter() - started:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK
 
 
 def _run_sinusoid(args: argparse.Namespace) -> int:
@@ -284,7 +473,8 @@ def _run_sinusoid(args: argparse.Namespace) -> int:
     return EXIT_OK if result.success else EXIT_FAILED
 
 
-_THESIS_TABLES = {"planar3-flip": "TABLE_2_1", "planar3-flip-limited": "TABLE_2_2", "spatial4-flip": "TABLE_2_3"}
+_THESIS_TABLES = {"planar3-flip": "thesis Table 2.1", "planar3-flip-limited": "thesis Table 2.2",
+                  "spatial4-flip": "thesis Table 2.3"}
 
 
 def _run_gradient(args: argparse.Namespace) -> int:
@@ -299,10 +489,8 @@ def _run_gradient(args: argparse.Namespace) -> int:
     problem = load_scenario(args.scenario)
     if args.search_budget < 0:
         raise InputError("--search-budget must be >= 0")
-    table = _THESIS_TABLES.get(problem.name)
-    base = getattr(gradient, table) if table else (gradient.FOUND_PLANAR if gradient.is_planar(problem.robot)
-                                                   else gradient.FOUND_SPATIAL)
-    source = f"thesis {table.replace('TABLE_', 'Table ').replace('_', '.')}" if table else "our search's defaults"
+    base = gradient.default_params(problem)
+    source = _THESIS_TABLES.get(problem.name, "our search's defaults")
     print(f"reorient baseline {args.method}: {problem.name} on {problem.robot.name}", file=sys.stderr)
     search = None
     if args.search_budget:

@@ -253,14 +253,22 @@ def _range_rows(problem: ReorientationProblem, x0, x_end, h) -> ca.SX:
     same from ``lo``). With ``p0, p1 >= 0`` (bounds at the mesh points) it stays >= 0 on the
     interval exactly when ``p0 p1 - min(pm, 0)^2 >= 0``: a C1 row, exact, not conservative.
     With jerk control (a cubic) the two inner Bezier control points are kept inside the range:
-    sufficient, slightly conservative.
+    sufficient, slightly conservative; the rates (quadratics) get the same treatment against the
+    speed limits.
     """
     j = problem.n_joints
     ranges = _nlp_ranges(problem)
     limited = [i for i in range(j) if np.isfinite(ranges[i]).any()]
     th0, th1 = x0[4:4 + j], x_end[4:4 + j]
     dth0, dth1 = x0[4 + j:4 + 2 * j], x_end[4 + j:4 + 2 * j]
-    rows = []
+    rows: list = []
+    if problem.control == "jerk":
+        # rates are quadratics too: keep their inner Bezier control point inside +-v_max
+        ddth0 = x0[4 + 2 * j:4 + 3 * j]
+        for i in np.flatnonzero(np.isfinite(problem.limits.velocity)):
+            v = problem.limits.velocity[i]
+            ctrl = dth0[i] + ddth0[i] * h / 2
+            rows += [v - ctrl, ctrl + v]
     for i in limited:
         lo, hi = ranges[i]
         if problem.control == "jerk":
@@ -277,7 +285,7 @@ def _range_rows(problem: ReorientationProblem, x0, x_end, h) -> ca.SX:
 
 def _range_lower(problem: ReorientationProblem) -> np.ndarray:
     """Lower bounds (all 0) of :func:`_range_rows`, one per row."""
-    count = 0
+    count = 2 * int(np.sum(np.isfinite(problem.limits.velocity))) if problem.control == "jerk" else 0
     for lo, hi in problem.limits.position:
         count += (int(np.isfinite(lo)) + int(np.isfinite(hi))) * (2 if problem.control == "jerk" else 1)
     return np.zeros(count)

@@ -234,7 +234,7 @@ def sample_solution(solution: NLPSolution, times: np.ndarray) -> tuple[np.ndarra
     return quat, theta, dtheta, ddtheta
 
 
-GUESS_STRATEGIES = ("auto", "loops", "sinusoid")
+GUESS_STRATEGIES = ("auto", "loops", "sinusoid", "gradient", "adaptive")
 
 
 def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "auto", seed: int = 0,
@@ -246,12 +246,16 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     solver keeps the better solution.
 
     ``auto`` / ``loops``: repeated elliptic joint loops (:mod:`ocp.loops`), fastest turn rate;
-    ``sinusoid``: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`); a path: that
+    ``sinusoid``: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`); ``gradient`` /
+    ``adaptive``: the thesis's gradient-projection runs (:mod:`baselines.gradient`, with the
+    thesis's parameters on its scenarios, our search's elsewhere), one guess each; a path: that
     ``trajectory.csv``; a :class:`Guess`: itself.
     """
     if isinstance(strategy, Guess):
         return [strategy]
     name = str(strategy)
+    if name in ("gradient", "adaptive"):
+        return [_gradient_guess(problem, name, seed)]
     if name not in GUESS_STRATEGIES:
         from ocp.io import read_trajectory
         traj = read_trajectory(name, n_joints=problem.n_joints)
@@ -286,6 +290,19 @@ def _loop_guess(problem: ReorientationProblem, turn: float, seed: int, base=None
     guess = guess_from_arrays(t, q, th, dth, ddth, f"loops ({math.degrees(turn):+.0f} deg, {loop.loops} loops, "
                                                    f"{loop.duration:.3g} s)")
     return guess, found
+
+
+def _gradient_guess(problem: ReorientationProblem, method: str, seed: int) -> Guess:
+    from baselines import gradient  # baselines build on ocp, not the reverse
+    params = gradient.default_params(problem)
+    if method == "adaptive":
+        from baselines.adaptive import run_adaptive
+        res = run_adaptive(problem, params, seed=seed)
+    else:
+        res = gradient.run_gradient(problem, params)
+    eta = "" if res.eta is None else f", eta {res.eta[-1]:.3g}"
+    return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
+                             f"{method} ({res.duration:.3g} s{eta})")
 
 
 def _sinusoid_guess(problem: ReorientationProblem, turn: float, seed: int, progress: Progress | None) -> Guess:
@@ -390,9 +407,16 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
 
 
 def _coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
-    """Intervals enough to follow the guess: about 4 per stroke (reversal of a joint rate)."""
-    signs = np.sign(guess.dtheta)
-    strokes = int(np.max(np.sum(np.abs(np.diff(signs, axis=0)) > 1, axis=0), initial=0)) + 1
+    """Intervals enough to follow the guess: about 4 per stroke.
+
+    A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis, so that the
+    jitter of a jumpy guess, e.g. the gradient baseline's, does not count).
+    """
+    strokes = 1
+    for rate in guess.dtheta.T:
+        threshold = 0.1 * float(np.max(np.abs(rate), initial=0.0))
+        signs = np.sign(rate[np.abs(rate) > threshold]) if threshold > 0 else np.zeros(0)
+        strokes = max(strokes, 1 + int(np.sum(signs[1:] != signs[:-1])))
     return int(np.clip(4 * strokes, settings.min_nodes, settings.max_nodes))
 
 

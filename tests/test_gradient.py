@@ -234,11 +234,10 @@ def test_thesis_states_need_no_joint_sign_flip(spatial):
     assert eta(end[0], -end[1]) > 1.5
 
 
-def test_full_run_is_cheap(planar):
-    # No stall rule within 60 s: all 12000 steps of one run.
+def test_time_cap_runs_every_step(planar):
+    # No stall rule within 60 s: all 12000 steps of one run (its cost is a benchmark matter).
     run = simulate_gradient(planar, replace(TABLE_2_1, stall_window=100.0))
     assert run.status == "time_cap" and len(run.rate) == 12000
-    assert run.elapsed_s < 5.0
 
 
 # ---------------------------------------------------------------------------------------------

@@ -1,0 +1,131 @@
+"""``reorient compare``: every method on one scenario, verified alike, in one table and overlays.
+
+Each method's trajectory goes through the same :func:`ocp.verify.verify` (independent
+re-simulation of the exported samples), so the table compares like with like.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+
+from ocp.errors import InputError
+from ocp.io import write_result
+from ocp.problem import ReorientationProblem
+from ocp.result import Result
+from ocp.verify import verify
+
+__all__ = ["METHODS", "run_method", "compare", "comparison_rows"]
+
+METHODS = ("ocp", "sinusoid", "gradient", "gradient-search", "adaptive")
+"""``gradient``: the thesis's Table 2.1/2.2/2.3 parameters; ``gradient-search``: our stored search
+result for the scenario (``baselines.gradient.FOUND_BY_SCENARIO``); ``adaptive`` starts from the
+thesis's table, as the thesis does."""
+COLUMNS = ("method", "success", "attitude error deg", "eta final", "duration s", "max |rate| / limit",
+           "max |acc| / limit", "joint range used deg", "limit excess", "compute s")
+
+Progress = Callable[[str], None]
+
+
+def run_method(problem: ReorientationProblem, method: str, seed: int = 0, progress: Progress | None = None) -> Result:
+    """Run one method on ``problem`` and verify it; the result's ``params['compute_s']`` is its time."""
+    started = time.perf_counter()
+    if method == "ocp":
+        from ocp.solve import solve
+        result = solve(problem, progress=progress)
+    elif method == "sinusoid":
+        from baselines.sinusoid import plan_sinusoid
+        result = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world,
+                               problem.turn_angle, theta0=problem.joint_start, seed=seed)
+    elif method in ("gradient", "gradient-search", "adaptive"):
+        from baselines import gradient
+        params = gradient.found_params(problem) if method == "gradient-search" else gradient.default_params(problem)
+        if method == "adaptive":
+            from baselines.adaptive import run_adaptive
+            result = run_adaptive(problem, params, seed=seed)
+        else:
+            result = gradient.run_gradient(problem, params)
+    else:
+        raise InputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}", field="methods")
+    if method != "ocp":  # solve() verifies its own result
+        result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
+                        turn_axis=problem.turn_axis_world)
+    result.params["compute_s"] = time.perf_counter() - started
+    return result
+
+
+def _ratio(values: np.ndarray, limits: np.ndarray) -> str:
+    used = np.max(np.abs(values), axis=0)
+    return ", ".join(f"{u:.3g}/{lim:g}" if math.isfinite(lim) else f"{u:.3g}/inf" for u, lim in zip(used, limits))
+
+
+def comparison_rows(results: dict[str, Result]) -> list[dict]:
+    """One row per method (the table's columns)."""
+    rows = []
+    for method, res in results.items():
+        ver = res.verification
+        span = np.degrees(np.max(res.theta, axis=0) - np.min(res.theta, axis=0))
+        rows.append({
+            "method": method, "success": res.success, "attitude error deg": ver.attitude_error_deg,
+            "eta final": ver.eta_final, "duration s": res.duration,
+            "max |rate| / limit": _ratio(res.dtheta, res.limits.velocity),
+            "max |acc| / limit": _ratio(res.ddtheta, res.limits.acceleration),
+            "joint range used deg": ", ".join(f"{s:.0f}" for s in span),
+            "limit excess": ver.max_limit_excess, "compute s": res.params.get("compute_s", float("nan")),
+        })
+    return rows
+
+
+def _fmt(value) -> str:
+    if isinstance(value, bool):
+        return "yes" if value else "no"
+    if isinstance(value, float):
+        if value is None or not math.isfinite(value):
+            return "-"
+        return f"{value:.3g}" if (abs(value) < 1e-2 and value != 0) or abs(value) >= 1e4 else f"{value:.4g}"
+    return "-" if value is None else str(value)
+
+
+def compare(problem: ReorientationProblem, out: Path, methods=METHODS, seed: int = 0,
+            progress: Progress | None = None) -> list[dict]:
+    """Run ``methods`` on ``problem``; write per-method files, ``comparison.md/.csv`` and overlays."""
+    say = progress or (lambda line: None)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    results: dict[str, Result] = {}
+    for k, method in enumerate(methods):
+        say(f"compare {problem.name}: method {k + 1}/{len(methods)}: {method}")
+        results[method] = run_method(problem, method, seed, progress)
+        write_result(out / method, results[method], extra={"scenario": problem.name})
+    rows = comparison_rows(results)
+    with (out / "comparison.csv").open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.DictWriter(fh, fieldnames=COLUMNS)
+        writer.writeheader()
+        for row in rows:
+            writer.writerow({k: (row[k] if not isinstance(row[k], float) else f"{row[k]:.6g}") for k in COLUMNS})
+    table = "| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS) + "\n"
+    table += "".join("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |\n" for r in rows)
+    notes = "\n".join(f"- **{m}**: {r.message}" + (f"; " + "; ".join(r.verification.reasons) if r.verification.reasons else "")
+                      for m, r in results.items())
+    (out / "comparison.md").write_text(
+        f"# {problem.name}: method comparison\n\nEvery trajectory re-simulated by the same independent "
+        f"integrator from its exported samples; success = within 0.01 deg of the target, back in the start "
+        f"shape, no limit exceeded.\n\n{table}\n{notes}\n", encoding="utf-8")
+    _overlays(problem, results, out)
+    return rows
+
+
+def _overlays(problem: ReorientationProblem, results: dict[str, Result], out: Path) -> None:
+    from ocp.plots import plot_eta, plot_joint_path
+    series = [(m, r.verification.simulation.t, r.verification.simulation.eta) for m, r in results.items()
+              if r.verification.simulation is not None and r.verification.simulation.eta is not None]
+    if series:
+        plot_eta(series, out / "eta_overlay.png", title=f"eta vs time, all methods: {problem.name}")
+    if problem.n_joints == 2:
+        plot_joint_path([(m, r.theta) for m, r in results.items()], out / "joint_paths.png",
+                        title=f"Joint paths: {problem.name}")

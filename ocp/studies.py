@@ -1,0 +1,530 @@
+"""Parameter studies: the thesis's sensitivity figures, extended to the planner.
+
+This module owns the computations behind ``reorient study`` and the files they write:
+
+* :func:`delay_study` (thesis Fig. 2.14): one joint's rate profile started ``d`` seconds late,
+  final yaw ``psi`` against ``d``;
+* :func:`initial_offset_study` (Fig. 2.27): final ``eta`` against an initial turn about world z,
+  offline gradient rates replayed open loop, the adaptive method, and any other trajectory (the
+  planner's) replayed open loop;
+* :func:`amplitude_study` (Fig. 2.33): turn per sinusoidal shape cycle against the amplitude;
+* :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans replayed
+  open loop on perturbed robots.
+
+The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
+through an optional ``progress`` callback and never print. :func:`write_sweep` and
+:func:`write_monte_carlo` are the I/O leaves (CSV + PNG); they import matplotlib lazily, so the
+computations stay importable without it.
+
+Every re-simulation uses :func:`ocp.simulate.simulate` on the exported samples (C1 cubic Hermite
+through ``theta`` and ``dtheta``), i.e. the same reading of a trajectory as
+:func:`ocp.verify.verify`.
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable, Mapping, Sequence
+
+import numpy as np
+from scipy.interpolate import CubicHermiteSpline
+
+from baselines.adaptive import run_adaptive, run_offline_replay
+from baselines.gradient import GradientParams, default_params, offset_attitude, run_gradient
+from baselines.sinusoid import cycle_turn
+from ocp.errors import InputError
+from ocp.problem import ReorientationProblem
+from ocp.result import Result
+from ocp.robot import Robot
+from ocp.rotations import attitude_error_deg, euler_xyz_from_quat
+from ocp.simulate import JointMotion, eta_series, simulate
+
+__all__ = ["Sweep", "MonteCarlo", "delay_study", "delayed_final_attitude", "initial_offset_study",
+           "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "write_sweep",
+           "write_monte_carlo"]
+
+Progress = Callable[[str], None]
+_KNOT_MERGE = 1e-9  # s: knots closer than this are one knot (shifted grids coincide up to round-off)
+
+
+def _quiet(line: str) -> None:
+    """The default progress callback: say nothing."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A one-dimensional study: ``x (N,)`` and named series ``(N,)`` over it.
+
+    Attributes
+    ----------
+    study : str
+        ``"delay"``, ``"initial-offset"``, ``"amplitude"``.
+    x_name : str
+        CSV column of ``x`` (with its unit, e.g. ``"delay_s"``).
+    x : ndarray, shape (N,)
+    series : dict of str to ndarray, shape (N,)
+        CSV columns after ``x``, in order.
+    plotted : tuple of str
+        The series drawn in the figure (the rest are CSV only).
+    x_label, y_label, title : str
+        Figure text.
+    references : dict of str to float
+        Horizontal reference lines for the figure (label -> y value).
+    meta : dict
+        What the study ran with (method, parameters, reference values).
+    elapsed_s : float
+    """
+
+    study: str
+    x_name: str
+    x: np.ndarray
+    series: dict[str, np.ndarray]
+    plotted: tuple[str, ...]
+    x_label: str
+    y_label: str
+    title: str
+    references: dict[str, float] = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    elapsed_s: float = 0.0
+
+
+@dataclass(frozen=True)
+class MonteCarlo:
+    """Outcome of :func:`parameters_study`.
+
+    Attributes
+    ----------
+    errors : dict of str to ndarray, shape (S,)
+        Final attitude error (deg, geodesic to the target) of each method on each sample robot.
+    nominal : dict of str to float
+        The same replay on the nominal robot (equals the method's own verification error).
+    factors : ndarray, shape (S, n, 2)
+        Per sample and link: the mass factor and the inertia factor applied.
+    relative_error : float
+        Half-width of the uniform factor distribution (0.05 = +-5 %).
+    seed : int
+    elapsed_s : float
+    """
+
+    errors: dict[str, np.ndarray]
+    nominal: dict[str, float]
+    factors: np.ndarray
+    relative_error: float
+    seed: int
+    elapsed_s: float = 0.0
+
+    def percentile(self, method: str, q: float) -> float:
+        """``q``-th percentile (0-100) of ``method``'s errors (deg)."""
+        return float(np.percentile(self.errors[method], q))
+
+
+# --------------------------------------------------------------------------------------------
+# Replays
+# --------------------------------------------------------------------------------------------
+
+def _motion(result: Result) -> JointMotion:
+    return JointMotion.from_samples(result.t, result.theta, result.dtheta)
+
+
+def replay_final(result: Result, robot: Robot | None = None,
+                 initial_quaternion: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Final attitude (4,) and joint angles (j,) of ``result``'s samples replayed open loop.
+
+    Parameters
+    ----------
+    result : Result
+    robot : Robot, optional
+        The robot the samples are played on (default the one they were planned for).
+    initial_quaternion : ndarray, shape (4,), optional
+        Start attitude (default the result's).
+    """
+    q0 = result.initial_quaternion if initial_quaternion is None else np.asarray(initial_quaternion, float)
+    sim = simulate(result.robot if robot is None else robot, _motion(result), q0, t_eval=result.t[[0, -1]])
+    return sim.final_quaternion, sim.theta[-1]
+
+
+# --------------------------------------------------------------------------------------------
+# Delay (Fig. 2.14)
+# --------------------------------------------------------------------------------------------
+
+def _merge_knots(values: np.ndarray) -> np.ndarray:
+    values = np.sort(values)
+    keep = np.concatenate([[True], np.diff(values) > _KNOT_MERGE])
+    return values[keep]
+
+
+def delayed_final_attitude(result: Result, delay: float, joint: int = 2) -> tuple[np.ndarray, float]:
+    """Replay ``result`` with joint ``joint``'s profile started ``delay`` s late.
+
+    The delayed joint rests at its start angle on ``[0, d]`` and then follows its own profile,
+    ending at ``T + d``; every other joint follows its profile on ``[0, T]`` and then rests at
+    its final angle. The motion is integrated segment by segment between the breakpoints
+    ``0, d, T, T + d``, each segment a cubic Hermite through exact samples of every joint's
+    own interpolant (so a rate step at a breakpoint, e.g. a profile that starts or ends moving,
+    is kept as a step rather than smoothed). With ``d = 0`` this is exactly the undelayed
+    replay.
+
+    Parameters
+    ----------
+    result : Result
+    delay : float
+        ``d >= 0`` (s).
+    joint : int
+        The delayed joint, counted from 1.
+
+    Returns
+    -------
+    quaternion : ndarray, shape (4,)
+        Final attitude of link 1.
+    psi : float
+        Final yaw (rad): Euler XYZ ``psi``, unwrapped along the whole replay.
+    """
+    j = result.n_joints
+    if not 1 <= joint <= j:
+        raise InputError(f"must be a joint number from 1 to {j} (got {joint})", field="joint")
+    if not (math.isfinite(delay) and delay >= 0):
+        raise InputError(f"must be a finite number >= 0 s (got {delay})", field="delay")
+    t = np.asarray(result.t, float)
+    t0, t1 = float(t[0]), float(t[-1])
+    splines = [CubicHermiteSpline(t, result.theta[:, k], result.dtheta[:, k]) for k in range(j)]
+    rates = [s.derivative() for s in splines]
+    shift = np.zeros(j)
+    shift[joint - 1] = delay
+    breaks = _merge_knots(np.array([t0, t0 + delay, t1, t1 + delay]))
+    q = np.asarray(result.initial_quaternion, float)
+    quats = [q[None, :]]
+    for a, b in zip(breaks[:-1], breaks[1:]):
+        # Every joint is in one state on [a, b]: resting before its profile, on it, or resting after.
+        state = ["before" if b <= t0 + s + _KNOT_MERGE else "after" if a >= t1 + s - _KNOT_MERGE else "on"
+                 for s in shift]
+        inner = [t + s for s, st in zip(shift, state) if st == "on"]
+        knots = _merge_knots(np.concatenate([[a, b], *[v[(v > a) & (v < b)] for v in inner]]))
+        knots[0], knots[-1] = a, b
+        theta = np.empty((len(knots), j))
+        dtheta = np.zeros((len(knots), j))
+        for k, (s, st) in enumerate(zip(shift, state)):
+            if st == "on":
+                local = np.clip(knots - s, t0, t1)
+                theta[:, k], dtheta[:, k] = splines[k](local), rates[k](local)
+            else:
+                theta[:, k] = result.theta[0 if st == "before" else -1, k]
+        sim = simulate(result.robot, JointMotion.from_samples(knots, theta, dtheta), q, t_eval=knots)
+        q = sim.final_quaternion
+        quats.append(sim.quaternion[1:])
+    psi = euler_xyz_from_quat(np.vstack(quats))[:, 2]
+    return q, float(psi[-1])
+
+
+def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
+                progress: Progress | None = None) -> Sweep:
+    """Fig. 2.14: final yaw ``psi`` (rad) against the delay of one joint's rate profile.
+
+    Parameters
+    ----------
+    result : Result
+        The trajectory to delay (any method's exported samples).
+    delays : sequence of float, shape (N,)
+        Delays ``d >= 0`` (s).
+    joint : int
+        The delayed joint, counted from 1 (the thesis delays joint 2).
+    progress : callable, optional
+        One line per delay.
+
+    Returns
+    -------
+    Sweep
+        Series ``final_psi_rad`` (plotted) and ``attitude_error_deg`` (to the result's target).
+        ``meta["psi_undelayed_rad"]`` is the plain replay of the samples.
+    """
+    say = progress or _quiet
+    started = time.perf_counter()
+    delays = np.asarray(delays, float).ravel()
+    q_ref = simulate(result.robot, _motion(result), result.initial_quaternion, t_eval=result.t).quaternion
+    psi_ref = float(euler_xyz_from_quat(q_ref)[-1, 2])
+    psi = np.empty(len(delays))
+    err = np.empty(len(delays))
+    for k, d in enumerate(delays):
+        q_end, psi[k] = delayed_final_attitude(result, float(d), joint)
+        err[k] = float(attitude_error_deg(q_end, result.target_quaternion))
+        say(f"study delay: {k + 1}/{len(delays)}: d = {d:.3g} s -> psi {psi[k]:.4f} rad, "
+            f"error {err[k]:.3g} deg")
+    target_psi = float(euler_xyz_from_quat(np.vstack([result.initial_quaternion, result.target_quaternion]))[-1, 2])
+    # psi is only defined modulo 2 pi: show the target's value nearest the undelayed end (a flip
+    # may be planned either way round, ending at +pi or -pi).
+    target_psi += 2 * math.pi * round((psi_ref - target_psi) / (2 * math.pi))
+    return Sweep(study="delay", x_name="delay_s", x=delays,
+                 series={"final_psi_rad": psi, "attitude_error_deg": err}, plotted=("final_psi_rad",),
+                 x_label=f"delay of joint {joint} (s)", y_label=r"final $\psi$ (rad)",
+                 title=f"Final yaw vs delay of joint {joint} ({result.method}, Fig. 2.14)",
+                 references={"undelayed": psi_ref, "target": target_psi},
+                 meta={"method": result.method, "joint": joint, "duration_s": result.duration,
+                       "psi_undelayed_rad": psi_ref, "psi_target_rad": target_psi},
+                 elapsed_s=time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
+# Initial offset (Fig. 2.27)
+# --------------------------------------------------------------------------------------------
+
+def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float],
+                         params: GradientParams | None = None, seed: int = 0, t_lim: float = 10.0,
+                         replays: Mapping[str, Result] | None = None,
+                         progress: Progress | None = None) -> Sweep:
+    """Fig. 2.27: final ``eta`` against an initial turn ``psi`` about world z.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+        Needs ``pointing``.
+    offsets : sequence of float, shape (N,)
+        Initial offsets (rad).
+    params : GradientParams, optional
+        The offline gradient run's parameters (default :func:`baselines.gradient.default_params`,
+        the thesis's Table 2.1 on planar3-flip). It is run once, from the nominal attitude.
+    seed : int
+        Seed of the adaptive method's random targets (the same at every offset).
+    t_lim : float
+        The adaptive method's longest random phase (s).
+    replays : mapping of str to Result, optional
+        Further trajectories (e.g. ``{"ocp": solve(problem)}``), each replayed open loop from
+        the offset attitude with :func:`ocp.simulate.simulate`.
+    progress : callable, optional
+        One line per offset.
+
+    Returns
+    -------
+    Sweep
+        Series ``offline``, ``adaptive`` and one per replay: final ``eta`` (eq. 2.4).
+    """
+    if problem.pointing is None:
+        raise InputError("the initial-offset study needs pointing vectors (eq. 2.4)", field="pointing")
+    say = progress or _quiet
+    started = time.perf_counter()
+    offsets = np.asarray(offsets, float).ravel()
+    params = default_params(problem) if params is None else params
+    offline = run_gradient(problem, params)
+    replays = dict(replays or {})
+    series = {name: np.empty(len(offsets)) for name in ("offline", "adaptive", *replays)}
+    for k, psi in enumerate(offsets):
+        series["offline"][k] = run_offline_replay(problem, offline, float(psi)).eta[-1]
+        series["adaptive"][k] = run_adaptive(problem, offline, t_lim=t_lim, seed=seed,
+                                             initial_psi_offset=float(psi)).eta[-1]
+        for name, res in replays.items():
+            q_end, theta_end = replay_final(res, initial_quaternion=offset_attitude(problem.initial_quaternion, psi))
+            series[name][k] = eta_series(res.robot, q_end[None, :], theta_end[None, :], problem.pointing)[0]
+        say(f"study initial-offset: {k + 1}/{len(offsets)}: psi0 = {psi:.3g} rad -> eta "
+            + ", ".join(f"{name} {vals[k]:.4f}" for name, vals in series.items()))
+    return Sweep(study="initial-offset", x_name="psi_offset_rad", x=offsets, series=series,
+                 plotted=tuple(series), x_label=r"initial offset $\psi_0$ (rad)", y_label=r"final $\eta$ (-)",
+                 title=f"Final eta vs initial yaw offset: {problem.name} (Fig. 2.27)",
+                 meta={"scenario": problem.name, "gradient": params.to_dict(), "seed": seed, "t_lim_s": t_lim,
+                       "replays": sorted(replays)},
+                 elapsed_s=time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
+# Amplitude (Fig. 2.33)
+# --------------------------------------------------------------------------------------------
+
+def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.0, axis=(0.0, 0.0, 1.0),
+                    theta0=None, progress: Progress | None = None) -> Sweep:
+    """Fig. 2.33: turn of link 1 over one sinusoidal shape cycle against the amplitude.
+
+    Every joint gets the same amplitude ``A`` (``theta_i = theta0_i + A sin(w_i t)``, frequency
+    ratio ``ratio``), as in the thesis's Table 2.4.
+
+    Parameters
+    ----------
+    robot : Robot
+    amplitudes : sequence of float, shape (N,)
+        Amplitudes (rad).
+    ratio : float
+        ``s_1 = w_1 / w_2``.
+    axis : array_like, shape (3,)
+        Turn axis in link 1's frame at the start.
+    theta0 : array_like, shape (j,), optional
+        Centre shape (default zeros).
+    progress : callable, optional
+
+    Returns
+    -------
+    Sweep
+        Series ``turn_per_cycle_rad`` (``|delta psi|``, plotted) and ``signed_turn_rad``.
+    """
+    say = progress or _quiet
+    started = time.perf_counter()
+    amplitudes = np.asarray(amplitudes, float).ravel()
+    signed = np.empty(len(amplitudes))
+    for k, a in enumerate(amplitudes):
+        signed[k] = cycle_turn(robot, np.full(robot.n_joints, a), ratio, axis=axis, theta0=theta0)
+        say(f"study amplitude: {k + 1}/{len(amplitudes)}: A = {a:.4g} rad -> |delta psi| {abs(signed[k]):.4f} rad")
+    return Sweep(study="amplitude", x_name="amplitude_rad", x=amplitudes,
+                 series={"turn_per_cycle_rad": np.abs(signed), "signed_turn_rad": signed},
+                 plotted=("turn_per_cycle_rad",), x_label="amplitude A (rad)",
+                 y_label=r"turn per cycle $|\Delta\psi|$ (rad)",
+                 title=f"Turn per sinusoid cycle vs amplitude: {robot.name}, ratio {ratio:g} (Fig. 2.33)",
+                 meta={"robot": robot.name, "ratio": ratio, "axis": list(map(float, axis))},
+                 elapsed_s=time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
+# Mass and inertia errors (Monte-Carlo)
+# --------------------------------------------------------------------------------------------
+
+def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: float) -> tuple[Robot, np.ndarray]:
+    """``robot`` with every link's mass and inertia tensor scaled by its own random factor.
+
+    Each factor is uniform in ``[1 - e, 1 + e]``. Scaling a whole inertia tensor by a positive
+    factor keeps it symmetric positive definite with the same principal axes and moment ratios,
+    so a rigid body's tensor stays a rigid body's (triangle inequality) and a rotor-loaded one
+    (``reflected_rotor_inertia``) stays what it was. Geometry and joints are unchanged.
+
+    Returns
+    -------
+    Robot
+    factors : ndarray, shape (n, 2)
+        Mass and inertia factor of every link.
+    """
+    factors = 1.0 + rng.uniform(-relative_error, relative_error, size=(robot.n_links, 2))
+    links = tuple(dataclasses.replace(link, mass=link.mass * float(f[0]), inertia=link.inertia * float(f[1]))
+                  for link, f in zip(robot.links, factors))
+    return Robot(robot.name + "-perturbed", links, robot.joints, robot.description, robot.source), factors
+
+
+def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result], relative_error: float = 0.05,
+                     samples: int = 20, seed: int = 0, progress: Progress | None = None) -> MonteCarlo:
+    """Monte-Carlo: nominal plans replayed open loop on robots with wrong masses and inertias.
+
+    Sample ``k`` draws one perturbed robot (:func:`perturbed_robot`) that every method is played
+    on, so the methods are compared on the same robots.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+        The nominal robot is ``problem.robot``.
+    nominal : mapping of str to Result
+        Each method's plan on the nominal robot (e.g. from :func:`ocp.compare.run_method`).
+    relative_error : float
+        ``e`` in ``[0, 1)``: factors uniform in ``[1 - e, 1 + e]``.
+    samples : int
+        Number of perturbed robots ``S >= 1``.
+    seed : int
+    progress : callable, optional
+        One line per sample.
+
+    Returns
+    -------
+    MonteCarlo
+    """
+    if not (math.isfinite(relative_error) and 0.0 <= relative_error < 1.0):
+        raise InputError(f"must be in [0, 1) (got {relative_error})", field="relative_error")
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
+    if not nominal:
+        raise InputError("needs at least one nominal plan", field="nominal")
+    say = progress or _quiet
+    started = time.perf_counter()
+    rng = np.random.default_rng(seed)
+
+    def error(res: Result, robot: Robot) -> float:
+        return float(attitude_error_deg(replay_final(res, robot)[0], res.target_quaternion))
+
+    base = {name: error(res, problem.robot) for name, res in nominal.items()}
+    errors = {name: np.empty(samples) for name in nominal}
+    factors = np.empty((samples, problem.robot.n_links, 2))
+    for k in range(samples):
+        robot, factors[k] = perturbed_robot(problem.robot, rng, relative_error)
+        for name, res in nominal.items():
+            errors[name][k] = error(res, robot)
+        say(f"study parameters: {k + 1}/{samples}: error "
+            + ", ".join(f"{name} {vals[k]:.3g}" for name, vals in errors.items()) + " deg")
+    return MonteCarlo(errors=errors, nominal=base, factors=factors, relative_error=relative_error, seed=seed,
+                      elapsed_s=time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
+# Files (leaves): CSV + PNG
+# --------------------------------------------------------------------------------------------
+
+def _fmt(value: float) -> str:
+    return f"{value:.10g}"
+
+
+def write_sweep(sweep: Sweep, out: str | Path, stem: str) -> tuple[Path, Path]:
+    """Write ``OUT/STEM.csv`` (``x`` then every series) and ``OUT/STEM.png``; return both paths."""
+    from matplotlib.figure import Figure  # local: computations above never need matplotlib
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow([sweep.x_name, *sweep.series])
+        for k, x in enumerate(sweep.x):
+            writer.writerow([_fmt(x), *(_fmt(v[k]) for v in sweep.series.values())])
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for name in sweep.plotted:
+        ax.plot(sweep.x, sweep.series[name], marker="o", markersize=4, label=name)
+    for k, (label, value) in enumerate(sweep.references.items()):
+        ax.axhline(value, color=f"C{len(sweep.plotted) + k}", linestyle="--", linewidth=1.0,
+                   label=f"{label} {value:.4g}")
+    ax.set_xlabel(sweep.x_label)
+    ax.set_ylabel(sweep.y_label)
+    ax.set_title(sweep.title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    if len(sweep.plotted) > 1 or sweep.references:
+        ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=120)
+    return csv_path, png_path
+
+
+def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters") -> tuple[Path, Path, Path]:
+    """Write ``STEM.csv`` (sample, method, error_deg), ``STEM_summary.csv`` and a box/strip ``STEM.png``."""
+    from matplotlib.figure import Figure  # local: computations above never need matplotlib
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    csv_path, summary_path, png_path = out / f"{stem}.csv", out / f"{stem}_summary.csv", out / f"{stem}.png"
+    methods = list(mc.errors)
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["sample", "method", "error_deg"])
+        for name in methods:
+            for k, value in enumerate(mc.errors[name]):
+                writer.writerow([k, name, _fmt(value)])
+    with summary_path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["method", "nominal_error_deg", "median_error_deg", "p90_error_deg", "max_error_deg",
+                         "samples", "relative_error", "seed"])
+        for name in methods:
+            writer.writerow([name, _fmt(mc.nominal[name]), _fmt(mc.percentile(name, 50)),
+                             _fmt(mc.percentile(name, 90)), _fmt(float(np.max(mc.errors[name]))),
+                             len(mc.errors[name]), _fmt(mc.relative_error), mc.seed])
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    data = [mc.errors[name] for name in methods]
+    ax.boxplot(data, positions=range(1, len(methods) + 1), widths=0.5, showfliers=False)
+    jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
+    for k, values in enumerate(data, start=1):
+        ax.plot(k + jitter.uniform(-0.12, 0.12, len(values)), values, "o", color=f"C{k - 1}", alpha=0.6,
+                markersize=4)
+    ax.plot(range(1, len(methods) + 1), [mc.nominal[name] for name in methods], "D", color="k",
+            markersize=6, label="nominal robot")
+    ax.set_xticks(range(1, len(methods) + 1), methods)
+    values = np.concatenate(data + [np.array(list(mc.nominal.values()))])
+    positive = values[values > 0]
+    if positive.size and positive.max() / positive.min() > 100:
+        ax.set_yscale("log")
+    ax.set_ylabel("final attitude error (deg)")
+    ax.set_title(f"Open-loop replay on robots with \u00b1{100 * mc.relative_error:g} % mass/inertia errors "
+                 f"({len(data[0])} samples, seed {mc.seed})", fontsize=10)
+    ax.grid(True, alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=120)
+    return csv_path, summary_path, png_path
