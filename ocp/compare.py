@@ -110,7 +110,7 @@ def compare(problem: ReorientationProblem, out: Path, methods=METHODS, seed: int
             writer.writerow({k: (row[k] if not isinstance(row[k], float) else f"{row[k]:.6g}") for k in COLUMNS})
     table = "| " + " | ".join(COLUMNS) + " |\n|" + "---|" * len(COLUMNS) + "\n"
     table += "".join("| " + " | ".join(_fmt(r[c]) for c in COLUMNS) + " |\n" for r in rows)
-    notes = "\n".join(f"- **{m}**: {r.message}" + (f"; " + "; ".join(r.verification.reasons) if r.verification.reasons else "")
+    notes = "\n".join(f"- **{m}**: {r.message}" + ("; " + "; ".join(r.verification.reasons) if r.verification.reasons else "")
                       for m, r in results.items())
     (out / "comparison.md").write_text(
         f"# {problem.name}: method comparison\n\nEvery trajectory re-simulated by the same independent "
