@@ -407,17 +407,19 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
 
 
 def _coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
-    """Intervals enough to follow the guess: about 4 per stroke.
+    """Intervals enough to follow the guess: about 4 per stroke, at most one per 20 ms.
 
-    A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis, so that the
-    jitter of a jumpy guess, e.g. the gradient baseline's, does not count).
+    A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis). A jumpy
+    guess (the gradient baseline's rates chatter) would otherwise ask for thousands of
+    intervals; no stroke shorter than the cap is worth following on the coarse mesh.
     """
     strokes = 1
     for rate in guess.dtheta.T:
         threshold = 0.1 * float(np.max(np.abs(rate), initial=0.0))
         signs = np.sign(rate[np.abs(rate) > threshold]) if threshold > 0 else np.zeros(0)
         strokes = max(strokes, 1 + int(np.sum(signs[1:] != signs[:-1])))
-    return int(np.clip(4 * strokes, settings.min_nodes, settings.max_nodes))
+    cap = max(settings.min_nodes, math.ceil(guess.duration / 0.02))
+    return int(np.clip(4 * strokes, settings.min_nodes, min(settings.max_nodes, cap)))
 
 
 def _cost(sol: NLPSolution) -> float:
