@@ -28,7 +28,7 @@ from ocp.robot import Robot
 from ocp.rotations import euler_xyz_from_quat, quat_to_matrix
 from ocp.simulate import Pointing, eta_series
 
-__all__ = ["plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
+__all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
            "plot_joint_path", "link_polylines", "is_planar", "save_figure_set"]
 
 DPI = 120
@@ -548,3 +548,51 @@ def save_figure_set(result: Result, out_dir: str | Path, pointing: Pointing | No
     written.append(plot_strobe(result.robot, t, quaternion, theta, out / "strobe.png",
                                title=f"Stroboscopic view ({source}): {name}"))
     return written
+
+
+def plot_sweep(sweep, path: str | Path) -> Path:
+    """One study sweep (:class:`ocp.studies.Sweep`): each plotted series against ``x``, references dashed."""
+    png_path = Path(path)
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    for name in sweep.plotted:
+        ax.plot(sweep.x, sweep.series[name], marker="o", markersize=4, label=name)
+    for k, (label, value) in enumerate(sweep.references.items()):
+        ax.axhline(value, color=f"C{len(sweep.plotted) + k}", linestyle="--", linewidth=1.0,
+                   label=f"{label} {value:.4g}")
+    ax.set_xlabel(sweep.x_label)
+    ax.set_ylabel(sweep.y_label)
+    ax.set_title(sweep.title, fontsize=10)
+    ax.grid(True, alpha=0.3)
+    if len(sweep.plotted) > 1 or sweep.references:
+        ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=DPI)
+    return png_path
+
+
+def plot_monte_carlo(mc, path: str | Path) -> Path:
+    """Box and strip plot of a Monte-Carlo study (:class:`ocp.studies.MonteCarlo`), nominal errors marked."""
+    png_path = Path(path)
+    methods = list(mc.errors)
+    fig = Figure(figsize=(7, 4.5), layout="constrained")
+    ax = fig.add_subplot()
+    data = [mc.errors[name] for name in methods]
+    ax.boxplot(data, positions=range(1, len(methods) + 1), widths=0.5, showfliers=False)
+    jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
+    for k, values in enumerate(data, start=1):
+        ax.plot(k + jitter.uniform(-0.12, 0.12, len(values)), values, "o", color=f"C{k - 1}", alpha=0.6,
+                markersize=4)
+    ax.plot(range(1, len(methods) + 1), [mc.nominal[name] for name in methods], "D", color="k",
+            markersize=6, label="nominal robot")
+    ax.set_xticks(range(1, len(methods) + 1), methods)
+    values = np.concatenate(data + [np.array(list(mc.nominal.values()))])
+    positive = values[values > 0]
+    if positive.size and positive.max() / positive.min() > 100:
+        ax.set_yscale("log")
+    ax.set_ylabel("final attitude error (deg)")
+    ax.set_title(f"Open-loop replay on robots with \u00b1{100 * mc.relative_error:g} % mass/inertia errors "
+                 f"({len(data[0])} samples, seed {mc.seed})", fontsize=10)
+    ax.grid(True, alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=DPI)
+    return png_path

@@ -13,7 +13,7 @@ This module owns the computations behind ``reorient study`` and the files they w
 
 The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
 through an optional ``progress`` callback and never print. :func:`write_sweep` and
-:func:`write_monte_carlo` are the I/O leaves (CSV + PNG); they import matplotlib lazily, so the
+:func:`write_monte_carlo` are the I/O leaves (CSV, and PNG through :mod:`ocp.plots`, imported lazily), so the
 computations stay importable without it.
 
 Every re-simulation uses :func:`ocp.simulate.simulate` on the exported samples (C1 cubic Hermite
@@ -457,7 +457,7 @@ def _fmt(value: float) -> str:
 
 def write_sweep(sweep: Sweep, out: str | Path, stem: str) -> tuple[Path, Path]:
     """Write ``OUT/STEM.csv`` (``x`` then every series) and ``OUT/STEM.png``; return both paths."""
-    from matplotlib.figure import Figure  # local: computations above never need matplotlib
+    from ocp.plots import plot_sweep  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -467,26 +467,13 @@ def write_sweep(sweep: Sweep, out: str | Path, stem: str) -> tuple[Path, Path]:
         writer.writerow([sweep.x_name, *sweep.series])
         for k, x in enumerate(sweep.x):
             writer.writerow([_fmt(x), *(_fmt(v[k]) for v in sweep.series.values())])
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.add_subplot()
-    for name in sweep.plotted:
-        ax.plot(sweep.x, sweep.series[name], marker="o", markersize=4, label=name)
-    for k, (label, value) in enumerate(sweep.references.items()):
-        ax.axhline(value, color=f"C{len(sweep.plotted) + k}", linestyle="--", linewidth=1.0,
-                   label=f"{label} {value:.4g}")
-    ax.set_xlabel(sweep.x_label)
-    ax.set_ylabel(sweep.y_label)
-    ax.set_title(sweep.title, fontsize=10)
-    ax.grid(True, alpha=0.3)
-    if len(sweep.plotted) > 1 or sweep.references:
-        ax.legend(fontsize=8)
-    fig.savefig(png_path, dpi=120)
+    plot_sweep(sweep, png_path)
     return csv_path, png_path
 
 
 def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters") -> tuple[Path, Path, Path]:
     """Write ``STEM.csv`` (sample, method, error_deg), ``STEM_summary.csv`` and a box/strip ``STEM.png``."""
-    from matplotlib.figure import Figure  # local: computations above never need matplotlib
+    from ocp.plots import plot_monte_carlo  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -506,25 +493,5 @@ def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters")
             writer.writerow([name, _fmt(mc.nominal[name]), _fmt(mc.percentile(name, 50)),
                              _fmt(mc.percentile(name, 90)), _fmt(float(np.max(mc.errors[name]))),
                              len(mc.errors[name]), _fmt(mc.relative_error), mc.seed])
-    fig = Figure(figsize=(7, 4.5), layout="constrained")
-    ax = fig.add_subplot()
-    data = [mc.errors[name] for name in methods]
-    ax.boxplot(data, positions=range(1, len(methods) + 1), widths=0.5, showfliers=False)
-    jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
-    for k, values in enumerate(data, start=1):
-        ax.plot(k + jitter.uniform(-0.12, 0.12, len(values)), values, "o", color=f"C{k - 1}", alpha=0.6,
-                markersize=4)
-    ax.plot(range(1, len(methods) + 1), [mc.nominal[name] for name in methods], "D", color="k",
-            markersize=6, label="nominal robot")
-    ax.set_xticks(range(1, len(methods) + 1), methods)
-    values = np.concatenate(data + [np.array(list(mc.nominal.values()))])
-    positive = values[values > 0]
-    if positive.size and positive.max() / positive.min() > 100:
-        ax.set_yscale("log")
-    ax.set_ylabel("final attitude error (deg)")
-    ax.set_title(f"Open-loop replay on robots with \u00b1{100 * mc.relative_error:g} % mass/inertia errors "
-                 f"({len(data[0])} samples, seed {mc.seed})", fontsize=10)
-    ax.grid(True, alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
-    fig.savefig(png_path, dpi=120)
+    plot_monte_carlo(mc, png_path)
     return csv_path, summary_path, png_path
