@@ -122,6 +122,9 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--ipopt", action="append", default=[], metavar="KEY=VALUE",
                      help="extra IPOPT option, repeatable (e.g. --ipopt linear_solver=ma57)")
     sol.add_argument("--seed", type=int, default=0, help="seed of the warm start search (default 0)")
+    sol.add_argument("--starts", type=int, default=1, metavar="K",
+                     help="multi-start: K seeded loop warm starts, keep the best verified plan (default 1)")
+    sol.add_argument("--jobs", type=int, default=1, metavar="J", help="parallel processes for --starts (default 1)")
     sol.add_argument("--verbose", action="store_true", help="show IPOPT's full log")
     sol.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     sol.add_argument("--out", type=Path, help="output directory (default out/SCENARIO)")
@@ -270,7 +273,13 @@ def _run_solve(args: argparse.Namespace) -> int:
     _check_out(out, [Path(warm)] if warm not in GUESS_STRATEGIES else [])
     print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
           f"objective {problem.objective}", file=sys.stderr)
-    result = solve(problem, settings, guess=warm, progress=_progress)
+    if args.starts > 1:
+        if warm != "auto":
+            raise InputError("--starts builds its own warm starts; drop --warm-start")
+        from ocp.multistart import solve_multistart
+        result, _ = solve_multistart(problem, settings, starts=args.starts, jobs=args.jobs, progress=_progress)
+    else:
+        result = solve(problem, settings, guess=warm, progress=_progress)
     summary = write_result(out, result, extra={"scenario": problem.name, "wall_time_s": time.perf_counter() - started})
     figures = []
     if not args.no_plots:

@@ -253,14 +253,14 @@ def _rest_warp(duration: float, ramp: float, times: np.ndarray) -> tuple[np.ndar
 
 def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axis_world, angle: float,
                theta0: np.ndarray, harmonics: int = 1, starts: int = 4, seed: int = 0, rate_hz: float = 125.0,
-               loop: FourierLoop | None = None):
+               loop: FourierLoop | None = None, extra_loops: int = 0):
     """Repeat and scale the best loop to turn ``angle`` (rad) about ``axis_world``, from rest to rest.
 
     The loop is scaled so that the repetitions turn exactly ``angle`` about the axis (their
     small tilt remains for the planner). Ramps at both ends (a smooth time warp) start and stop
     the motion at rest, at no cost in attitude: the turn is geometric. ``loop``: one found
     before (e.g. for the other way round), reversed when it turns the wrong way; the search is
-    then skipped.
+    then skipped. ``extra_loops`` adds that many repetitions (each loop then shrinks).
 
     Returns ``(found, loop, t, quaternion, theta, dtheta, ddtheta)`` sampled at ``rate_hz``:
     ``found`` is the single loop searched (before scaling, for reuse), ``loop`` the repeated one.
@@ -274,7 +274,8 @@ def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axi
     if loop.turn_per_loop * direction < 0:
         loop = loop.reversed()
     hs = len(loop.a)
-    loops = max(1, math.ceil(abs(angle) / abs(loop.turn_per_loop) - 1e-9))
+    # extra_loops > 0: more, smaller loops (a different start for multi-start searches)
+    loops = max(1, math.ceil(abs(angle) / abs(loop.turn_per_loop) - 1e-9)) + max(0, int(extra_loops))
     f = _loop_function(robot, theta0, hs)
 
     def miss(c: float) -> float:

@@ -1,0 +1,99 @@
+"""Multi-start: several seeded warm starts solved in parallel processes; the best verified plan wins.
+
+Start ``k`` uses the elliptic-loop warm start (:mod:`ocp.loops`) turning the way round ``k % 2``
+with ``k // 2`` extra, smaller loops, and loop-search seed ``settings.seed + k``: different
+numbers of loops lead IPOPT to different local optima. Each start is a complete
+:func:`ocp.solve.solve` (with its own verification). Results depend on the seeds only, not on
+the number of worker processes.
+"""
+
+from __future__ import annotations
+
+import math
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import replace
+from typing import Callable
+
+from ocp.errors import InputError, ReorientError
+from ocp.guess import guess_from_arrays
+from ocp.problem import ReorientationProblem
+from ocp.result import Result
+from ocp.solve import SolverSettings, solve
+
+__all__ = ["start_guess", "solve_multistart"]
+
+
+def start_guess(problem: ReorientationProblem, k: int, seed: int):
+    """The warm start of start ``k`` (see the module docstring)."""
+    from ocp.loops import plan_loops
+    angle = problem.turn_angle
+    turn = angle if k % 2 == 0 or abs(angle) < 1e-12 else angle - 2 * math.pi
+    _, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
+                                              problem.turn_axis_world, turn, problem.joint_start, seed=seed + k,
+                                              extra_loops=k // 2)
+    return guess_from_arrays(t, q, th, dth, ddth, f"start {k}: loops ({math.degrees(turn):+.0f} deg, "
+                                                  f"{loop.loops} loops, {loop.duration:.3g} s)")
+
+
+def _one(args: tuple) -> Result | str:
+    problem, settings, k = args
+    try:
+        result = solve(problem, settings, guess=start_guess(problem, k, settings.seed))
+    except ReorientError as exc:
+        return f"start {k}: {exc}"
+    return replace(result, interpolant=None)  # closures do not cross process boundaries
+
+
+def solve_multistart(problem: ReorientationProblem, settings: SolverSettings | None = None, starts: int = 4,
+                     jobs: int = 1, progress: Callable[[str], None] | None = None) -> tuple[Result, list[dict]]:
+    """Solve from ``starts`` seeded warm starts (``jobs`` processes); return the best and the spread.
+
+    The best is the shortest verified plan (lowest objective among verified ones, else lowest
+    attitude error). The spread lists, per start, its warm start, success, duration and objective.
+    """
+    if starts < 1 or jobs < 1:
+        raise InputError(f"--starts and --jobs must be >= 1 (got {starts}, {jobs})", field="starts")
+    settings = settings or SolverSettings()
+    say = progress or (lambda line: None)
+    tasks = [(problem, settings, k) for k in range(starts)]
+    if jobs == 1:
+        outcomes = []
+        for task in tasks:
+            outcomes.append(_one(task))
+            say(_line(task[2], outcomes[-1]))
+    else:
+        with ProcessPoolExecutor(max_workers=jobs) as pool:
+            outcomes = list(pool.map(_one, tasks))
+        for k, out in enumerate(outcomes):
+            say(_line(k, out))
+    spread = [_entry(k, out) for k, out in enumerate(outcomes)]
+    results = [out for out in outcomes if isinstance(out, Result)]
+    if not results:
+        raise ReorientError("every start failed: " + "; ".join(str(o) for o in outcomes))
+    verified = [r for r in results if r.success]
+    pool_ = verified or results
+    key = (lambda r: _objective(r)) if verified else (lambda r: r.verification.attitude_error_deg)
+    best = min(pool_, key=key)
+    best.params["multistart"] = {"starts": starts, "converged": sum(r.converged for r in results),
+                                 "verified": len(verified), "spread": spread}
+    return best, spread
+
+
+def _objective(result: Result) -> float:
+    weights = result.params.get("objective_weights", {"time": 1.0})
+    return float(sum(w * result.objective.get(name, 0.0) for name, w in weights.items()))
+
+
+def _entry(k: int, out: Result | str) -> dict:
+    if isinstance(out, str):
+        return {"start": k, "success": False, "error": out}
+    return {"start": k, "warm_start": out.params.get("warm_start"), "success": out.success,
+            "duration": out.duration, "objective": _objective(out), "iterations": out.iterations,
+            "attitude_error_deg": out.verification.attitude_error_deg}
+
+
+def _line(k: int, out: Result | str) -> str:
+    if isinstance(out, str):
+        return f"multistart: {out}"
+    return (f"multistart: start {k}: {'verified' if out.success else 'FAILED'}, T = {out.duration:.4g} s, "
+            f"{out.iterations} iterations ({out.params.get('warm_start')})")
