@@ -281,13 +281,7 @@ def _run_solve(args: argparse.Namespace) -> int:
     else:
         result = solve(problem, settings, guess=warm, progress=_progress)
     summary = write_result(out, result, extra={"scenario": problem.name, "wall_time_s": time.perf_counter() - started})
-    figures = []
-    if not args.no_plots:
-        from ocp.plots import plot_joint_path, save_figure_set
-        figures = save_figure_set(result, out, pointing=problem.pointing)
-        if problem.n_joints == 2:
-            figures.append(plot_joint_path([("ocp", result.theta)], out / "joint_path.png",
-                                           title=f"Joint path: {problem.name}"))
+    figures = _figures(result, out, problem.pointing, args.no_plots, joint_path=f"Joint path: {problem.name}")
     _print_summary(result, summary, out, figures)
     return EXIT_OK if result.success else EXIT_FAILED
 
@@ -334,11 +328,10 @@ def _run_smooth(args: argparse.Namespace) -> int:
                                                "smoothing": report, "wall_time_s": time.perf_counter() - started})
     figures = []
     if not args.no_plots:
-        from ocp.plots import save_figure_set
         from ocp.scenario import default_pointing
         pointing = problem.pointing if problem is not None else default_pointing(
             robot, result.initial_quaternion, result.target_quaternion, result.theta[0])
-        figures = save_figure_set(result, out, pointing=pointing)
+        figures = _figures(result, out, pointing, args.no_plots)
     _print_summary(result, summary, out, figures)
     dev = report["deviation"]
     print(f"  smoothing: duration {report['duration_in']:.4f} s -> {report['duration_out']:.4f} s "
@@ -474,10 +467,7 @@ def _run_sinusoid(args: argparse.Namespace) -> int:
                                 target=_rotate((0.0, 1.0, 0.0), axis, math.radians(args.target_angle)))
     result = verify(result, pointing=pointing, theta_start=theta0, tolerance_deg=args.tolerance, turn_axis=axis)
     summary = write_result(args.out, result, extra={"wall_time_s": time.perf_counter() - started})
-    figures = []
-    if not args.no_plots:
-        from ocp.plots import save_figure_set
-        figures = save_figure_set(result, args.out, pointing=pointing)
+    figures = _figures(result, args.out, pointing, args.no_plots)
     _print_summary(result, summary, args.out, figures)
     return EXIT_OK if result.success else EXIT_FAILED
 
@@ -522,12 +512,7 @@ def _run_gradient(args: argparse.Namespace) -> int:
         extra["search"] = {"eta": search.eta, "runs": search.runs, "elapsed_s": search.elapsed_s,
                            "feasible": search.feasible}
     summary = write_result(args.out, result, extra=extra)
-    figures = []
-    if not args.no_plots:
-        from ocp.plots import plot_joint_path, save_figure_set
-        figures = save_figure_set(result, args.out, pointing=problem.pointing)
-        if problem.n_joints == 2:
-            figures.append(plot_joint_path([(args.method, result.theta)], args.out / "joint_path.png"))
+    figures = _figures(result, args.out, problem.pointing, args.no_plots, joint_path="Joint paths")
     _print_summary(result, summary, args.out, figures)
     print(f"  parameters ({source}): " + ", ".join(f"{k} {getattr(params, k):.5g}"
                                                   for k in ("gamma1", "gamma2", "xi", "alpha")))
@@ -537,6 +522,17 @@ def _run_gradient(args: argparse.Namespace) -> int:
 def _rotate(v, axis, angle: float) -> tuple[float, float, float]:
     from scipy.spatial.transform import Rotation
     return tuple(Rotation.from_rotvec(np.asarray(axis) * angle).apply(np.asarray(v, float)))
+
+
+def _figures(result, out: Path, pointing, no_plots: bool, joint_path: str | None = None) -> list:
+    """The standard figure set (and, with ``joint_path`` as its title, the joint path of a 2-joint robot)."""
+    if no_plots:
+        return []
+    from ocp.plots import plot_joint_path, save_figure_set
+    figures = save_figure_set(result, out, pointing=pointing)
+    if joint_path is not None and result.n_joints == 2:
+        figures.append(plot_joint_path([(result.method, result.theta)], Path(out) / "joint_path.png", title=joint_path))
+    return figures
 
 
 def _print_summary(result, summary: dict, out: Path, figures: list) -> None:

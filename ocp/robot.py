@@ -33,9 +33,10 @@ from typing import Any
 
 import numpy as np
 
-from ocp.errors import RobotFileError
+from ocp.errors import InputError, RobotFileError
 
-__all__ = ["Link", "Joint", "Robot", "load_robot", "parse_robot", "builtin_robots"]
+__all__ = ["Link", "Joint", "Robot", "load_robot", "parse_robot", "builtin_robots", "builtin_names",
+           "read_named_toml"]
 
 _TOP_KEYS = {"name", "description", "link", "joint"}
 _LINK_KEYS = {"name", "mass", "inertia", "to_next_joint", "to_prev_joint", "reflected_rotor_inertia"}
@@ -184,10 +185,40 @@ def _none_if_inf(value: float) -> float | None:
     return None if math.isinf(float(value)) else float(value)
 
 
+def builtin_names(package: str) -> list[str]:
+    """Names of the ``*.toml`` files shipped in ``package`` (``"ocp.robots"``, ``"ocp.scenarios"``)."""
+    return sorted(p.name[:-5] for p in resources.files(package).iterdir() if p.name.endswith(".toml"))
+
+
 def builtin_robots() -> list[str]:
     """Names of the robots shipped with the package."""
-    return sorted(p.name[:-5] for p in resources.files("ocp.robots").iterdir()
-                  if p.name.endswith(".toml"))
+    return builtin_names("ocp.robots")
+
+
+def read_named_toml(name_or_path: str | Path, package: str, kind: str,
+                    error: type[InputError] = InputError) -> tuple[str, str, Path | None]:
+    """The text of a built-in TOML by name, or of a file by path: ``(text, source, path)``.
+
+    A name ending in ``.toml``, containing ``/`` or naming an existing file is a path (``path``
+    is then set); anything else must be one of ``builtin_names(package)`` (``path`` is None).
+    Failures raise ``error`` with one line naming ``kind`` and the fix.
+    """
+    text_name = str(name_or_path)
+    path = Path(text_name)
+    names = builtin_names(package)
+    if path.suffix == ".toml" or path.exists() or "/" in text_name:
+        if not path.is_file():
+            raise error(f"no such file; give a {kind} TOML path or one of the built-ins ({', '.join(names)})",
+                        source=text_name)
+        try:
+            return path.read_text(encoding="utf-8"), text_name, path
+        except (OSError, UnicodeDecodeError) as exc:
+            raise error(f"cannot read the file ({' '.join(str(exc).split())})", source=text_name) from None
+    if text_name not in names:
+        raise error(f"unknown {kind}; built-ins are {', '.join(names)}, or give a path to a .toml file",
+                    source=text_name)
+    return resources.files(package).joinpath(f"{text_name}.toml").read_text(encoding="utf-8"), \
+        f"{text_name} (built-in)", None
 
 
 def load_robot(name_or_path: str | Path) -> Robot:
@@ -199,18 +230,8 @@ def load_robot(name_or_path: str | Path) -> Robot:
         When the file is missing, malformed or describes a non-physical robot. The message
         names the file and the field.
     """
-    text_name = str(name_or_path)
-    path = Path(text_name)
-    if path.suffix == ".toml" or path.exists() or "/" in text_name:
-        if not path.is_file():
-            raise RobotFileError("no such file; give a robot TOML path or one of the built-ins "
-                                 f"({', '.join(builtin_robots())})", source=text_name)
-        return parse_robot(path.read_text(encoding="utf-8"), source=text_name)
-    if text_name not in builtin_robots():
-        raise RobotFileError(f"unknown robot; built-ins are {', '.join(builtin_robots())}, "
-                             "or give a path to a .toml file", source=text_name)
-    text = resources.files("ocp.robots").joinpath(f"{text_name}.toml").read_text(encoding="utf-8")
-    return parse_robot(text, source=f"{text_name} (built-in)")
+    text, source, _ = read_named_toml(name_or_path, "ocp.robots", "robot", RobotFileError)
+    return parse_robot(text, source=source)
 
 
 def parse_robot(text: str, source: str = "<string>") -> Robot:

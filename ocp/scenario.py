@@ -50,7 +50,7 @@ import numpy as np
 from ocp.errors import InputError, RobotFileError
 from ocp.problem import OBJECTIVE_TERMS, ReorientationProblem
 from ocp.result import Limits
-from ocp.robot import Robot, builtin_robots, load_robot
+from ocp.robot import Robot, builtin_names, builtin_robots, load_robot, read_named_toml
 from ocp.rotations import quat_from_euler_xyz, quat_to_matrix
 from ocp.simulate import Pointing
 
@@ -65,8 +65,7 @@ _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with the package."""
-    return sorted(p.name[:-5] for p in resources.files("ocp.scenarios").iterdir()
-                  if p.name.endswith(".toml"))
+    return builtin_names("ocp.scenarios")
 
 
 def load_scenario(name_or_path: str | Path) -> ReorientationProblem:
@@ -82,24 +81,13 @@ def load_scenario(name_or_path: str | Path) -> ReorientationProblem:
         names the file and the field. A bad robot file raises the robot loader's
         :class:`~ocp.errors.RobotFileError` unchanged.
     """
-    text_name = str(name_or_path)
-    path = Path(text_name)
-    if path.suffix == ".toml" or path.exists() or "/" in text_name:
-        if not path.is_file():
-            raise InputError("no such file; give a scenario TOML path or one of the built-ins "
-                             f"({', '.join(builtin_scenarios())})", source=text_name)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except (OSError, UnicodeDecodeError) as exc:
-            raise InputError(f"cannot read the file ({_one_line(exc)})", source=text_name) from None
-        return parse_scenario(text, source=text_name, base_dir=path.parent, name=path.stem)
-    if text_name not in builtin_scenarios():
-        raise InputError(f"unknown scenario; built-ins are {', '.join(builtin_scenarios())}, "
-                         "or give a path to a .toml file", source=text_name)
+    text, source, path = read_named_toml(name_or_path, "ocp.scenarios", "scenario")
+    if path is not None:
+        return parse_scenario(text, source=source, base_dir=path.parent, name=path.stem)
     package = resources.files("ocp.scenarios")
-    text = package.joinpath(f"{text_name}.toml").read_text(encoding="utf-8")
     base = Path(str(package)) if isinstance(package, Path) else None
-    return parse_scenario(text, source=f"{text_name} (built-in)", base_dir=base, name=text_name)
+    name = str(name_or_path)
+    return parse_scenario(text, source=source, base_dir=base, name=name)
 
 
 def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | None = None,
