@@ -108,6 +108,21 @@ class MomentumModel:
         return self.robot.n_joints
 
 
+def _solve_spd3(a, b) -> ca.SX:
+    """``a^-1 b`` for a symmetric 3x3 ``a`` by its adjugate: a few dozen operations, where a
+    symbolic QR (``ca.solve``) gives expressions (and their derivatives) several times larger."""
+    a00, a01, a02, a11, a12, a22 = a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2]
+    c00 = a11 * a22 - a12 * a12
+    c01 = a02 * a12 - a01 * a22
+    c02 = a01 * a12 - a02 * a11
+    c11 = a00 * a22 - a02 * a02
+    c12 = a01 * a02 - a00 * a12
+    c22 = a00 * a11 - a01 * a01
+    det = a00 * c00 + a01 * c01 + a02 * c02
+    adj = ca.vertcat(ca.horzcat(c00, c01, c02), ca.horzcat(c01, c11, c12), ca.horzcat(c02, c12, c22))
+    return (adj @ b) / det
+
+
 def _build(robot: Robot) -> MomentumModel:
     n, j = robot.n_links, robot.n_joints
     theta = ca.SX.sym("theta", j)
@@ -144,7 +159,7 @@ def _build(robot: Robot) -> MomentumModel:
     a_mat = sum(inertia[i] + masses[i] * (ca.dot(rho[i], rho[i]) * eye - rho[i] @ rho[i].T)
                 for i in range(n))
     b_mat = -sum(inertia[i] @ jw[i] + masses[i] * _skew(rho[i]) @ jv[i] for i in range(n))
-    omega = ca.solve(a_mat, b_mat @ dtheta)
+    omega = _solve_spd3(a_mat, b_mat @ dtheta)
 
     # Independent route for the checks: differentiate positions with CasADi, sum momenta.
     rho_all = ca.horzcat(*rho)

@@ -26,7 +26,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize
 
 from ocp.errors import ReorientError
-from ocp.periodic import cycle_integrator, twist_angle, twist_angle_sx
+from ocp.periodic import cycle_integrator, cycle_rk4, twist_angle, twist_angle_sx
 from ocp.result import Limits
 from ocp.robot import Robot
 from ocp.rotations import quat_multiply, quat_to_matrix
@@ -120,10 +120,9 @@ def _inside(theta0: np.ndarray, a: np.ndarray, b: np.ndarray, limits: Limits, to
 SEARCH_TOL = 1e-8  # integrator tolerance inside the searches: a warm start needs no more
 
 
-def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0,
-                   tol: float = SEARCH_TOL) -> ca.Function:
-    """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.periodic.cycle_integrator`)."""
-    j = robot.n_joints
+def _loop_motion(theta0: np.ndarray, harmonics: int):
+    """``(t, p) -> (theta, dtheta)`` of the loop ``p = [vec(a), vec(b)]`` as SX expressions."""
+    j = len(theta0)
     start = ca.DM(theta0)
 
     def motion(t, p):
@@ -136,7 +135,14 @@ def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int =
             dtheta = dtheta + h * (a * ca.sin(h * t) + b * ca.cos(h * t))
         return theta, dtheta
 
-    return cycle_integrator(robot, motion, 2 * harmonics * j, 2 * math.pi, grid=grid, tol=tol)
+    return motion
+
+
+def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0,
+                   tol: float = SEARCH_TOL) -> ca.Function:
+    """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.periodic.cycle_integrator`)."""
+    return cycle_integrator(robot, _loop_motion(theta0, harmonics), 2 * harmonics * robot.n_joints, 2 * math.pi,
+                            grid=grid, tol=tol)
 
 
 class _LoopSearch:
@@ -146,11 +152,11 @@ class _LoopSearch:
         self.j, self.harmonics = robot.n_joints, harmonics
         self.limits, self.theta0 = limits, theta0
         self.axis = np.asarray(axis_body, float) / np.linalg.norm(axis_body)
-        f = _loop_function(robot, theta0, harmonics)
+        # fixed-step RK4 for the search (the chosen loop is then scaled with CVODES): its turn
+        # and gradient cost 2-4x less than a CVODES adjoint sweep, at ~1e-6 relative accuracy
+        f = cycle_rk4(robot, _loop_motion(theta0, harmonics), 2 * harmonics * self.j, 2 * math.pi)
         p = ca.MX.sym("p", 2 * harmonics * self.j)
-        twist = twist_angle_sx(f(p, 1), self.axis)
-        # the gradient of one scalar: a single adjoint sweep of CVODES (measured 4x cheaper than
-        # the attitude's full Jacobian on a 5-link chain)
+        twist = twist_angle_sx(f(p), self.axis)
         self.fun = ca.Function("loop", [p], [twist, ca.jacobian(twist, p)])
         self.n = 2 * harmonics * self.j
         self._cache: tuple[bytes, tuple[float, np.ndarray]] | None = None

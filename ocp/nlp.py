@@ -126,6 +126,7 @@ class NLP:
     dynamics: ca.Function       # (x, u) -> dx/dt
     wrap_turns: np.ndarray      # final shape = start + 2 pi * wrap_turns
     build_time_s: float
+    interval: ca.Function       # (x0, vec(xc), u, h) -> (defects, x_end, energy, acc, jerk, range rows), SX
 
     @property
     def n_intervals(self) -> int:
@@ -240,7 +241,7 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
                 ubg=np.concatenate([np.zeros(n_eq), np.full(lbg_range.size, np.inf)]),
                 terms=ca.Function("terms", [w], [terms]), dynamics=f,
                 wrap_turns=np.zeros(j, int) if wrap_turns is None else np.asarray(wrap_turns, int),
-                build_time_s=0.0)
+                build_time_s=0.0, interval=interval)
     built.build_time_s = time.perf_counter() - started
     return built
 

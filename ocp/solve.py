@@ -10,14 +10,17 @@ collocation error is what fails.
 from __future__ import annotations
 
 import math
+import os
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
 import casadi as ca
 import numpy as np
 
+from ocp.derivatives import IntervalDerivatives, assembled_options, interval_derivatives
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
 from ocp.nlp import NLP, build_nlp
@@ -68,6 +71,17 @@ class SolverSettings:
         Show IPOPT's own log instead of the compact progress line.
     seed : int
         Seed of any randomised guess.
+    derivatives : {"assembled", "casadi"}
+        ``assembled`` (default): the constraint Jacobian and Lagrangian Hessian are summed from
+        per-interval blocks (:mod:`ocp.derivatives`); ``casadi``: CasADi differentiates the
+        whole NLP graph (the reference; same numbers, slower).
+    compile : {"auto", "always", "never"}
+        Compile the per-interval derivative functions to C (cached on disk, :mod:`ocp.compiled`).
+        ``auto``: when a C compiler is found, unless the environment variable
+        ``REORIENT_COMPILE`` says ``never``; ``always``: fail without a compiler.
+    linear_solver : str
+        IPOPT's linear solver; ``auto`` picks HSL's MA57 when an HSL library is installed
+        (``libhsl``/``libcoinhsl``), else MUMPS.
     """
 
     transcription: str = "radau"
@@ -85,9 +99,16 @@ class SolverSettings:
     ipopt: Mapping[str, Any] = field(default_factory=dict)
     verbose: bool = False
     seed: int = 0
+    derivatives: str = "assembled"
+    compile: str = "auto"
+    linear_solver: str = "auto"
 
     def __post_init__(self) -> None:
         make_transcription(self.transcription, self.degree)  # validates both
+        if self.derivatives not in ("assembled", "casadi"):
+            raise InputError(f"must be assembled or casadi (got {self.derivatives!r})", field="derivatives")
+        if self.compile not in ("auto", "always", "never"):
+            raise InputError(f"must be auto, always or never (got {self.compile!r})", field="compile")
         if self.nodes is not None and not (isinstance(self.nodes, int) and self.nodes >= 2):
             raise InputError(f"must be an integer >= 2 (got {self.nodes!r})", field="nodes")
         if not self.rate_hz > 0:
@@ -107,6 +128,7 @@ class NLPSolution:
     iterations: int
     solve_time_s: float
     stats: dict
+    setup_time_s: float = 0.0   # derivative functions (compiling or loading them) and IPOPT's setup
 
 
 _STATUS_WORDS = {
@@ -182,17 +204,60 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     if progress is not None and not settings.verbose:
         callback = _ProgressCallback(nlp.layout.size, len(nlp.lbg), n_eq, progress, label)
         opts["iteration_callback"] = callback
+    setup_started = time.perf_counter()
+    opts["ipopt.linear_solver"] = pick_linear_solver(settings.linear_solver)
+    derivative_note = "CasADi AD of the NLP graph"
+    if settings.derivatives == "assembled":
+        derivs = _interval_derivatives(nlp.interval, _compile_mode(settings.compile))
+        opts.update(assembled_options(nlp, nlp.interval, derivs))
+        derivative_note = f"assembled per interval, {derivs.note}"
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
     solver = ca.nlpsol("reorient", "ipopt", nlp.nlp, opts)
     started = time.perf_counter()
+    setup = started - setup_started
     sol = solver(x0=w0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
     elapsed = time.perf_counter() - started
     stats = solver.stats()
     status = stats.get("return_status", "unknown")
     ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool)) and k.startswith(("t_", "n_", "iter", "return", "success"))}
+    keep["derivatives"] = derivative_note
+    keep["linear_solver"] = opts["ipopt.linear_solver"]
     return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
-                       iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep)
+                       iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep,
+                       setup_time_s=setup)
+
+
+def _compile_mode(requested: str) -> str:
+    if requested == "auto" and os.environ.get("REORIENT_COMPILE", "").lower() == "never":
+        return "never"
+    return requested
+
+
+def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivatives:
+    """Per-interval derivative functions, reused within a process when the interval is the same."""
+    key = (interval.serialize(), mode)
+    found = _DERIVATIVES.get(key)
+    if found is None:
+        found = interval_derivatives(interval, mode)
+        if len(_DERIVATIVES) > 32:
+            _DERIVATIVES.clear()
+        _DERIVATIVES[key] = found
+    return found
+
+
+_DERIVATIVES: dict[tuple[str, str], IntervalDerivatives] = {}
+
+
+@lru_cache(maxsize=8)
+def pick_linear_solver(requested: str = "auto") -> str:
+    """IPOPT ``linear_solver``: ``requested`` unless ``auto``; then MA57 if HSL is installed, else MUMPS."""
+    if requested != "auto":
+        return requested
+    import ctypes.util
+    if any(ctypes.util.find_library(name) for name in ("hsl", "coinhsl")):
+        return "ma57"
+    return "mumps"
 
 
 def _export_grid(duration: float, rate_hz: float) -> np.ndarray:
@@ -367,6 +432,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         build_time += nlp.build_time_s
         w0 = guess_to_w(nlp, start, duration)
         sol = solve_nlp(nlp, w0, settings, progress, label)
+        build_time += sol.setup_time_s
         solve_time += sol.solve_time_s
         iterations += sol.iterations
         history.append({"nodes": n, "status": sol.status, "iterations": sol.iterations,

@@ -61,7 +61,10 @@ def test_controller_exact_makes_linear_rates_exact(tmp_path):
     lin_plain = plain.verification.extra["linear_rate_error_deg"]
     lin_exact = exact.verification.extra["linear_rate_error_deg"]
     assert lin_plain > 0.05          # a few tenths of a degree at 125 Hz
-    assert lin_exact < 1e-3
+    # a controller interpolating the rates linearly replays exactly what the verification
+    # integrated: only the (verified) collocation error remains
+    assert lin_exact == pytest.approx(exact.verification.attitude_error_deg, abs=1e-6)
+    assert lin_exact < 0.01
     assert exact.success
     n = round(exact.duration * 125)
     assert exact.duration == pytest.approx(n / 125, abs=1e-12)  # whole samples

@@ -1,0 +1,227 @@
+"""Exact NLP derivatives assembled from per-interval blocks (optionally compiled).
+
+Every nonlinear constraint row and objective term of the NLP (:mod:`ocp.nlp`) belongs to one
+mesh interval ``k`` and depends only on that interval's inputs
+
+    v_k = [x_k (nx), vec(stage states) (nx ns), u_k (nu), h (1)]          (nv,)
+
+which are the decision variables times constant scale factors (``h = T / N``). So the
+constraint Jacobian and the Lagrangian Hessian are sums of small blocks:
+
+    J = sum_k  R_k  J_k(v_k)  S_k            H = sum_k  S_k'  H_k(v_k, mu_k)  S_k
+
+with ``J_k = d out / d v`` and ``H_k = d2 (mu' out) / d v2`` of the interval function's stacked
+outputs ``out`` (no,), ``mu_k`` the multipliers of those outputs (constraint multipliers times
+the row scales, and the objective weights), ``S_k`` the selection and scaling of the variables
+and ``R_k`` of the rows. The only other rows are linear (continuity's ``x_{k+1}`` part and the
+terminal attitude), whose Jacobian entries are constants and whose Hessian is zero.
+
+``J_k`` and ``H_k`` are two small SX functions whose size does not depend on ``N``; they are
+mapped over the intervals, and one constant sparse matrix per derivative places, scales and sums
+their nonzeros into IPOPT's sparsity pattern. The two functions can be compiled to C
+(:mod:`ocp.compiled`, cached on disk), which is where the speed comes from: compiling them costs
+the same for 25 intervals as for 800.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from scipy import sparse
+
+__all__ = ["IntervalDerivatives", "interval_derivatives", "assembled_options"]
+
+
+@dataclass(frozen=True)
+class IntervalDerivatives:
+    """The per-interval derivative functions and their sparsity.
+
+    Attributes
+    ----------
+    jac : casadi.Function
+        ``v (nv,) -> nonzeros of d out / d v (nnz_j,)``.
+    hess : casadi.Function
+        ``v (nv,), mu (no,) -> nonzeros of d2 (mu' out) / d v2 (nnz_h,)``, both triangles.
+    jac_rows, jac_cols : ndarray of int, shape (nnz_j,)
+        Output row and input column of each Jacobian nonzero.
+    hess_rows, hess_cols : ndarray of int, shape (nnz_h,)
+    compiled : bool
+    note : str
+        How the functions were obtained (compiled now, loaded from the cache, interpreted).
+    """
+
+    jac: ca.Function
+    hess: ca.Function
+    jac_rows: np.ndarray
+    jac_cols: np.ndarray
+    hess_rows: np.ndarray
+    hess_cols: np.ndarray
+    compiled: bool
+    note: str
+
+
+def interval_derivatives(interval: ca.Function, compile: str = "never") -> IntervalDerivatives:
+    """``J_k`` and ``H_k`` of the NLP's interval function (module docstring).
+
+    Parameters
+    ----------
+    interval : casadi.Function
+        ``(x0, vec(xc), u, h) -> outputs``, SX, as built by :func:`ocp.nlp.build_nlp`.
+    compile : {"never", "auto", "always"}
+        ``auto`` compiles when a C compiler is found and otherwise interprets; ``always``
+        raises :class:`~ocp.errors.ReorientError` without one.
+    """
+    sizes = [interval.size1_in(i) for i in range(interval.n_in())]
+    v = ca.SX.sym("v", sum(sizes))
+    parts, offset = [], 0
+    for size in sizes:
+        parts.append(v[offset:offset + size])
+        offset += size
+    out = ca.vertcat(*interval.call(parts))
+    mu = ca.SX.sym("mu", out.size1())
+    jac = ca.jacobian(out, v)
+    hess = ca.hessian(ca.dot(mu, out), v)[0]
+    jac_rows, jac_cols = (np.asarray(a, int) for a in jac.sparsity().get_triplet())
+    hess_rows, hess_cols = (np.asarray(a, int) for a in hess.sparsity().get_triplet())
+    jac_fn = ca.Function("interval_jac", [v], [ca.vertcat(*jac.nonzeros())])
+    hess_fn = ca.Function("interval_hess", [v, mu], [ca.vertcat(*hess.nonzeros())])
+    note = "interpreted (CasADi SX)"
+    compiled = False
+    if compile != "never":
+        from ocp.compiled import compile_functions, find_compiler
+        if compile == "always" or find_compiler() is not None:
+            lib = compile_functions([jac_fn, hess_fn])
+            jac_fn, hess_fn = lib.functions
+            compiled = True
+            note = (f"compiled, loaded from the cache ({lib.seconds:.2f} s)" if lib.cached
+                    else f"compiled now ({lib.seconds:.1f} s, cached for next time)")
+        else:
+            note = "interpreted (no C compiler found)"
+    return IntervalDerivatives(jac_fn, hess_fn, jac_rows, jac_cols, hess_rows, hess_cols, compiled, note)
+
+
+def _to_dm(matrix: sparse.spmatrix) -> ca.DM:
+    csc = sparse.csc_matrix(matrix)
+    csc.sum_duplicates()
+    csc.sort_indices()
+    sp = ca.Sparsity(csc.shape[0], csc.shape[1], csc.indptr.tolist(), csc.indices.tolist())
+    return ca.DM(sp, csc.data)
+
+
+def _pattern(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tuple[ca.Sparsity, np.ndarray]:
+    """CCS sparsity of the entries (rows, cols) and the nonzero index of each entry."""
+    keys = cols.astype(np.int64) * n_rows + rows
+    unique, where = np.unique(keys, return_inverse=True)
+    u_cols, u_rows = unique // n_rows, unique % n_rows
+    colind = np.searchsorted(u_cols, np.arange(n_cols + 1))
+    return ca.Sparsity(n_rows, n_cols, colind.tolist(), u_rows.tolist()), where
+
+
+def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivatives) -> dict:
+    """``jac_g`` and ``hess_lag`` nlpsol options for ``nlp`` (an :class:`ocp.nlp.NLP`).
+
+    The interval outputs are, in order: defects (nx ns), end state (nx), energy, acceleration,
+    jerk (1 each), range rows (nr); the rows of ``g`` are the defects, the continuity, the
+    terminal attitude (3) and the range rows (see :mod:`ocp.nlp`).
+    """
+    layout, problem = nlp.layout, nlp.problem
+    n, ns, nx, nu = layout.n_intervals, layout.n_stage, layout.nx, layout.nu
+    sx, su = layout.sx, layout.su
+    nd = nx * ns
+    no = interval.numel_out()
+    nr = no - nd - nx - 3
+    nv = nx + nd + nu + 1
+    nw, ng = layout.size, nlp.lbg.size
+    free = layout.free_time
+    off_s = int(free)
+    off_c = off_s + nx * (n + 1)
+    off_u = off_c + nd * n
+    c0, t0 = nd * n, nd * n + nx * n
+    r0 = t0 + 3
+
+    # variable of local input a in interval k, and its scale (-1: not a variable)
+    k_idx = np.arange(n)
+    var = np.empty((nv, n), np.int64)
+    scale = np.empty(nv)
+    var[:nx] = off_s + k_idx * nx + np.arange(nx)[:, None]
+    scale[:nx] = sx
+    var[nx:nx + nd] = off_c + k_idx * nd + np.arange(nd)[:, None]
+    scale[nx:nx + nd] = np.tile(sx, ns)
+    var[nx + nd:nv - 1] = off_u + k_idx * nu + np.arange(nu)[:, None]
+    scale[nx + nd:nv - 1] = su
+    var[nv - 1] = 0 if free else -1
+    scale[nv - 1] = 1.0 / n if free else 0.0
+
+    # constraint row of local output o in interval k, and its scale (-1: objective term)
+    row = np.full((no, n), -1, np.int64)
+    row_scale = np.ones(no)
+    row[:nd] = k_idx * nd + np.arange(nd)[:, None]
+    row[nd:nd + nx] = c0 + k_idx * nx + np.arange(nx)[:, None]
+    row_scale[nd:nd + nx] = -1.0 / sx
+    row[nd + nx + 3:] = r0 + k_idx * nr + np.arange(nr)[:, None]
+
+    # Jacobian: local nonzero e of interval k sits at position k * nnz_j + e of the mapped output
+    jr, jc = derivatives.jac_rows, derivatives.jac_cols
+    nnz_j = jr.size
+    g_rows = row[jr, :]                       # (nnz_j, n)
+    g_cols = var[jc, :]
+    factor = (row_scale[jr] * scale[jc])[:, None] * np.ones((1, n))
+    keep = (g_rows >= 0) & (g_cols >= 0) & (factor != 0)
+    local = (np.arange(n)[None, :] * nnz_j + np.arange(nnz_j)[:, None])
+    # constant entries: +x_{k+1} in continuity (scaled by sx / sx = 1) and the terminal attitude
+    q_t = problem.target_quaternion
+    tw, tv = float(q_t[0]), np.asarray(q_t[1:], float)
+    cross = np.array([[0.0, -tv[2], tv[1]], [tv[2], 0.0, -tv[0]], [-tv[1], tv[0], 0.0]])
+    terminal = np.column_stack([-tv, tw * np.eye(3) - cross])       # d terminal / d q (3, 4)
+    c_rows = np.concatenate([(c0 + k_idx * nx + np.arange(nx)[:, None]).ravel(order="F"),
+                             np.repeat(t0 + np.arange(3), 4)])
+    c_cols = np.concatenate([(off_s + (k_idx + 1) * nx + np.arange(nx)[:, None]).ravel(order="F"),
+                             np.tile(off_s + n * nx + np.arange(4), 3)])
+    c_vals = np.concatenate([np.ones(nx * n), terminal.ravel() * sx[np.tile(np.arange(4), 3)]])
+    all_rows = np.concatenate([g_rows[keep], c_rows])
+    all_cols = np.concatenate([g_cols[keep], c_cols])
+    jac_sp, where = _pattern(ng, nw, all_rows, all_cols)
+    n_var = int(keep.sum())
+    assemble_j = _to_dm(sparse.coo_matrix((factor[keep], (where[:n_var], local[keep])),
+                                          shape=(jac_sp.nnz(), nnz_j * n)))
+    const_j = np.zeros(jac_sp.nnz())
+    np.add.at(const_j, where[n_var:], c_vals)
+
+    # Hessian: keep the entries that land in the upper triangle of the global matrix
+    hr, hc = derivatives.hess_rows, derivatives.hess_cols
+    nnz_h = hr.size
+    h_rows, h_cols = var[hr, :], var[hc, :]
+    h_factor = (scale[hr] * scale[hc])[:, None] * np.ones((1, n))
+    h_keep = (h_rows >= 0) & (h_cols >= 0) & (h_rows <= h_cols) & (h_factor != 0)
+    h_local = (np.arange(n)[None, :] * nnz_h + np.arange(nnz_h)[:, None])
+    hess_sp, h_where = _pattern(nw, nw, h_rows[h_keep], h_cols[h_keep])
+    assemble_h = _to_dm(sparse.coo_matrix((h_factor[h_keep], (h_where, h_local[h_keep])),
+                                          shape=(hess_sp.nnz(), nnz_h * n)))
+
+    # the same interval inputs as the NLP's own expressions
+    w = ca.MX.sym("x", nw)
+    p = ca.MX.sym("p", 0, 1)
+    t_sym, zs, zc, zu = layout.split(w)
+    step = (t_sym if free else problem.duration) / n
+    states = zs[:, :n] * ca.DM(np.tile(sx[:, None], (1, n)))
+    stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
+    controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
+    inputs = ca.vertcat(states, stages, controls, ca.repmat(step, 1, n))
+    g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
+    jac_nz = ca.mtimes(assemble_j, ca.vec(derivatives.jac.map(n, "serial")(inputs))) + ca.DM(const_j)
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, ca.MX(jac_sp, jac_nz)], ["x", "p"], ["g", "jac_g_x"])
+
+    lam_f = ca.MX.sym("lam_f")
+    lam_g = ca.MX.sym("lam_g", ng)
+    weights = problem.objective
+    objective_mu = ca.vertcat(*(lam_f * weights.get(name, 0.0) for name in ("energy", "acceleration", "jerk")))
+    mu = ca.vertcat(ca.reshape(lam_g[:c0], nd, n),
+                    ca.reshape(lam_g[c0:t0], nx, n) * ca.DM(np.tile(row_scale[nd:nd + nx, None], (1, n))),
+                    ca.repmat(objective_mu, 1, n),
+                    ca.reshape(lam_g[r0:r0 + nr * n], nr, n))
+    hess_nz = ca.mtimes(assemble_h, ca.vec(derivatives.hess.map(n, "serial")(inputs, mu)))
+    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.MX(hess_sp, hess_nz)],
+                           ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
+    return {"jac_g": jac_g, "hess_lag": hess_lag}

@@ -1,0 +1,141 @@
+"""Assembled and compiled NLP derivatives against CasADi's own AD of the whole NLP graph.
+
+The assembled Jacobian and Hessian (:mod:`ocp.derivatives`) are built from per-interval
+blocks; CasADi's reference differentiates the full MX graph. Both are exact, so they must agree
+to rounding (1e-12 relative to the largest entry) on the same sparsity, at random points, for
+every kind of row: defects, continuity, terminal attitude, position-range rows (acceleration
+and jerk control), free and fixed duration, and every transcription. The compiled functions
+(:mod:`ocp.compiled`, C code through the C compiler) must give the interpreted numbers to 1e-12.
+"""
+
+from __future__ import annotations
+
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import ocp
+from ocp.compiled import compile_functions, find_compiler
+from ocp.derivatives import assembled_options, interval_derivatives
+from ocp.nlp import build_nlp
+from ocp.problem import ReorientationProblem
+from ocp.result import Limits
+from ocp.scenario import load_scenario
+from ocp.solve import SolverSettings, solve
+from ocp.transcription import make_transcription
+
+REL = 1e-12
+needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+
+
+def _problem(robot_name: str, control: str = "acceleration", fixed: bool = False, ranges: bool = True):
+    robot = ocp.load_robot(robot_name)
+    limits = Limits.from_robot(robot)
+    if ranges:
+        limits = Limits(position=np.tile([-1.2, 1.5], (robot.n_joints, 1)), velocity=limits.velocity,
+                        acceleration=limits.acceleration)
+    half = 0.6
+    target = [math.cos(half), 0.48 * math.sin(half), -0.6 * math.sin(half), 0.64 * math.sin(half)]
+    return ReorientationProblem(robot=robot, initial_quaternion=np.array([1.0, 0, 0, 0]), target_quaternion=target,
+                                joint_start=np.zeros(robot.n_joints), limits=limits,
+                                duration=1.5 if fixed else (0.1, 60.0), control=control,
+                                objective={"time": 1.0, "energy": 0.3, "acceleration": 1e-3,
+                                           **({"jerk": 1e-6} if control == "jerk" else {})},
+                                jerk_limit=np.full(robot.n_joints, 5e3) if control == "jerk" else None)
+
+
+def _dense(m) -> np.ndarray:
+    return np.asarray(ca.densify(ca.DM(m)))
+
+
+CASES = [("planar3", "radau", 3, "acceleration", False), ("spatial4", "radau", 3, "acceleration", False),
+         ("planar3", "legendre", 2, "acceleration", True), ("planar3", "trapezoidal", 3, "acceleration", False),
+         ("planar3", "radau", 3, "jerk", False), ("spatial4", "legendre", 3, "jerk", True)]
+
+
+@pytest.mark.parametrize("robot_name,scheme,degree,control,fixed", CASES)
+def test_assembled_derivatives_equal_casadi_ad_of_the_whole_nlp(robot_name, scheme, degree, control, fixed):
+    problem = _problem(robot_name, control, fixed)
+    nlp = build_nlp(problem, make_transcription(scheme, degree), 7)
+    derivs = interval_derivatives(nlp.interval, "never")
+    opts = assembled_options(nlp, nlp.interval, derivs)
+    ref = ca.nlpsol("ref", "ipopt", nlp.nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
+    rng = np.random.default_rng(11)
+    for _ in range(3):
+        w = rng.uniform(-0.8, 0.8, nlp.layout.size)
+        if nlp.layout.free_time:
+            w[0] = rng.uniform(0.5, 3.0)
+        lam_g = rng.normal(size=nlp.lbg.size)
+        lam_f = rng.uniform(0.5, 2.0)
+        g_ref, jac_ref = ref.get_function("nlp_jac_g")(w, [])
+        g_asm, jac_asm = opts["jac_g"](w, [])
+        np.testing.assert_array_equal(np.asarray(g_asm), np.asarray(g_ref))
+        scale = np.max(np.abs(_dense(jac_ref)))
+        assert np.max(np.abs(_dense(jac_asm) - _dense(jac_ref))) <= REL * scale
+        h_ref = ref.get_function("nlp_hess_l")(w, [], lam_f, lam_g)
+        h_asm = opts["hess_lag"](w, [], lam_f, lam_g)
+        assert h_asm.sparsity().is_triu()
+        scale = np.max(np.abs(_dense(h_ref)))
+        assert scale > 0
+        assert np.max(np.abs(_dense(h_asm) - _dense(h_ref))) <= REL * scale
+
+
+@needs_cc
+@pytest.mark.parametrize("robot_name", ["planar3", "spatial4"])
+def test_compiled_functions_equal_interpreted_ones_and_are_cached(robot_name, tmp_path, monkeypatch):
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path))
+    nlp = build_nlp(_problem(robot_name), make_transcription("radau", 3), 5)
+    plain = interval_derivatives(nlp.interval, "never")
+    first = compile_functions([plain.jac, plain.hess])
+    again = compile_functions([plain.jac, plain.hess])
+    assert not first.cached and again.cached and first.path == again.path and first.path.exists()
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        v = rng.uniform(-1.0, 1.0, plain.jac.size1_in(0))
+        mu = rng.normal(size=plain.hess.size1_in(1))
+        for interp, comp in ((plain.jac(v), again.functions[0](v)),
+                             (plain.hess(v, mu), again.functions[1](v, mu))):
+            a, b = np.asarray(interp).ravel(), np.asarray(comp).ravel()
+            assert np.max(np.abs(a - b)) <= REL * max(1.0, np.max(np.abs(a)))
+
+
+@needs_cc
+def test_compile_auto_uses_the_cache_and_always_compiles(tmp_path, monkeypatch):
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path))
+    nlp = build_nlp(_problem("planar3"), make_transcription("radau", 3), 5)
+    made = interval_derivatives(nlp.interval, "always")
+    assert made.compiled and "compiled now" in made.note
+    loaded = interval_derivatives(nlp.interval, "auto")
+    assert loaded.compiled and "from the cache" in loaded.note
+    assert len(list(tmp_path.glob("reorient_*.so"))) == 1
+
+
+def test_no_compiler_auto_interprets_and_always_fails(monkeypatch):
+    import ocp.compiled as compiled
+    monkeypatch.setattr(compiled, "find_compiler", lambda: None)
+    nlp = build_nlp(_problem("planar3"), make_transcription("radau", 3), 5)
+    assert not interval_derivatives(nlp.interval, "auto").compiled
+    with pytest.raises(ocp.ReorientError, match="no C compiler"):
+        interval_derivatives(nlp.interval, "always")
+
+
+def test_every_derivative_mode_finds_the_same_optimum():
+    problem = load_scenario("planar3-flip")
+    results = {mode: solve(problem, SolverSettings(nodes=40, max_refinements=0, derivatives=d, compile=c))
+               for mode, (d, c) in {"casadi": ("casadi", "never"), "assembled": ("assembled", "never"),
+                                    "compiled": ("assembled", "auto")}.items()}
+    ref = results["casadi"]
+    assert ref.success
+    for mode, res in results.items():
+        assert res.success, mode
+        assert res.duration == pytest.approx(ref.duration, rel=1e-9), mode
+    assert "assembled" in results["compiled"].params["ipopt_stats"]["derivatives"]
+
+
+def test_bad_derivative_settings_name_the_field():
+    with pytest.raises(ocp.InputError, match="derivatives"):
+        SolverSettings(derivatives="finite")
+    with pytest.raises(ocp.InputError, match="compile"):
+        SolverSettings(compile="sometimes")
