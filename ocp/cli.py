@@ -121,6 +121,14 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit (default 3000)")
     sol.add_argument("--ipopt", action="append", default=[], metavar="KEY=VALUE",
                      help="extra IPOPT option, repeatable (e.g. --ipopt linear_solver=ma57)")
+    sol.add_argument("--compile", choices=("auto", "always", "never"), default="auto",
+                     help="compile the per-interval derivative functions to C, cached on disk (default auto: "
+                          "when a C compiler is found)")
+    sol.add_argument("--derivatives", choices=("assembled", "casadi"), default="assembled",
+                     help="NLP Jacobian/Hessian summed from per-interval blocks (default) or CasADi's AD of the "
+                          "whole NLP (reference)")
+    sol.add_argument("--linear-solver", default="auto", metavar="NAME",
+                     help="IPOPT linear solver (default auto: ma57 when an HSL library is installed, else mumps)")
     sol.add_argument("--seed", type=int, default=0, help="seed of the warm start search (default 0)")
     sol.add_argument("--starts", type=int, default=1, metavar="K",
                      help="multi-start: K seeded loop warm starts, keep the best verified plan (default 1)")
@@ -268,7 +276,8 @@ def _run_solve(args: argparse.Namespace) -> int:
     settings = SolverSettings(transcription=args.transcription, degree=args.degree, nodes=args.nodes,
                               tolerance_deg=args.tolerance, rate_hz=args.rate, controller_exact=args.controller_exact,
                               max_iter=args.max_iter, ipopt=_ipopt_options(args.ipopt), verbose=args.verbose,
-                              seed=args.seed)
+                              seed=args.seed, compile=args.compile, derivatives=args.derivatives,
+                              linear_solver=args.linear_solver)
     out = args.out or Path("out") / problem.name
     _check_out(out, [Path(warm)] if warm not in GUESS_STRATEGIES else [])
     print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
@@ -541,8 +550,11 @@ def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
     if result.method == "ocp":
         obj = ", ".join(f"{k} {v:.4g}" for k, v in result.objective.items() if v)
         lines.append(f"  mesh: {p['transcription']}, {p['nodes']} intervals; warm start {p['warm_start']}; "
-                     f"{result.iterations} IPOPT iterations; build {result.build_time_s:.2f} s, "
-                     f"solve {result.solve_time_s:.2f} s")
+                     f"{result.iterations} IPOPT iterations; warm start {p.get('guess_time_s', 0.0):.2f} s, "
+                     f"build {result.build_time_s:.2f} s, solve {result.solve_time_s:.2f} s")
+        stats = p.get("ipopt_stats", {})
+        if "derivatives" in stats:
+            lines.append(f"  derivatives: {stats['derivatives']}; linear solver {stats.get('linear_solver', '?')}")
         lines.append(f"  plan: duration {result.duration:.4f} s; objective terms: {obj}")
     if "amplitudes" in p:
         amps = ", ".join(f"{a:.4f}" for a in np.ravel(p["amplitudes"]))

@@ -1,10 +1,17 @@
 """Multi-start: several seeded warm starts solved in parallel processes; the best verified plan wins.
 
-Start ``k`` uses the elliptic-loop warm start (:mod:`ocp.loops`) turning the way round ``k % 2``
-with ``k // 2`` extra, smaller loops, and loop-search seed ``settings.seed + k``: different
-numbers of loops lead IPOPT to different local optima. Each start is a complete
-:func:`ocp.solve.solve` (with its own verification). Results depend on the seeds only, not on
-the number of worker processes.
+Start ``k`` turns the way round ``k % 2`` (a 180 deg turn has two equally long ways, with
+different local optima) from a warm start of one of two families, since a many-loop landscape
+has many local optima and one family rarely finds the best of them:
+
+* ``k`` = 0, 1: the elliptic-loop warm start (:mod:`ocp.loops`), loop-search seed ``seed + k``;
+* ``k`` = 2, 3: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`), which move both
+  joints at once in a different pattern (falling back to loops with one extra loop where the
+  sinusoid finds nothing);
+* ``k`` >= 4: loops with ``(k - 2) // 2`` extra, smaller loops, seed ``seed + k``.
+
+Each start is a complete :func:`ocp.solve.solve` (with its own verification). Results depend on
+the seeds only, not on the number of worker processes.
 """
 
 from __future__ import annotations
@@ -28,11 +35,28 @@ def start_guess(problem: ReorientationProblem, k: int, seed: int):
     from ocp.loops import plan_loops
     angle = problem.turn_angle
     turn = angle if k % 2 == 0 or abs(angle) < 1e-12 else angle - 2 * math.pi
+    extra = 0 if k < 2 else max(1, (k - 2) // 2)
+    if k in (2, 3):
+        try:
+            return _sinusoid_start(problem, k, turn, seed)
+        except ReorientError:
+            pass  # no sinusoid turns this robot toward the target: loops with an extra loop instead
     _, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
                                               problem.turn_axis_world, turn, problem.joint_start, seed=seed + k,
-                                              extra_loops=k // 2)
+                                              extra_loops=extra)
     return guess_from_arrays(t, q, th, dth, ddth, f"start {k}: loops ({math.degrees(turn):+.0f} deg, "
                                                   f"{loop.loops} loops, {loop.duration:.3g} s)")
+
+
+def _sinusoid_start(problem: ReorientationProblem, k: int, turn: float, seed: int):
+    from baselines.sinusoid import plan_sinusoid  # baselines build on ocp, not the reverse
+    res = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world, turn,
+                        theta0=problem.joint_start, starts=1, seed=seed + k)
+    if res.status != "ok":
+        raise ReorientError(res.message)
+    return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
+                             f"start {k}: sinusoid ({math.degrees(turn):+.0f} deg, {res.params['cycles']} cycles, "
+                             f"{res.duration:.3g} s)")
 
 
 def _one(args: tuple) -> Result | str:

@@ -24,9 +24,12 @@ def test_same_best_with_one_and_two_workers():
 
 def test_starts_differ():
     problem = load_scenario("planar3-flip")
-    guesses = [start_guess(problem, k, seed=0) for k in range(3)]
-    assert guesses[0].source != guesses[1].source != guesses[2].source
-    assert guesses[2].duration > guesses[0].duration   # start 2 has one extra (smaller) loop
+    guesses = [start_guess(problem, k, seed=0) for k in range(5)]
+    assert len({g.source for g in guesses}) == 5
+    assert {"-180 deg" in guesses[0].source, "-180 deg" in guesses[1].source} == {True, False}  # both ways round
+    assert "sinusoid" in guesses[2].source and "sinusoid" in guesses[3].source
+    assert "loops" in guesses[4].source
+    assert guesses[4].duration > guesses[0].duration   # start 4 has one extra (smaller) loop
 
 
 def test_multistart_cli(tmp_path, capsys):
