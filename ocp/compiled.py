@@ -26,7 +26,8 @@ import casadi as ca
 
 from ocp.errors import ReorientError
 
-__all__ = ["cache_dir", "find_compiler", "compile_functions", "CompiledLibrary", "COMPILE_FLAGS"]
+__all__ = ["cache_dir", "find_compiler", "compile_functions", "compile_mode", "maybe_compiled", "CompiledLibrary",
+           "COMPILE_FLAGS"]
 
 COMPILE_FLAGS = ("-O0", "-fPIC", "-shared")
 
@@ -101,3 +102,18 @@ def compile_functions(functions: Sequence[ca.Function], compiler: str | None = N
             os.replace(so_tmp, path)
     loaded = tuple(ca.external(fn.name(), str(path)) for fn in functions)
     return CompiledLibrary(functions=loaded, path=path, cached=cached, seconds=time.perf_counter() - started)
+
+
+def compile_mode(requested: str = "auto") -> str:
+    """``requested``, except that ``auto`` becomes ``never`` when ``$REORIENT_COMPILE`` is ``never``."""
+    if requested == "auto" and os.environ.get("REORIENT_COMPILE", "").lower() == "never":
+        return "never"
+    return requested
+
+
+def maybe_compiled(function: ca.Function, mode: str = "auto") -> ca.Function:
+    """``function`` compiled (cached) when ``mode`` allows and a compiler exists, else itself."""
+    mode = compile_mode(mode)
+    if mode == "never" or (mode == "auto" and find_compiler() is None):
+        return function
+    return compile_functions([function]).functions[0]

@@ -26,6 +26,7 @@ import numpy as np
 from scipy.optimize import brentq, minimize
 
 from ocp.errors import ReorientError
+from ocp.compiled import maybe_compiled
 from ocp.periodic import cycle_integrator, cycle_rk4, twist_angle, twist_angle_sx
 from ocp.result import Limits
 from ocp.robot import Robot
@@ -157,7 +158,8 @@ class _LoopSearch:
         f = cycle_rk4(robot, _loop_motion(theta0, harmonics), 2 * harmonics * self.j, 2 * math.pi)
         p = ca.MX.sym("p", 2 * harmonics * self.j)
         twist = twist_angle_sx(f(p), self.axis)
-        self.fun = ca.Function("loop", [p], [twist, ca.jacobian(twist, p)])
+        # compiled (and cached on disk) when a C compiler is found: 5-10x faster evaluations
+        self.fun = maybe_compiled(ca.Function("loop_turn", [p], [twist, ca.jacobian(twist, p)]))
         self.n = 2 * harmonics * self.j
         self._cache: tuple[bytes, tuple[float, np.ndarray]] | None = None
         self.bounds = [(-COEF_BOUND, COEF_BOUND)] * self.n + [(1e-3, 1e3)]

@@ -10,7 +10,6 @@ collocation error is what fails.
 from __future__ import annotations
 
 import math
-import os
 import time
 from dataclasses import dataclass, field
 from functools import lru_cache
@@ -20,6 +19,7 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
+from ocp.compiled import compile_mode
 from ocp.derivatives import IntervalDerivatives, assembled_options, interval_derivatives
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
@@ -208,7 +208,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     opts["ipopt.linear_solver"] = pick_linear_solver(settings.linear_solver)
     derivative_note = "CasADi AD of the NLP graph"
     if settings.derivatives == "assembled":
-        derivs = _interval_derivatives(nlp.interval, _compile_mode(settings.compile))
+        derivs = _interval_derivatives(nlp.interval, compile_mode(settings.compile))
         opts.update(assembled_options(nlp, nlp.interval, derivs))
         derivative_note = f"assembled per interval, {derivs.note}"
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
@@ -226,12 +226,6 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
                        iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep,
                        setup_time_s=setup)
-
-
-def _compile_mode(requested: str) -> str:
-    if requested == "auto" and os.environ.get("REORIENT_COMPILE", "").lower() == "never":
-        return "never"
-    return requested
 
 
 def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivatives:
