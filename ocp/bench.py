@@ -1,7 +1,9 @@
 """``reorient bench``: end-to-end timings of ``reorient solve`` on the built-in scenarios.
 
 Each run is a fresh ``reorient solve`` process (start-up, warm start, solve, verification and
-export included), timed from outside; the table reports medians when ``--repeat`` > 1.
+export included), timed from outside; the table reports medians when ``--repeat`` > 1. Every run
+is a self-contained task of :func:`ocp.executor.run_tasks` (its own temporary directory, a row
+dict back), so runs can go to ``jobs`` local processes or to the workers of a Dask cluster.
 """
 
 from __future__ import annotations
@@ -15,21 +17,28 @@ import time
 from pathlib import Path
 from typing import Callable
 
+from ocp.errors import InputError, ReorientError
+from ocp.executor import TaskDone, raise_failure, run_tasks
+
 __all__ = ["run_bench", "bench_table"]
 
 COLUMNS = ("scenario", "N", "degree", "build s", "solve s", "iterations", "duration T s", "attitude error deg",
            "verified", "wall s")
 
 
-def _one(scenario: str, workdir: Path) -> dict:
-    out = workdir / scenario
-    started = time.perf_counter()
-    proc = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", scenario, "--no-plots", "--out", str(out)],
-                          capture_output=True, text=True)
-    wall = time.perf_counter() - started
-    if proc.returncode == 2:
-        raise RuntimeError(f"bench: {scenario}: {proc.stderr.strip().splitlines()[-1]}")
-    summary = json.loads((out / "summary.json").read_text())
+def _one(scenario: str) -> dict:
+    """One timed ``reorient solve SCENARIO`` process, wherever this task runs; its table row."""
+    with tempfile.TemporaryDirectory(prefix="reorient-bench-") as tmp:
+        out = Path(tmp) / scenario
+        started = time.perf_counter()
+        proc = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", scenario, "--no-plots", "--out", str(out)],
+                              capture_output=True, text=True)
+        wall = time.perf_counter() - started
+        if proc.returncode == 2 or not (out / "summary.json").is_file():
+            last = (proc.stderr.strip().splitlines() or [f"exit code {proc.returncode}"])[-1].removeprefix("reorient: ")
+            error = InputError if proc.returncode == 2 else ReorientError  # bad name vs a crashed solve
+            raise error(f"bench: {scenario}: {last}")
+        summary = json.loads((out / "summary.json").read_text())
     return {"scenario": scenario, "N": summary["params"]["nodes"], "degree": summary["params"]["degree"],
             "build s": summary["build_time_s"], "solve s": summary["solve_time_s"], "iterations": summary["iterations"],
             "duration T s": summary["duration"], "attitude error deg": summary["attitude_error_deg"],
@@ -48,27 +57,51 @@ def bench_table(rows: list[dict]) -> str:
     return head + "".join("| " + " | ".join(fmt(r[c]) for c in COLUMNS) + " |\n" for r in rows)
 
 
-def run_bench(scenarios: list[str] | None, repeat: int, out: Path, progress: Callable[[str], None]) -> int:
-    """Run, print and write the table; exit code 1 if any scenario failed to verify."""
+def run_bench(scenarios: list[str] | None, repeat: int, out: Path, progress: Callable[[str], None],
+              jobs: int = 1, scheduler: str | None = None) -> int:
+    """Run, print and write the table; exit code 1 if any scenario failed to verify.
+
+    Parameters
+    ----------
+    scenarios : list of str, optional
+        Scenario names (default every built-in one).
+    repeat : int
+        Runs per scenario; the table has their medians.
+    out : Path
+        The markdown file to write.
+    progress : callable
+        One line per finished run.
+    jobs, scheduler
+        Where the runs go (:func:`ocp.executor.run_tasks`). Parallel runs on one machine share
+        its cores, so their times are not those of runs made one at a time.
+    """
     from ocp.scenario import builtin_scenarios
     names = scenarios or builtin_scenarios()
+    repeat = max(1, repeat)
+    tasks = [name for name in names for _ in range(repeat)]
+
+    def report(done: TaskDone) -> None:
+        run = done.index % repeat + 1
+        what = done.value if done.failed else f"wall {done.value['wall s']:.1f} s"
+        progress(f"bench: {done.done}/{done.total} done: {tasks[done.index]} run {run}/{repeat}: {what}")
+
+    results = run_tasks(_one, tasks, jobs=jobs, scheduler=scheduler, progress=report)
+    raise_failure(results)
     rows = []
-    with tempfile.TemporaryDirectory() as tmp:
-        for name in names:
-            runs = []
-            for k in range(max(1, repeat)):
-                progress(f"bench: {name} run {k + 1}/{repeat}")
-                runs.append(_one(name, Path(tmp)))
-            row = dict(runs[-1])
-            for key in ("build s", "solve s", "wall s"):
-                row[key] = statistics.median(r[key] for r in runs)
-            row["verified"] = all(r["verified"] for r in runs)
-            rows.append(row)
+    for k in range(len(names)):
+        runs = results[k * repeat:(k + 1) * repeat]
+        row = dict(runs[-1])
+        for key in ("build s", "solve s", "wall s"):
+            row[key] = statistics.median(r[key] for r in runs)
+        row["verified"] = all(r["verified"] for r in runs)
+        rows.append(row)
     table = bench_table(rows)
     print(table)
     out.parent.mkdir(parents=True, exist_ok=True)
-    note = (f"Generated by `reorient bench{' --repeat ' + str(repeat) if repeat > 1 else ''}` on a "
-            f"{_machine()}; times are medians of {max(1, repeat)} run(s), wall = the whole `reorient solve` process.\n\n")
+    where = (f"on the workers of the Dask cluster at {scheduler}" if scheduler else
+             f"on a {_machine()}" + (f", {jobs} runs at a time" if jobs > 1 else ""))
+    note = (f"Generated by `reorient bench{' --repeat ' + str(repeat) if repeat > 1 else ''}` {where}; "
+            f"times are medians of {repeat} run(s), wall = the whole `reorient solve` process.\n\n")
     out.write_text("# reorient bench\n\n" + note + table, encoding="utf-8")
     return 0 if all(r["verified"] for r in rows) else 1
 

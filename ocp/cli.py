@@ -49,6 +49,18 @@ def _progress(line: str) -> None:
     print(f"  {line}", file=sys.stderr, flush=True)
 
 
+_SCHEDULER_HELP = ("run {what} on the Dask cluster whose scheduler is at ADDRESS (e.g. tcp://HOST:8786) instead of "
+                   "local processes; --jobs is then ignored (needs reorient[dask])")
+
+
+def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True) -> None:
+    """``--jobs J`` and ``--scheduler ADDRESS``: where ``what`` (independent tasks) run."""
+    if jobs:
+        parser.add_argument("--jobs", type=int, default=1, metavar="J",
+                            help=f"parallel local processes for {what} (default 1)")
+    parser.add_argument("--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP.format(what=what))
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
@@ -125,6 +137,7 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--starts", type=int, default=1, metavar="K",
                      help="multi-start: K seeded loop warm starts, keep the best verified plan (default 1)")
     sol.add_argument("--jobs", type=int, default=1, metavar="J", help="parallel processes for --starts (default 1)")
+    _add_executor(sol, "the --starts", jobs=False)
     sol.add_argument("--verbose", action="store_true", help="show IPOPT's full log")
     sol.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
     sol.add_argument("--out", type=Path, help="output directory (default out/SCENARIO)")
@@ -182,12 +195,14 @@ def build_parser() -> argparse.ArgumentParser:
             st.add_argument("--seed", type=int, default=0, help="seed of the randomised parts (default 0)")
         st.add_argument("--out", type=Path, default=Path("results/studies"),
                         help="output directory (default results/studies)")
+        _add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
         st.set_defaults(handler=_run_study)
 
     bench = sub.add_parser("bench", help="time the planner on the built-in scenarios")
     bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
     bench.add_argument("--out", type=Path, default=Path("results/bench.md"), help="markdown table (default results/bench.md)")
+    _add_executor(bench, "the scenario runs (runs sharing a machine slow each other down)")
     bench.set_defaults(handler=_run_bench)
     return parser
 
@@ -273,11 +288,14 @@ def _run_solve(args: argparse.Namespace) -> int:
     _check_out(out, [Path(warm)] if warm not in GUESS_STRATEGIES else [])
     print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
           f"objective {problem.objective}", file=sys.stderr)
+    if args.scheduler and args.starts < 2:
+        raise InputError("--scheduler runs the --starts on a Dask cluster; add --starts K with K >= 2")
     if args.starts > 1:
         if warm != "auto":
             raise InputError("--starts builds its own warm starts; drop --warm-start")
         from ocp.multistart import solve_multistart
-        result, _ = solve_multistart(problem, settings, starts=args.starts, jobs=args.jobs, progress=_progress)
+        result, _ = solve_multistart(problem, settings, starts=args.starts, jobs=args.jobs, progress=_progress,
+                                     scheduler=args.scheduler)
     else:
         result = solve(problem, settings, guess=warm, progress=_progress)
     summary = write_result(out, result, extra={"scenario": problem.name, "wall_time_s": time.perf_counter() - started})
@@ -359,16 +377,19 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 def _run_bench(args: argparse.Namespace) -> int:
     from ocp.bench import run_bench
-    return run_bench(args.scenarios, args.repeat, args.out, progress=_progress)
+    return run_bench(args.scenarios, args.repeat, args.out, progress=_progress, jobs=args.jobs,
+                     scheduler=args.scheduler)
 
 
 def _run_study(args: argparse.Namespace) -> int:
     from ocp import studies
-    from ocp.compare import run_method
     from ocp.rotations import quat_to_matrix
     from ocp.scenario import load_scenario
 
     started = time.perf_counter()
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1 (got {args.jobs})")
+    where = {"jobs": args.jobs, "scheduler": args.scheduler}
     grid = None
     if hasattr(args, "points"):
         if args.points < 1:
@@ -394,18 +415,19 @@ def _run_study(args: argparse.Namespace) -> int:
     print(f"reorient study {args.study}: {problem.name} on {problem.robot.name}", file=sys.stderr)
     lines = []
     if args.study == "delay":
-        plan = run_method(problem, args.method, seed, progress=_progress)
-        sweep = studies.delay_study(plan, grid, joint=2, progress=_progress)
+        plan = studies.nominal_plans(problem, [args.method], seed, progress=_progress, **where)[args.method]
+        sweep = studies.delay_study(plan, grid, joint=2, progress=_progress, **where)
         files = studies.write_sweep(sweep, args.out, f"delay_{args.method}")
         psi = sweep.series["final_psi_rad"]
         lines.append(f"  {args.method} ({plan.duration:.3f} s): final psi {psi[0]:.4f} rad at d = {grid[0]:g} s "
                      f"(undelayed {sweep.meta['psi_undelayed_rad']:.4f}) -> {psi[-1]:.4f} rad at d = {grid[-1]:g} s; "
                      f"range {np.min(psi):.4f}..{np.max(psi):.4f} rad")
     elif args.study == "initial-offset":
-        plan = run_method(problem, "ocp", seed, progress=_progress)
+        plan = studies.nominal_plans(problem, ["ocp"], seed, progress=_progress, **where)["ocp"]
         if not plan.success:
             lines.append(f"  warning: the planner's nominal plan is not verified ({plan.message})")
-        sweep = studies.initial_offset_study(problem, grid, seed=seed, replays={"ocp": plan}, progress=_progress)
+        sweep = studies.initial_offset_study(problem, grid, seed=seed, replays={"ocp": plan}, progress=_progress,
+                                             **where)
         files = studies.write_sweep(sweep, args.out, "initial_offset")
         for name, values in sweep.series.items():
             lines.append(f"  {name}: final eta {values[0]:.4f} at psi0 = {grid[0]:g} rad, {values[-1]:.4f} at "
@@ -413,17 +435,15 @@ def _run_study(args: argparse.Namespace) -> int:
     elif args.study == "amplitude":
         axis = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
         sweep = studies.amplitude_study(problem.robot, grid, ratio=2.0, axis=axis, theta0=problem.joint_start,
-                                        progress=_progress)
+                                        progress=_progress, **where)
         files = studies.write_sweep(sweep, args.out, "amplitude")
         turn = sweep.series["turn_per_cycle_rad"]
         lines.append(f"  |delta psi| per cycle {turn[0]:.4f} rad at A = {grid[0]:g} rad -> {turn[-1]:.4f} rad at "
                      f"A = {grid[-1]:g} rad")
     else:
-        nominal = {}
-        for k, method in enumerate(methods):
-            _progress(f"study parameters: nominal plan {k + 1}/{len(methods)}: {method}")
-            nominal[method] = run_method(problem, method, seed, progress=_progress)
-        mc = studies.parameters_study(problem, nominal, args.error / 100.0, args.samples, seed, progress=_progress)
+        nominal = studies.nominal_plans(problem, methods, seed, progress=_progress, **where)
+        mc = studies.parameters_study(problem, nominal, args.error / 100.0, args.samples, seed, progress=_progress,
+                                      **where)
         files = studies.write_monte_carlo(mc, args.out)
         for method in methods:
             lines.append(f"  {method}: nominal {mc.nominal[method]:.4g} deg; with +-{args.error:g} % errors median "

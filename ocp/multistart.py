@@ -1,20 +1,21 @@
-"""Multi-start: several seeded warm starts solved in parallel processes; the best verified plan wins.
+"""Multi-start: several seeded warm starts solved in parallel; the best verified plan wins.
 
 Start ``k`` uses the elliptic-loop warm start (:mod:`ocp.loops`) turning the way round ``k % 2``
 with ``k // 2`` extra, smaller loops, and loop-search seed ``settings.seed + k``: different
 numbers of loops lead IPOPT to different local optima. Each start is a complete
-:func:`ocp.solve.solve` (with its own verification). Results depend on the seeds only, not on
-the number of worker processes.
+:func:`ocp.solve.solve` (with its own verification), one task of :func:`ocp.executor.run_tasks`
+(in this process, in local processes or on a Dask cluster). Results depend on the seeds only, not
+on the executor or the number of workers.
 """
 
 from __future__ import annotations
 
 import math
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from typing import Callable
 
 from ocp.errors import InputError, ReorientError
+from ocp.executor import TaskDone, run_tasks
 from ocp.guess import guess_from_arrays
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
@@ -35,37 +36,50 @@ def start_guess(problem: ReorientationProblem, k: int, seed: int):
                                                   f"{loop.loops} loops, {loop.duration:.3g} s)")
 
 
-def _one(args: tuple) -> Result | str:
+def _one(args: tuple) -> Result:
     problem, settings, k = args
-    try:
-        result = solve(problem, settings, guess=start_guess(problem, k, settings.seed))
-    except ReorientError as exc:
-        return f"start {k}: {exc}"
+    result = solve(problem, settings, guess=start_guess(problem, k, settings.seed))
     return replace(result, interpolant=None)  # closures do not cross process boundaries
 
 
 def solve_multistart(problem: ReorientationProblem, settings: SolverSettings | None = None, starts: int = 4,
-                     jobs: int = 1, progress: Callable[[str], None] | None = None) -> tuple[Result, list[dict]]:
-    """Solve from ``starts`` seeded warm starts (``jobs`` processes); return the best and the spread.
+                     jobs: int = 1, progress: Callable[[str], None] | None = None,
+                     scheduler: str | None = None) -> tuple[Result, list[dict]]:
+    """Solve from ``starts`` seeded warm starts; return the best and the spread.
 
-    The best is the shortest verified plan (lowest objective among verified ones, else lowest
-    attitude error). The spread lists, per start, its warm start, success, duration and objective.
+    Parameters
+    ----------
+    problem : ReorientationProblem
+    settings : SolverSettings, optional
+        Shared by every start; start ``k`` seeds its warm start with ``settings.seed + k``.
+    starts : int
+        Number of starts ``K >= 1``.
+    jobs : int
+        Local worker processes (see :func:`ocp.executor.run_tasks`).
+    progress : callable, optional
+        One line per finished start (in the order they finish).
+    scheduler : str, optional
+        Dask scheduler address: run the starts on that cluster instead (``jobs`` is then ignored).
+
+    Returns
+    -------
+    best : Result
+        The shortest verified plan (lowest objective among verified ones, else lowest attitude
+        error), without its interpolant; ``params["multistart"]`` summarises the run.
+    spread : list of dict, length K
+        Per start: its warm start, success, duration and objective (or its error).
     """
     if starts < 1 or jobs < 1:
         raise InputError(f"--starts and --jobs must be >= 1 (got {starts}, {jobs})", field="starts")
     settings = settings or SolverSettings()
     say = progress or (lambda line: None)
     tasks = [(problem, settings, k) for k in range(starts)]
-    if jobs == 1:
-        outcomes = []
-        for task in tasks:
-            outcomes.append(_one(task))
-            say(_line(task[2], outcomes[-1]))
-    else:
-        with ProcessPoolExecutor(max_workers=jobs) as pool:
-            outcomes = list(pool.map(_one, tasks))
-        for k, out in enumerate(outcomes):
-            say(_line(k, out))
+
+    def report(done: TaskDone) -> None:
+        say(_line(done.index, _failure(done.index, done.value), f"{done.done}/{done.total} done: "))
+
+    outcomes = [_failure(k, out) for k, out in
+                enumerate(run_tasks(_one, tasks, jobs=jobs, scheduler=scheduler, progress=report))]
     spread = [_entry(k, out) for k, out in enumerate(outcomes)]
     results = [out for out in outcomes if isinstance(out, Result)]
     if not results:
@@ -84,6 +98,11 @@ def _objective(result: Result) -> float:
     return float(sum(w * result.objective.get(name, 0.0) for name, w in weights.items()))
 
 
+def _failure(k: int, out: Result | ReorientError) -> Result | str:
+    """A failed start as its one-line reason."""
+    return f"start {k}: {out}" if isinstance(out, ReorientError) else out
+
+
 def _entry(k: int, out: Result | str) -> dict:
     if isinstance(out, str):
         return {"start": k, "success": False, "error": out}
@@ -92,8 +111,8 @@ def _entry(k: int, out: Result | str) -> dict:
             "attitude_error_deg": out.verification.attitude_error_deg}
 
 
-def _line(k: int, out: Result | str) -> str:
+def _line(k: int, out: Result | str, count: str = "") -> str:
     if isinstance(out, str):
-        return f"multistart: {out}"
-    return (f"multistart: start {k}: {'verified' if out.success else 'FAILED'}, T = {out.duration:.4g} s, "
+        return f"multistart: {count}{out}"
+    return (f"multistart: {count}start {k}: {'verified' if out.success else 'FAILED'}, T = {out.duration:.4g} s, "
             f"{out.iterations} iterations ({out.params.get('warm_start')})")

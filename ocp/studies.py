@@ -12,9 +12,11 @@ This module owns the computations behind ``reorient study`` and the files they w
   open loop on perturbed robots.
 
 The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
-through an optional ``progress`` callback and never print. :func:`write_sweep` and
-:func:`write_monte_carlo` are the I/O leaves (CSV, and PNG through :mod:`ocp.plots`, imported lazily), so the
-computations stay importable without it.
+through an optional ``progress`` callback and never print. Their grid points (and Monte-Carlo
+samples) are independent tasks of :func:`ocp.executor.run_tasks`: ``jobs`` local processes or a
+Dask ``scheduler`` give the same numbers as one process (random draws are made here, in order).
+:func:`write_sweep` and :func:`write_monte_carlo` are the I/O leaves (CSV, and PNG through
+:mod:`ocp.plots`, imported lazily), so the computations stay importable without it.
 
 Every re-simulation uses :func:`ocp.simulate.simulate` on the exported samples (C1 cubic Hermite
 through ``theta`` and ``dtheta``), i.e. the same reading of a trajectory as
@@ -38,6 +40,7 @@ from baselines.adaptive import run_adaptive, run_offline_replay
 from baselines.gradient import GradientParams, default_params, offset_attitude, run_gradient
 from baselines.sinusoid import cycle_turn
 from ocp.errors import InputError
+from ocp.executor import TaskDone, raise_failure, run_tasks
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
 from ocp.robot import Robot
@@ -45,7 +48,7 @@ from ocp.rotations import attitude_error_deg, euler_xyz_from_quat
 from ocp.simulate import JointMotion, eta_series, simulate
 
 __all__ = ["Sweep", "MonteCarlo", "delay_study", "delayed_final_attitude", "initial_offset_study",
-           "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "write_sweep",
+           "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "nominal_plans", "write_sweep",
            "write_monte_carlo"]
 
 Progress = Callable[[str], None]
@@ -129,6 +132,26 @@ class MonteCarlo:
 
 def _motion(result: Result) -> JointMotion:
     return JointMotion.from_samples(result.t, result.theta, result.dtheta)
+
+
+def _portable(result: Result) -> Result:
+    """``result`` without its interpolant (a closure: it does not cross process boundaries).
+
+    The studies replay the exported samples only, so nothing they compute changes.
+    """
+    return dataclasses.replace(result, interpolant=None)
+
+
+def _sweep(fn: Callable, tasks: list, jobs: int, scheduler: str | None,
+           line: Callable[[TaskDone], str], say: Progress) -> list:
+    """Run a study's tasks (:func:`ocp.executor.run_tasks`), one progress line each; any failure is raised."""
+    def report(done: TaskDone) -> None:
+        if not done.failed:
+            say(line(done))
+
+    values = run_tasks(fn, tasks, jobs=jobs, scheduler=scheduler, progress=report)
+    raise_failure(values)
+    return values
 
 
 def replay_final(result: Result, robot: Robot | None = None,
@@ -220,8 +243,14 @@ def delayed_final_attitude(result: Result, delay: float, joint: int = 2) -> tupl
     return q, float(psi[-1])
 
 
+def _delay_task(args: tuple) -> tuple[float, float]:
+    result, d, joint = args
+    q_end, psi = delayed_final_attitude(result, d, joint)
+    return psi, float(attitude_error_deg(q_end, result.target_quaternion))
+
+
 def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
-                progress: Progress | None = None) -> Sweep:
+                progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> Sweep:
     """Fig. 2.14: final yaw ``psi`` (rad) against the delay of one joint's rate profile.
 
     Parameters
@@ -234,6 +263,8 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
         The delayed joint, counted from 1 (the thesis delays joint 2).
     progress : callable, optional
         One line per delay.
+    jobs, scheduler
+        Where the delays run (:func:`ocp.executor.run_tasks`).
 
     Returns
     -------
@@ -246,13 +277,12 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
     delays = np.asarray(delays, float).ravel()
     q_ref = simulate(result.robot, _motion(result), result.initial_quaternion, t_eval=result.t).quaternion
     psi_ref = float(euler_xyz_from_quat(q_ref)[-1, 2])
-    psi = np.empty(len(delays))
-    err = np.empty(len(delays))
-    for k, d in enumerate(delays):
-        q_end, psi[k] = delayed_final_attitude(result, float(d), joint)
-        err[k] = float(attitude_error_deg(q_end, result.target_quaternion))
-        say(f"study delay: {k + 1}/{len(delays)}: d = {d:.3g} s -> psi {psi[k]:.4f} rad, "
-            f"error {err[k]:.3g} deg")
+    portable = _portable(result)
+    values = _sweep(_delay_task, [(portable, float(d), joint) for d in delays], jobs, scheduler,
+                    lambda done: (f"study delay: {done.done}/{done.total}: d = {delays[done.index]:.3g} s -> "
+                                  f"psi {done.value[0]:.4f} rad, error {done.value[1]:.3g} deg"), say)
+    psi = np.array([v[0] for v in values], float).reshape(len(delays))
+    err = np.array([v[1] for v in values], float).reshape(len(delays))
     target_psi = float(euler_xyz_from_quat(np.vstack([result.initial_quaternion, result.target_quaternion]))[-1, 2])
     # psi is only defined modulo 2 pi: show the target's value nearest the undelayed end (a flip
     # may be planned either way round, ending at +pi or -pi).
@@ -271,10 +301,20 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
 # Initial offset (Fig. 2.27)
 # --------------------------------------------------------------------------------------------
 
+def _offset_task(args: tuple) -> dict[str, float]:
+    problem, offline, t_lim, seed, psi, replays = args
+    eta = {"offline": run_offline_replay(problem, offline, psi).eta[-1],
+           "adaptive": run_adaptive(problem, offline, t_lim=t_lim, seed=seed, initial_psi_offset=psi).eta[-1]}
+    for name, res in replays.items():
+        q_end, theta_end = replay_final(res, initial_quaternion=offset_attitude(problem.initial_quaternion, psi))
+        eta[name] = eta_series(res.robot, q_end[None, :], theta_end[None, :], problem.pointing)[0]
+    return eta
+
+
 def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float],
                          params: GradientParams | None = None, seed: int = 0, t_lim: float = 10.0,
                          replays: Mapping[str, Result] | None = None,
-                         progress: Progress | None = None) -> Sweep:
+                         progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> Sweep:
     """Fig. 2.27: final ``eta`` against an initial turn ``psi`` about world z.
 
     Parameters
@@ -295,6 +335,8 @@ def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float]
         the offset attitude with :func:`ocp.simulate.simulate`.
     progress : callable, optional
         One line per offset.
+    jobs, scheduler
+        Where the offsets run (:func:`ocp.executor.run_tasks`); the offline run is made here, once.
 
     Returns
     -------
@@ -308,17 +350,13 @@ def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float]
     offsets = np.asarray(offsets, float).ravel()
     params = default_params(problem) if params is None else params
     offline = run_gradient(problem, params)
-    replays = dict(replays or {})
-    series = {name: np.empty(len(offsets)) for name in ("offline", "adaptive", *replays)}
-    for k, psi in enumerate(offsets):
-        series["offline"][k] = run_offline_replay(problem, offline, float(psi)).eta[-1]
-        series["adaptive"][k] = run_adaptive(problem, offline, t_lim=t_lim, seed=seed,
-                                             initial_psi_offset=float(psi)).eta[-1]
-        for name, res in replays.items():
-            q_end, theta_end = replay_final(res, initial_quaternion=offset_attitude(problem.initial_quaternion, psi))
-            series[name][k] = eta_series(res.robot, q_end[None, :], theta_end[None, :], problem.pointing)[0]
-        say(f"study initial-offset: {k + 1}/{len(offsets)}: psi0 = {psi:.3g} rad -> eta "
-            + ", ".join(f"{name} {vals[k]:.4f}" for name, vals in series.items()))
+    replays = {name: _portable(res) for name, res in (replays or {}).items()}
+    tasks = [(problem, _portable(offline), t_lim, seed, float(psi), replays) for psi in offsets]
+    values = _sweep(_offset_task, tasks, jobs, scheduler,
+                    lambda done: (f"study initial-offset: {done.done}/{done.total}: psi0 = {offsets[done.index]:.3g} "
+                                  "rad -> eta " + ", ".join(f"{name} {v:.4f}" for name, v in done.value.items())), say)
+    series = {name: np.array([v[name] for v in values], float).reshape(len(offsets))
+              for name in ("offline", "adaptive", *replays)}
     return Sweep(study="initial-offset", x_name="psi_offset_rad", x=offsets, series=series,
                  plotted=tuple(series), x_label=r"initial offset $\psi_0$ (rad)", y_label=r"final $\eta$ (-)",
                  title=f"Final eta vs initial yaw offset: {problem.name} (Fig. 2.27)",
@@ -331,8 +369,14 @@ def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float]
 # Amplitude (Fig. 2.33)
 # --------------------------------------------------------------------------------------------
 
+def _amplitude_task(args: tuple) -> float:
+    robot, a, ratio, axis, theta0 = args
+    return float(cycle_turn(robot, np.full(robot.n_joints, a), ratio, axis=axis, theta0=theta0))
+
+
 def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.0, axis=(0.0, 0.0, 1.0),
-                    theta0=None, progress: Progress | None = None) -> Sweep:
+                    theta0=None, progress: Progress | None = None, jobs: int = 1,
+                    scheduler: str | None = None) -> Sweep:
     """Fig. 2.33: turn of link 1 over one sinusoidal shape cycle against the amplitude.
 
     Every joint gets the same amplitude ``A`` (``theta_i = theta0_i + A sin(w_i t)``, frequency
@@ -350,6 +394,8 @@ def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.
     theta0 : array_like, shape (j,), optional
         Centre shape (default zeros).
     progress : callable, optional
+    jobs, scheduler
+        Where the amplitudes run (:func:`ocp.executor.run_tasks`).
 
     Returns
     -------
@@ -359,10 +405,11 @@ def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.
     say = progress or _quiet
     started = time.perf_counter()
     amplitudes = np.asarray(amplitudes, float).ravel()
-    signed = np.empty(len(amplitudes))
-    for k, a in enumerate(amplitudes):
-        signed[k] = cycle_turn(robot, np.full(robot.n_joints, a), ratio, axis=axis, theta0=theta0)
-        say(f"study amplitude: {k + 1}/{len(amplitudes)}: A = {a:.4g} rad -> |delta psi| {abs(signed[k]):.4f} rad")
+    tasks = [(robot, float(a), ratio, axis, theta0) for a in amplitudes]
+    signed = np.array(_sweep(_amplitude_task, tasks, jobs, scheduler,
+                             lambda done: (f"study amplitude: {done.done}/{done.total}: A = {amplitudes[done.index]:.4g} "
+                                           f"rad -> |delta psi| {abs(done.value):.4f} rad"), say),
+                      float).reshape(len(amplitudes))
     return Sweep(study="amplitude", x_name="amplitude_rad", x=amplitudes,
                  series={"turn_per_cycle_rad": np.abs(signed), "signed_turn_rad": signed},
                  plotted=("turn_per_cycle_rad",), x_label="amplitude A (rad)",
@@ -396,8 +443,19 @@ def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: floa
     return Robot(robot.name + "-perturbed", links, robot.joints, robot.description, robot.source), factors
 
 
+def _replay_error(res: Result, robot: Robot) -> float:
+    """Final attitude error (deg) of ``res``'s samples replayed open loop on ``robot``."""
+    return float(attitude_error_deg(replay_final(res, robot)[0], res.target_quaternion))
+
+
+def _sample_task(args: tuple) -> dict[str, float]:
+    robot, nominal = args
+    return {name: _replay_error(res, robot) for name, res in nominal.items()}
+
+
 def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result], relative_error: float = 0.05,
-                     samples: int = 20, seed: int = 0, progress: Progress | None = None) -> MonteCarlo:
+                     samples: int = 20, seed: int = 0, progress: Progress | None = None, jobs: int = 1,
+                     scheduler: str | None = None) -> MonteCarlo:
     """Monte-Carlo: nominal plans replayed open loop on robots with wrong masses and inertias.
 
     Sample ``k`` draws one perturbed robot (:func:`perturbed_robot`) that every method is played
@@ -416,6 +474,9 @@ def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result
     seed : int
     progress : callable, optional
         One line per sample.
+    jobs, scheduler
+        Where the samples' replays run (:func:`ocp.executor.run_tasks`); every perturbed robot
+        is drawn here first, in sample order, so the numbers do not depend on it.
 
     Returns
     -------
@@ -430,21 +491,57 @@ def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result
     say = progress or _quiet
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
-
-    def error(res: Result, robot: Robot) -> float:
-        return float(attitude_error_deg(replay_final(res, robot)[0], res.target_quaternion))
-
-    base = {name: error(res, problem.robot) for name, res in nominal.items()}
-    errors = {name: np.empty(samples) for name in nominal}
+    base = {name: _replay_error(res, problem.robot) for name, res in nominal.items()}
     factors = np.empty((samples, problem.robot.n_links, 2))
+    robots = []
     for k in range(samples):
         robot, factors[k] = perturbed_robot(problem.robot, rng, relative_error)
-        for name, res in nominal.items():
-            errors[name][k] = error(res, robot)
-        say(f"study parameters: {k + 1}/{samples}: error "
-            + ", ".join(f"{name} {vals[k]:.3g}" for name, vals in errors.items()) + " deg")
+        robots.append(robot)
+    plans = {name: _portable(res) for name, res in nominal.items()}
+    values = _sweep(_sample_task, [(robot, plans) for robot in robots], jobs, scheduler,
+                    lambda done: (f"study parameters: {done.done}/{done.total}: error "
+                                  + ", ".join(f"{name} {v:.3g}" for name, v in done.value.items()) + " deg"), say)
+    errors = {name: np.array([v[name] for v in values], float).reshape(samples) for name in nominal}
     return MonteCarlo(errors=errors, nominal=base, factors=factors, relative_error=relative_error, seed=seed,
                       elapsed_s=time.perf_counter() - started)
+
+
+def _plan_task(args: tuple) -> Result:
+    problem, method, seed, progress = args
+    from ocp import compare  # local: ocp.compare writes files; looked up at call time
+
+    return _portable(compare.run_method(problem, method, seed, progress=progress))
+
+
+def nominal_plans(problem: ReorientationProblem, methods: Sequence[str], seed: int = 0,
+                  progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> dict[str, Result]:
+    """Each method's verified plan on the nominal robot (:func:`ocp.compare.run_method`), as independent tasks.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+    methods : sequence of str
+        Method names (``"ocp"``, ``"sinusoid"``, ``"gradient"``, ...).
+    seed : int
+        Seed of the randomised methods.
+    progress : callable, optional
+        One line per finished plan; run in this process (``jobs == 1``, no scheduler), the methods'
+        own progress lines too.
+    jobs, scheduler
+        Where the plans run (:func:`ocp.executor.run_tasks`).
+
+    Returns
+    -------
+    dict of str to Result
+        In the order of ``methods``, without interpolants.
+    """
+    say = progress or _quiet
+    inner = progress if jobs == 1 and scheduler is None else None  # other processes' lines would be lost or mixed
+    methods = list(methods)
+    plans = _sweep(_plan_task, [(problem, m, seed, inner) for m in methods], jobs, scheduler,
+                   lambda done: (f"study: nominal plan {done.done}/{done.total}: {methods[done.index]}: "
+                                 f"{done.value.message}"), say)
+    return dict(zip(methods, plans))
 
 
 # --------------------------------------------------------------------------------------------
