@@ -53,11 +53,11 @@ _SCHEDULER_HELP = ("run {what} on the Dask cluster whose scheduler is at ADDRESS
                    "local processes; --jobs is then ignored (needs reorient[dask])")
 
 
-def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True) -> None:
+def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True, note: str = "") -> None:
     """``--jobs J`` and ``--scheduler ADDRESS``: where ``what`` (independent tasks) run."""
     if jobs:
         parser.add_argument("--jobs", type=int, default=1, metavar="J",
-                            help=f"parallel local processes for {what} (default 1)")
+                            help=f"parallel local processes for {what} (default 1{note})")
     parser.add_argument("--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP.format(what=what))
 
 
@@ -202,7 +202,7 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
     bench.add_argument("--out", type=Path, default=Path("results/bench.md"), help="markdown table (default results/bench.md)")
-    _add_executor(bench, "the scenario runs (runs sharing a machine slow each other down)")
+    _add_executor(bench, "the scenario runs", note="; runs sharing a machine slow each other down")
     bench.set_defaults(handler=_run_bench)
     return parser
 
