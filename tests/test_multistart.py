@@ -1,4 +1,4 @@
-"""Multi-start: seeded starts in parallel processes give the same best plan as in one process."""
+"""Multi-start: the seeded starts differ; the CLI (1, 2 workers and Dask: see test_executor.py)."""
 
 import json
 
@@ -8,18 +8,6 @@ from ocp.cli import main
 from ocp.multistart import solve_multistart, start_guess
 from ocp.scenario import load_scenario
 from ocp.solve import SolverSettings
-
-
-def test_same_best_with_one_and_two_workers():
-    problem = load_scenario("planar3-flip")
-    settings = SolverSettings(nodes=40, max_refinements=1)
-    one, spread_one = solve_multistart(problem, settings, starts=3, jobs=1)
-    two, spread_two = solve_multistart(problem, settings, starts=3, jobs=2)
-    assert one.success and two.success
-    assert one.duration == pytest.approx(two.duration, rel=1e-9)
-    assert [s["duration"] for s in spread_one] == pytest.approx([s["duration"] for s in spread_two], rel=1e-9)
-    # the best is the shortest verified start
-    assert one.duration == pytest.approx(min(s["duration"] for s in spread_one if s["success"]), rel=1e-12)
 
 
 def test_starts_differ():
