@@ -2,12 +2,10 @@
 
 import json
 
-import pytest
 
 from ocp.cli import main
-from ocp.multistart import solve_multistart, start_guess
+from ocp.multistart import start_guess
 from ocp.scenario import load_scenario
-from ocp.solve import SolverSettings
 
 
 def test_starts_differ():
