@@ -243,6 +243,11 @@ def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivativ
 _DERIVATIVES: dict[tuple[str, str], IntervalDerivatives] = {}
 
 
+def evaluation_time(stats: Mapping[str, Any]) -> float:
+    """Seconds IPOPT spent in our function evaluations (its ``t_wall_nlp_*`` statistics)."""
+    return float(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") and isinstance(v, (int, float))))
+
+
 @lru_cache(maxsize=8)
 def pick_linear_solver(requested: str = "auto") -> str:
     """IPOPT ``linear_solver``: ``requested`` unless ``auto``; then MA57 if HSL is installed, else MUMPS."""
@@ -430,7 +435,8 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         solve_time += sol.solve_time_s
         iterations += sol.iterations
         history.append({"nodes": n, "status": sol.status, "iterations": sol.iterations,
-                        "solve_time_s": sol.solve_time_s, "duration": _duration_of(sol), "label": label})
+                        "solve_time_s": sol.solve_time_s, "evaluations_s": evaluation_time(sol.stats),
+                        "setup_time_s": sol.setup_time_s, "duration": _duration_of(sol), "label": label})
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
             f"T = {_duration_of(sol):.4g} s ({sol.solve_time_s:.2f} s)")
         return sol

@@ -39,10 +39,6 @@ COLUMNS = ("scenario", "N", "variant", "iterations", "evaluations s", "IPOPT int
            "status")
 
 
-def _evaluation_time(stats: Mapping[str, Any]) -> float:
-    return float(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") and isinstance(v, float)))
-
-
 def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callable[[str], None],
                  variants: tuple[Variant, ...] = VARIANTS) -> list[dict]:
     """Solve each scenario with every variant, ``repeat`` rounds; rows of medians.
@@ -59,7 +55,7 @@ def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callab
     from ocp.guess import guess_to_w, wrap_turns_of
     from ocp.nlp import build_nlp
     from ocp.scenario import load_scenario
-    from ocp.solve import SolverSettings, make_guesses, solve_nlp, pick_linear_solver
+    from ocp.solve import SolverSettings, evaluation_time, make_guesses, pick_linear_solver, solve_nlp
     from ocp.transcription import make_transcription
 
     all_variants = list(variants)
@@ -85,7 +81,7 @@ def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callab
                          f"{sol.solve_time_s:.2f} s")
         for v in all_variants:
             sols = runs[v.name]
-            evals = statistics.median(_evaluation_time(s.stats) for s in sols)
+            evals = statistics.median(evaluation_time(s.stats) for s in sols)
             total = statistics.median(s.solve_time_s for s in sols)
             last = sols[-1]
             duration = nlp.layout.unpack(last.w, problem.duration if problem.is_fixed_duration else None)[0]
