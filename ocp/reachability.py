@@ -104,11 +104,12 @@ def _check_duration(problem: ReorientationProblem, turn_deg: float) -> None:
     model = momentum_model(problem.robot)
     rng = np.random.default_rng(0)
     thetas = rng.uniform(-math.pi, math.pi, (400, problem.n_joints))
-    gains = []
-    for th in thetas:
-        a, b = np.asarray(model.A(th)), np.asarray(model.B(th))
-        gains.append(np.linalg.norm(np.linalg.solve(a, b), 2))
-    fastest = 2.0 * max(gains) * float(np.linalg.norm(v))  # factor 2: margin over the sampled maximum
+    j = problem.n_joints
+    # all samples in one mapped call each: (3, 3 * 400) and (3, j * 400) -> stacks of matrices
+    a = np.asarray(model.A.map(len(thetas))(thetas.T)).reshape(3, len(thetas), 3).transpose(1, 0, 2)
+    b = np.asarray(model.B.map(len(thetas))(thetas.T)).reshape(3, len(thetas), j).transpose(1, 0, 2)
+    gains = np.linalg.norm(np.linalg.solve(a, b), ord=2, axis=(1, 2))
+    fastest = 2.0 * float(np.max(gains)) * float(np.linalg.norm(v))  # factor 2: margin over the sampled maximum
     t_min = math.radians(turn_deg) / fastest
     hi = problem.duration_bounds[1]
     if hi < t_min:
