@@ -35,6 +35,16 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected a number or comma-separated numbers, got {text!r}") from None
 
 
+def _ints(text: str) -> list[int]:
+    try:
+        values = [int(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer or comma-separated integers, got {text!r}") from None
+    if any(v < 2 for v in values):
+        raise argparse.ArgumentTypeError(f"each must be >= 2, got {text!r}")
+    return values
+
+
 def _positive(text: str) -> float:
     try:
         value = float(text)
@@ -185,9 +195,15 @@ def build_parser() -> argparse.ArgumentParser:
         st.set_defaults(handler=_run_study)
 
     bench = sub.add_parser("bench", help="time the planner on the built-in scenarios")
-    bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
+    bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in; the planar3 ones "
+                                                     "with --peers)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
-    bench.add_argument("--out", type=Path, default=Path("results/bench.md"), help="markdown table (default results/bench.md)")
+    bench.add_argument("--out", type=Path, help="markdown table (default results/bench.md; results/peers.md with --peers)")
+    bench.add_argument("--peers", action="store_true",
+                       help="solve the planar3 scenarios with rockit too (same discretisation and start) and compare")
+    bench.add_argument("--nodes", type=_ints, metavar="N[,N2...]",
+                       help="with --peers: mesh intervals (default: the coarse and refined meshes reorient solve "
+                            "uses from the warm start, up to 400)")
     bench.set_defaults(handler=_run_bench)
     return parser
 
@@ -358,8 +374,13 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
+    if args.peers:
+        from ocp.peers import run_peers
+        return run_peers(args.scenarios, args.repeat, args.nodes, args.out or Path("results/peers.md"), progress=_progress)
+    if args.nodes is not None:
+        raise InputError("--nodes goes with --peers (reorient bench times whole solves, which pick their own mesh)")
     from ocp.bench import run_bench
-    return run_bench(args.scenarios, args.repeat, args.out, progress=_progress)
+    return run_bench(args.scenarios, args.repeat, args.out or Path("results/bench.md"), progress=_progress)
 
 
 def _run_study(args: argparse.Namespace) -> int:
