@@ -38,9 +38,9 @@ from ocp.dynamics import momentum_model
 from ocp.problem import ReorientationProblem
 from ocp.transcription import Transcription
 
-__all__ = ["Layout", "NLP", "build_nlp", "dynamics_function"]
+__all__ = ["Layout", "NLP", "build_nlp", "dynamics_function", "Q_BOUND", "RANGE_MARGIN"]
 
-_Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
+Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
 # Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
 # feasibility tolerance cannot push exported positions past the true limit (checked at 1e-6).
 RANGE_MARGIN = 1e-5
@@ -298,8 +298,8 @@ def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarra
     lim = problem.limits
     jerk = problem.control == "jerk"
     ranges = _nlp_ranges(problem)
-    lo = np.concatenate([np.full(4, -_Q_BOUND), ranges[:, 0], -lim.velocity] + ([-lim.acceleration] if jerk else []))
-    hi = np.concatenate([np.full(4, _Q_BOUND), ranges[:, 1], lim.velocity] + ([lim.acceleration] if jerk else []))
+    lo = np.concatenate([np.full(4, -Q_BOUND), ranges[:, 0], -lim.velocity] + ([-lim.acceleration] if jerk else []))
+    hi = np.concatenate([np.full(4, Q_BOUND), ranges[:, 1], lim.velocity] + ([lim.acceleration] if jerk else []))
     s_lo = np.tile(lo[:, None], (1, n + 1))
     s_hi = np.tile(hi[:, None], (1, n + 1))
     start = np.concatenate([problem.initial_quaternion, problem.joint_start, np.zeros(j)] + ([np.zeros(j)] if jerk else []))

@@ -31,7 +31,7 @@ from ocp.rotations import normalize_quat
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "NLPSolution",
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "coarse_nodes", "NLPSolution",
            "describe_status"]
 
 Progress = Callable[[str], None]
@@ -443,7 +443,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
 
     sol, start_guess = None, guesses[0]
     for k, candidate in enumerate(guesses):
-        n0 = settings.nodes or _coarse_nodes(candidate, settings)
+        n0 = settings.nodes or coarse_nodes(candidate, settings)
         label = f"mesh {n0}" + (f" (start {k + 1}/{len(guesses)}: {candidate.source})" if len(guesses) > 1 else "")
         trial = run(n0, candidate, None, label)
         if sol is None or (trial.success and (not sol.success or _cost(trial) < _cost(sol))):
@@ -472,7 +472,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     return result
 
 
-def _coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
+def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
     """Intervals enough to follow the guess: about 4 per stroke, at most one per 20 ms.
 
     A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis). A jumpy
