@@ -60,7 +60,8 @@ from ocp.guess import Guess, guess_to_w
 from ocp.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
-from ocp.solve import NLPSolution, SolverSettings, describe_status, make_guesses, sample_solution, solve_nlp
+from ocp.solve import (NLPSolution, SolverSettings, describe_status, export_grid, make_guesses, sample_solution,
+                       solve_nlp)
 from ocp.transcription import make_transcription
 from ocp.verify import verify
 
@@ -293,6 +294,8 @@ class PeerRun:
         The duration T found (s).
     result : Result
         The solution sampled at the export rate and verified by re-simulation.
+    w : ndarray, shape (n_w,)
+        The solution as a decision vector of *our* NLP (:class:`ocp.nlp.Layout`).
     """
 
     side: str
@@ -304,6 +307,7 @@ class PeerRun:
     iterations: int
     duration: float
     result: Result
+    w: np.ndarray
 
     @property
     def converged(self) -> bool:
@@ -322,9 +326,7 @@ def _verified_result(side: str, start: StartPoint, w: np.ndarray, status: str, i
     sol = NLPSolution(nlp=start.nlp, w=w, success=ok, status=status, iterations=iterations, solve_time_s=solve_s,
                       stats={})
     duration = start.nlp.layout.unpack(w, problem.duration if problem.is_fixed_duration else None)[0]
-    t = np.arange(int(math.floor(duration * settings.rate_hz + 1e-9)) + 1) / settings.rate_hz
-    t = np.append(t, duration) if duration - t[-1] > 1e-9 else t
-    t[-1] = duration
+    t = export_grid(duration, settings.rate_hz)
     q, th, dth, ddth = sample_solution(sol, t)
     terms = np.asarray(start.nlp.terms(w)).ravel()
     result = Result(method=side, robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
@@ -349,7 +351,7 @@ def run_ours(problem: ReorientationProblem, start: StartPoint, settings: SolverS
     result = _verified_result("reorient", start, sol.w, sol.status, sol.iterations, total - sol.solve_time_s,
                               sol.solve_time_s, settings)
     return PeerRun("reorient", start.n_intervals, total - sol.solve_time_s, sol.solve_time_s, total, sol.status,
-                   sol.iterations, result.duration, result)
+                   sol.iterations, result.duration, result, sol.w)
 
 
 def run_rockit(problem: ReorientationProblem, start: StartPoint, settings: SolverSettings | None = None) -> PeerRun:
@@ -370,7 +372,7 @@ def run_rockit(problem: ReorientationProblem, start: StartPoint, settings: Solve
     result = _verified_result("rockit", start, w, str(stats.get("return_status", "unknown")),
                               int(stats.get("iter_count", 0)), total - solve_s, solve_s, settings)
     return PeerRun("rockit", start.n_intervals, total - solve_s, solve_s, total, result.status,
-                   result.iterations or 0, result.duration, result)
+                   result.iterations or 0, result.duration, result, w)
 
 
 def _rockit_to_w(formulation: RockitOcp, sol, start: StartPoint) -> np.ndarray:

@@ -31,8 +31,8 @@ from ocp.rotations import normalize_quat
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "coarse_nodes", "NLPSolution",
-           "describe_status"]
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "coarse_nodes", "export_grid",
+           "evaluation_time", "pick_linear_solver", "NLPSolution", "describe_status"]
 
 Progress = Callable[[str], None]
 
@@ -259,7 +259,8 @@ def pick_linear_solver(requested: str = "auto") -> str:
     return "mumps"
 
 
-def _export_grid(duration: float, rate_hz: float) -> np.ndarray:
+def export_grid(duration: float, rate_hz: float) -> np.ndarray:
+    """Sample times (M,): every ``1 / rate_hz`` from 0, and ``duration`` itself last."""
     n = int(math.floor(duration * rate_hz + 1e-9))
     t = np.arange(n + 1) / rate_hz
     if duration - t[-1] > 1e-9:
@@ -525,7 +526,7 @@ def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSet
             extra: dict | None = None) -> Result:
     """Sample, package and verify one solution."""
     duration = _duration_of(sol)
-    t = _export_grid(duration, settings.rate_hz)
+    t = export_grid(duration, settings.rate_hz)
     q, th, dth, ddth = sample_solution(sol, t)
     terms = np.asarray(sol.nlp.terms(sol.w)).ravel()
     objective = dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
