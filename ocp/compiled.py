@@ -24,7 +24,7 @@ from typing import Sequence
 
 import casadi as ca
 
-from ocp.errors import ReorientError
+from ocp.errors import InputError, ReorientError
 
 __all__ = ["cache_dir", "find_compiler", "compile_functions", "compile_mode", "maybe_compiled", "CompiledLibrary",
            "COMPILE_FLAGS"]
@@ -73,13 +73,16 @@ def compile_functions(functions: Sequence[ca.Function], compiler: str | None = N
 
     Raises
     ------
+    InputError
+        No compiler.
     ReorientError
-        No compiler, or the compiler failed (its last message is quoted).
+        The compiler failed (its last message is quoted).
     """
     started = time.perf_counter()
     compiler = compiler or find_compiler()
     if compiler is None:
-        raise ReorientError("no C compiler found (set CC, or install gcc); solve with compile='never' instead")
+        raise InputError("no C compiler found; install gcc or set CC, or use --compile never / compile='never'",
+                         field="compile")
     gen = ca.CodeGenerator("reorient_functions.c", {"with_header": False})
     for fn in functions:
         gen.add(fn)
