@@ -2,13 +2,18 @@
 
 Start ``k`` turns the way round ``k % 2`` (a 180 deg turn has two equally long ways, with
 different local optima) from a warm start of one of two families, since a many-loop landscape
-has many local optima and one family rarely finds the best of them:
+has many local optima and IPOPT keeps the number of cycles of its start:
 
 * ``k`` = 0, 1: the elliptic-loop warm start (:mod:`ocp.loops`), loop-search seed ``seed + k``;
-* ``k`` = 2, 3: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`), which move both
-  joints at once in a different pattern (falling back to loops with one extra loop where the
-  sinusoid finds nothing);
-* ``k`` >= 4: loops with ``(k - 2) // 2`` extra, smaller loops, seed ``seed + k``.
+* ``k`` = 2, 3: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`) at 85 % of the
+  amplitudes its search picks (more, smaller cycles, clear of the joint-range bounds);
+* ``k`` = 4, 5 and 6, 7: the same sinusoids at 100 % and at 70 % of those amplitudes;
+* ``k`` >= 8: loops with ``(k - 6) // 2`` extra, smaller loops, seed ``seed + k``.
+
+Where no sinusoid turns the robot toward the target, a sinusoid start falls back to loops with
+one extra loop. Measured on ``planar3-flip-limited`` (one start each): loops 36.2 / 35.5 s,
+sinusoids at 100 % 31.3 s, at 93 % 25.9 s, at 85 % 24.0 s, at 70 % 25.7 s; loops with twice the
+loops 91 s.
 
 Each start is a complete :func:`ocp.solve.solve` (with its own verification), one task of
 :func:`ocp.executor.run_tasks` (in this process, in local processes or on a Dask cluster).
@@ -31,15 +36,18 @@ from ocp.solve import SolverSettings, solve
 __all__ = ["start_guess", "solve_multistart"]
 
 
+SINUSOID_SCALES = {2: 0.85, 3: 0.85, 4: 1.0, 5: 1.0, 6: 0.7, 7: 0.7}  # start -> amplitude factor
+
+
 def start_guess(problem: ReorientationProblem, k: int, seed: int):
     """The warm start of start ``k`` (see the module docstring)."""
     from ocp.loops import plan_loops
     angle = problem.turn_angle
     turn = angle if k % 2 == 0 or abs(angle) < 1e-12 else angle - 2 * math.pi
-    extra = 0 if k < 2 else max(1, (k - 2) // 2)
-    if k in (2, 3):
+    extra = 0 if k < 2 else max(1, (k - 6) // 2)
+    if k in SINUSOID_SCALES:
         try:
-            return _sinusoid_start(problem, k, turn, seed)
+            return _sinusoid_start(problem, k, turn, seed, SINUSOID_SCALES[k])
         except ReorientError:
             pass  # no sinusoid turns this robot toward the target: loops with an extra loop instead
     _, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
@@ -49,15 +57,21 @@ def start_guess(problem: ReorientationProblem, k: int, seed: int):
                                                   f"{loop.loops} loops, {loop.duration:.3g} s)")
 
 
-def _sinusoid_start(problem: ReorientationProblem, k: int, turn: float, seed: int):
+def _sinusoid_start(problem: ReorientationProblem, k: int, turn: float, seed: int, scale: float):
+    """The sinusoid baseline's plan with its searched amplitudes times ``scale`` (cycles re-counted)."""
+    import numpy as np
+
     from baselines.sinusoid import plan_sinusoid  # baselines build on ocp, not the reverse
-    res = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world, turn,
-                        theta0=problem.joint_start, starts=1, seed=seed + k)
+    args = (problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world, turn)
+    res = plan_sinusoid(*args, theta0=problem.joint_start, starts=1, seed=seed)  # one search; k picks the scale
+    if res.status == "ok" and scale != 1.0:
+        res = plan_sinusoid(*args, theta0=problem.joint_start, amplitudes=scale * np.ravel(res.params["amplitudes"]),
+                            ratio=float(np.ravel(res.params["ratios"])[-1]))
     if res.status != "ok":
         raise ReorientError(res.message)
     return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
-                             f"start {k}: sinusoid ({math.degrees(turn):+.0f} deg, {res.params['cycles']} cycles, "
-                             f"{res.duration:.3g} s)")
+                             f"start {k}: sinusoid ({math.degrees(turn):+.0f} deg, {scale:.0%} amplitude, "
+                             f"{res.params['cycles']} cycles, {res.duration:.3g} s)")
 
 
 def _one(args: tuple) -> Result:
