@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import shlex
 import sys
 import time
 from pathlib import Path
@@ -223,6 +224,8 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--out", type=Path, help="markdown table (default results/bench.md; results/peers.md with "
                                                 "--peers, results/variants.md with --variants)")
     _add_executor(bench, "the scenario runs", note="; runs sharing a machine slow each other down")
+    bench.add_argument("--solve-args", default="", metavar="'ARGS'",
+                       help="extra reorient solve arguments for every run, e.g. '--starts 4 --jobs 2'")
     bench.add_argument("--variants", action="store_true",
                        help="instead: solve one fixed mesh with each derivative mode and IPOPT option set, side by "
                             "side (scenarios default planar3-flip spatial4-flip)")
@@ -415,7 +418,7 @@ def _run_bench(args: argparse.Namespace) -> int:
                          "their own mesh)")
     from ocp.bench import run_bench
     return run_bench(args.scenarios, args.repeat, args.out or Path("results/bench.md"), progress=_progress,
-                     jobs=args.jobs, scheduler=args.scheduler)
+                     jobs=args.jobs, scheduler=args.scheduler, solve_args=tuple(shlex.split(args.solve_args)))
 
 
 def _run_variants(args: argparse.Namespace) -> int:
