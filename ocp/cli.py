@@ -188,6 +188,19 @@ def build_parser() -> argparse.ArgumentParser:
     bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
     bench.add_argument("--out", type=Path, default=Path("results/bench.md"), help="markdown table (default results/bench.md)")
+    bench.add_argument("--scaling", action="store_true",
+                       help="scaling study instead: solve time against the mesh intervals (one scenario, the same warm "
+                            "start, one IPOPT run per N; --scenarios S picks it, default planar3-flip) and against the "
+                            "number of links (seeded random 3D chains, 90 deg about x, default solve); writes "
+                            "scaling.csv, scaling.md and scaling.png and prints the fitted log-log slopes. Exit code 1 "
+                            "if a point failed (IPOPT did not converge on an N; a chain's plan did not verify); the "
+                            "timing targets are reported, never an exit code")
+    bench.add_argument("--intervals", type=int, nargs="*", metavar="N",
+                       help="with --scaling: mesh intervals, each >= 2 (default 25 50 100 200 400 800; none: skip)")
+    bench.add_argument("--links", type=int, nargs="*", metavar="L",
+                       help="with --scaling: numbers of links, each >= 3 (default 3 4 5 6 7 8 9 10; none: skip)")
+    bench.add_argument("--seed", type=int, help="with --scaling: seed of the random chains (default 0)")
+    bench.add_argument("--out-dir", type=Path, help="with --scaling: output directory (default results)")
     bench.set_defaults(handler=_run_bench)
     return parser
 
@@ -358,8 +371,53 @@ def _run_compare(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
+    if args.scaling or any(getattr(args, k) is not None for k in ("intervals", "links", "seed", "out_dir")):
+        return _run_scaling(args)
     from ocp.bench import run_bench
     return run_bench(args.scenarios, args.repeat, args.out, progress=_progress)
+
+
+def _run_scaling(args: argparse.Namespace) -> int:
+    """``reorient bench --scaling``: see :mod:`ocp.scaling`."""
+    from ocp.scaling import ScalingConfig, run_scaling, scaling_report, write_scaling
+
+    if not args.scaling:
+        given = [f"--{k.replace('_', '-')}" for k in ("intervals", "links", "seed", "out_dir") if getattr(args, k) is not None]
+        raise InputError(f"{', '.join(given)} needs --scaling")
+    if args.repeat != 1:
+        raise InputError("--repeat does not apply to --scaling (each point is one run)")
+    if args.scenarios is not None and len(args.scenarios) != 1:
+        raise InputError(f"--scaling takes one scenario for its intervals sweep (got {len(args.scenarios)})")
+    out = args.out_dir if args.out_dir is not None else Path("results")
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out-dir {out} exists and is not a directory; choose another --out-dir")
+    changes: dict = {}
+    for key in ("intervals", "links"):
+        if getattr(args, key) is not None:
+            changes[key] = tuple(getattr(args, key))
+    if args.seed is not None:
+        changes["seed"] = args.seed
+    if args.scenarios is not None:
+        changes["scenario"] = args.scenarios[0]
+    try:
+        config = ScalingConfig(**changes)
+    except InputError as exc:  # name the option, not the dataclass field
+        raise InputError(exc.detail, field=f"--{(exc.field or 'scaling').replace('_', '-')}") from None
+    command = "reorient bench --scaling"
+    if args.scenarios is not None:
+        command += f" --scenarios {config.scenario}"
+    for key in ("intervals", "links"):
+        if key in changes:
+            command += f" --{key}" + "".join(f" {v}" for v in getattr(config, key))
+    if args.seed is not None:
+        command += f" --seed {config.seed}"
+    if args.out_dir is not None:
+        command += f" --out-dir {out}"
+    study = run_scaling(config, progress=_progress)
+    files = write_scaling(study, out, command)
+    print(scaling_report(study))
+    print(f"wrote {out}/: " + ", ".join(f.name for f in files) + f" ({study.elapsed_s:.0f} s)")
+    return EXIT_FAILED if study.failures else EXIT_OK
 
 
 def _run_study(args: argparse.Namespace) -> int:

@@ -596,3 +596,61 @@ def plot_monte_carlo(mc, path: str | Path) -> Path:
     ax.legend(fontsize=8)
     fig.savefig(png_path, dpi=DPI)
     return png_path
+
+
+def plot_scaling(study, path: str | Path) -> Path:
+    """Log-log figure of a scaling study (:class:`ocp.scaling.ScalingStudy`), two panels.
+
+    Left: solve time and time per iteration against the mesh intervals ``N``, with a slope-1
+    reference through the first solve time. Right: wall and solve time against the number of
+    links, with the wall-time target dashed. Fitted slopes are in the legends; failed points
+    (left out of the fits) are drawn as crosses.
+    """
+    from ocp.scaling import TARGET_LINKS, TARGET_WALL_S
+
+    png_path = Path(path)
+    panels = [(name, points) for name, points in (("intervals", study.intervals), ("links", study.links)) if points]
+    fig = Figure(figsize=(6 * len(panels), 4.5), layout="constrained")
+    slopes = {f.name: f.slope for f in study.fits}
+
+    def label(text: str, fit: str) -> str:
+        slope = slopes.get(fit, float("nan"))
+        return text if not np.isfinite(slope) else f"{text} (slope {slope:.2f})"
+
+    def series(ax, points, value, text: str, fit: str, marker: str, colour: str) -> None:
+        ok = [(p.x, value(p)) for p in points if p.usable and np.isfinite(value(p)) and value(p) > 0]
+        bad = [(p.x, value(p)) for p in points if not p.usable and np.isfinite(value(p)) and value(p) > 0]
+        if ok:
+            ax.plot(*zip(*ok), marker=marker, color=colour, label=label(text, fit))
+        if bad:
+            ax.plot(*zip(*bad), "x", color=colour, markersize=9, mew=2, label=f"{text}: failed (not fitted)")
+
+    for k, (name, points) in enumerate(panels):
+        ax = fig.add_subplot(1, len(panels), k + 1)
+        ax.set_xscale("log")
+        ax.set_yscale("log")
+        xs = sorted({p.x for p in points})
+        if name == "intervals":
+            series(ax, points, lambda p: p.solve_s, "solve time", "solve time vs N", "o", "C0")
+            series(ax, points, lambda p: p.s_per_iteration, "time per iteration", "time per iteration vs N", "s", "C1")
+            first = next((p for p in points if p.usable and p.solve_s > 0), None)
+            if first is not None:
+                ref = np.array([xs[0], xs[-1]], float)
+                ax.plot(ref, first.solve_s * ref / first.x, "--", color="0.5", linewidth=1.0, label="slope 1")
+            ax.set_xlabel("mesh intervals N")
+            ax.set_title(f"{points[0].problem}: one IPOPT run per N, same warm start", fontsize=10)
+        else:
+            series(ax, points, lambda p: p.wall_s, "wall time", "wall time vs links", "o", "C2")
+            series(ax, points, lambda p: p.solve_s, "solve time", "solve time vs links", "s", "C3")
+            ax.axhline(TARGET_WALL_S, color="0.5", linestyle="--", linewidth=1.0,
+                       label=f"target: {TARGET_LINKS} links in {TARGET_WALL_S:g} s")
+            ax.set_xlabel("links")
+            ax.set_title(f"random 3D chains (seed {study.config.seed}), {study.config.turn_deg:g} deg turn, "
+                         "default solve", fontsize=10)
+        ax.set_xticks(xs, [str(x) for x in xs])
+        ax.tick_params(axis="x", which="minor", labelbottom=False)
+        ax.set_ylabel("time (s)")
+        ax.grid(True, which="both", alpha=0.3)
+        ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=DPI)
+    return png_path
