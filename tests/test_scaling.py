@@ -24,7 +24,7 @@ PNG = b"\x89PNG\r\n\x1a\n"
 # mesh (seed 0's 3-link chain takes ~50 s with the default settings: a slow 6.5 s plan refined to
 # 176 intervals), and a tolerance that 20 intervals meet, so the links points count in the fits.
 TINY_SEED = 1
-TINY_SETTINGS = SolverSettings(nodes=20, max_refinements=0, tolerance_deg=1.0)
+TINY_SETTINGS = SolverSettings(nodes=30, max_refinements=0, tolerance_deg=1.0)
 
 
 @pytest.mark.parametrize("exponent, prefactor", [(1.0, 2.0), (1.3, 0.004), (-0.5, 7.0), (2.7, 1e-6)])
