@@ -23,5 +23,8 @@ demo: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest -n 2 -q
 
+bench: $(STAMP)
+	$(VENV)/bin/reorient bench
+
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache
