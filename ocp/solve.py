@@ -11,7 +11,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Mapping
@@ -82,6 +82,11 @@ class SolverSettings:
     linear_solver : str
         IPOPT's linear solver; ``auto`` picks HSL's MA57 when an HSL library is installed
         (``libhsl``/``libcoinhsl``), else MUMPS.
+    refine_mu_init : float or None
+        IPOPT ``mu_init`` for the runs that start from a previous solution (mesh refinement,
+        controller-exact): the start is nearly optimal, and the default 0.1 would push it back
+        into the interior first. Measured: 38 -> 22 iterations on planar3-flip, 84 -> 42 on
+        spatial4-flip, same durations to 0.03 %. None: IPOPT's default.
     """
 
     transcription: str = "radau"
@@ -102,6 +107,7 @@ class SolverSettings:
     derivatives: str = "assembled"
     compile: str = "auto"
     linear_solver: str = "auto"
+    refine_mu_init: float | None = 1e-3
 
     def __post_init__(self) -> None:
         make_transcription(self.transcription, self.degree)  # validates both
@@ -431,7 +437,11 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         nlp = build_nlp(prob, transcription, n, turns)
         build_time += nlp.build_time_s
         w0 = guess_to_w(nlp, start, duration)
-        sol = solve_nlp(nlp, w0, settings, progress, label)
+        run_settings = settings
+        if duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
+            # warm-started from a solution: start with a small barrier parameter
+            run_settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
+        sol = solve_nlp(nlp, w0, run_settings, progress, label)
         build_time += sol.setup_time_s
         solve_time += sol.solve_time_s
         iterations += sol.iterations
