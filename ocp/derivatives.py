@@ -5,7 +5,7 @@ mesh interval ``k`` and depends only on that interval's inputs
 
     v_k = [x_k (nx), vec(stage states) (nx ns), u_k (nu), h (1)]          (nv,)
 
-which are the decision variables times constant scale factors (``h = T_k / N``). So the
+which are the decision variables times constant scale factors (``h = T / N``). So the
 constraint Jacobian and the Lagrangian Hessian are sums of small blocks:
 
     J = sum_k  R_k  J_k(v_k)  S_k            H = sum_k  S_k'  H_k(v_k, mu_k)  S_k
@@ -124,8 +124,7 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
 
     The interval outputs are, in order: defects (nx ns), end state (nx), energy, acceleration,
     jerk (1 each), range rows (nr); the rows of ``g`` are the defects, the continuity, the
-    terminal attitude (3), the duration chain (N - 1, free duration only) and the range rows
-    (see :mod:`ocp.nlp`).
+    terminal attitude (3) and the range rows (see :mod:`ocp.nlp`).
     """
     layout, problem = nlp.layout, nlp.problem
     n, ns, nx, nu = layout.n_intervals, layout.n_stage, layout.nx, layout.nu
@@ -136,12 +135,11 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     nv = nx + nd + nu + 1
     nw, ng = layout.size, nlp.lbg.size
     free = layout.free_time
-    off_s = layout.n_time
+    off_s = int(free)
     off_c = off_s + nx * (n + 1)
     off_u = off_c + nd * n
     c0, t0 = nd * n, nd * n + nx * n
-    chain0 = t0 + 3                              # T_{k+1} - T_k rows (free duration only)
-    r0 = chain0 + (n - 1 if free else 0)
+    r0 = t0 + 3
 
     # variable of local input a in interval k, and its scale (-1: not a variable)
     k_idx = np.arange(n)
@@ -153,7 +151,7 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     scale[nx:nx + nd] = np.tile(sx, ns)
     var[nx + nd:nv - 1] = off_u + k_idx * nu + np.arange(nu)[:, None]
     scale[nx + nd:nv - 1] = su
-    var[nv - 1] = k_idx if free else -1          # h_k = T_k / N
+    var[nv - 1] = 0 if free else -1
     scale[nv - 1] = 1.0 / n if free else 0.0
 
     # constraint row of local output o in interval k, and its scale (-1: objective term)
@@ -177,13 +175,11 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     tw, tv = float(q_t[0]), np.asarray(q_t[1:], float)
     cross = np.array([[0.0, -tv[2], tv[1]], [tv[2], 0.0, -tv[0]], [-tv[1], tv[0], 0.0]])
     terminal = np.column_stack([-tv, tw * np.eye(3) - cross])       # d terminal / d q (3, 4)
-    chain = np.arange(n - 1) if free else np.zeros(0, int)
     c_rows = np.concatenate([(c0 + k_idx * nx + np.arange(nx)[:, None]).ravel(order="F"),
-                             np.repeat(t0 + np.arange(3), 4), chain0 + chain, chain0 + chain])
+                             np.repeat(t0 + np.arange(3), 4)])
     c_cols = np.concatenate([(off_s + (k_idx + 1) * nx + np.arange(nx)[:, None]).ravel(order="F"),
-                             np.tile(off_s + n * nx + np.arange(4), 3), chain + 1, chain])
-    c_vals = np.concatenate([np.ones(nx * n), terminal.ravel() * sx[np.tile(np.arange(4), 3)],
-                             np.ones(chain.size), -np.ones(chain.size)])
+                             np.tile(off_s + n * nx + np.arange(4), 3)])
+    c_vals = np.concatenate([np.ones(nx * n), terminal.ravel() * sx[np.tile(np.arange(4), 3)]])
     all_rows = np.concatenate([g_rows[keep], c_rows])
     all_cols = np.concatenate([g_cols[keep], c_cols])
     jac_sp, where = _pattern(ng, nw, all_rows, all_cols)
@@ -208,11 +204,11 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     w = ca.MX.sym("x", nw)
     p = ca.MX.sym("p", 0, 1)
     t_sym, zs, zc, zu = layout.split(w)
-    steps = ca.transpose(t_sym) / n if free else ca.DM.ones(1, n) * (problem.duration / n)
+    step = (t_sym if free else problem.duration) / n
     states = zs[:, :n] * ca.DM(np.tile(sx[:, None], (1, n)))
     stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
     controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
-    inputs = ca.vertcat(states, stages, controls, steps)
+    inputs = ca.vertcat(states, stages, controls, ca.repmat(step, 1, n))
     g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
     jac_nz = ca.mtimes(assemble_j, ca.vec(derivatives.jac.map(n, "serial")(inputs))) + ca.DM(const_j)
     jac_g = ca.Function("nlp_jac_g", [w, p], [g, ca.MX(jac_sp, jac_nz)], ["x", "p"], ["g", "jac_g_x"])

@@ -2,8 +2,7 @@
 
 Decision vector layout (written down once; :class:`Layout` is the only code computing indices)::
 
-    w = [ T_0 ... T_{N-1}        the duration, one copy per interval, only     (N,)
-                                 when it is free
+    w = [ T                      duration, only when it is free                (1,)
           vec(Zs)                mesh states, scaled                           (nx, N + 1)
           vec(Zc)                stage states per interval, scaled             (nx * ns, N)
           vec(Zu)                controls per interval, scaled                 (nu, N) ]
@@ -17,16 +16,9 @@ State ``x = [q (4), theta (j), dtheta (j)]``, plus ``ddtheta (j)`` with jerk con
 Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states per interval (the
 transcription's), ``j`` joints, ``nx = 4 + 2 j`` (``4 + 3 j`` with jerk control), ``nu = j``.
 
-Interval ``k`` has length ``h_k = T_k / N``. The copies are chained by equalities
-``T_{k+1} - T_k = 0``: one shared ``T`` would make a dense column in the constraint Jacobian
-(every defect depends on ``h``), and that dense column makes the KKT factorisation grow faster
-than linearly with ``N`` (measured: time per IPOPT iteration grew 21x from N = 100 to 800 with
-one ``T``, 8x with a fixed duration). With the copies the KKT matrix is banded.
-
 Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), continuity
-``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, the terminal attitude as **3**
-equations, the vector part of ``conj(q_target) (x) q(T)``, and with a free duration the chain
-``T_{k+1} - T_k`` (N - 1); then, for joints with a finite
+``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, and the terminal attitude as **3**
+equations, the vector part of ``conj(q_target) (x) q(T)``; then, for joints with a finite
 range, rows >= 0 that keep each interval's position polynomial inside the range between the
 points too (see ``_range_rows``). Start and end states (attitude, shape, rest) and every other limit are
 bounds on ``w`` at every mesh and stage point (rates are linear and accelerations constant per
@@ -75,20 +67,15 @@ class Layout:
     su: np.ndarray
 
     @property
-    def n_time(self) -> int:
-        """Number of duration copies in ``w``: ``N`` when the duration is free, else 0."""
-        return self.n_intervals if self.free_time else 0
-
-    @property
     def size(self) -> int:
         n, ns = self.n_intervals, self.n_stage
-        return self.n_time + self.nx * (n + 1) + self.nx * ns * n + self.nu * n
+        return int(self.free_time) + self.nx * (n + 1) + self.nx * ns * n + self.nu * n
 
     def split(self, w):
-        """Symbolic or numeric views ``(T copies (N,) or None, Zs, Zc, Zu)`` of a decision vector."""
+        """Symbolic or numeric views ``(T or None, Zs, Zc, Zu)`` of a decision vector."""
         n, ns, nx, nu = self.n_intervals, self.n_stage, self.nx, self.nu
-        i = self.n_time
-        t = w[0:n] if self.free_time else None
+        i = int(self.free_time)
+        t = w[0] if self.free_time else None
         zs = ca.reshape(w[i:i + nx * (n + 1)], nx, n + 1)
         i += nx * (n + 1)
         zc = ca.reshape(w[i:i + nx * ns * n], nx * ns, n)
@@ -109,14 +96,14 @@ class Layout:
         zs = states / self.sx[:, None]
         zc = (stages / self.sx[:, None, None]).reshape(self.nx * self.n_stage, self.n_intervals, order="F")
         zu = controls / self.su[:, None]
-        parts = ([np.full(self.n_intervals, float(duration))] if self.free_time else []) + \
+        parts = ([np.array([duration])] if self.free_time else []) + \
             [zs.ravel(order="F"), zc.ravel(order="F"), zu.ravel(order="F")]
         return np.concatenate(parts)
 
     def unpack(self, w: np.ndarray, fixed_duration: float | None = None):
         """Scaled ``w`` -> ``(T, states (nx, N+1), stages (nx, ns, N), controls (nu, N))``."""
         t, zs, zc, zu = self.split(ca.DM(w))
-        duration = float(t[0]) if self.free_time else float(fixed_duration)
+        duration = float(t) if self.free_time else float(fixed_duration)
         states = np.asarray(zs) * self.sx[:, None]
         stages = np.asarray(zc).reshape(self.nx, self.n_stage, self.n_intervals, order="F") * self.sx[:, None, None]
         controls = np.asarray(zu) * self.su[:, None]
@@ -230,17 +217,15 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
 
     w = ca.MX.sym("w", layout.size)
     t_sym, zs, zc, zu = layout.split(w)
-    duration = t_sym[0] if layout.free_time else problem.duration
+    duration = t_sym if layout.free_time else problem.duration
     states = zs * ca.DM(np.tile(sx[:, None], (1, n + 1)))
     stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
     controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
-    steps = ca.transpose(t_sym) / n if layout.free_time else problem.duration / n   # h_k, (1, N) or scalar
-    dfc, xend, e_k, a_k, j_k, ctrl_k = mapped(states[:, :n], stages, controls, steps)
+    step = duration / n
+    dfc, xend, e_k, a_k, j_k, ctrl_k = mapped(states[:, :n], stages, controls, step)
     continuity = (states[:, 1:] - xend) / ca.DM(np.tile(sx[:, None], (1, n)))
     terminal = _terminal_attitude(states[0:4, n], problem.target_quaternion)
     g = ca.vertcat(ca.vec(dfc), ca.vec(continuity), terminal)
-    if layout.free_time:
-        g = ca.vertcat(g, t_sym[1:] - t_sym[:-1])          # the duration copies agree
     n_eq = g.size1()
     lbg_range = np.tile(_range_lower(problem), n)
     if lbg_range.size:

@@ -65,8 +65,8 @@ def test_assembled_derivatives_equal_casadi_ad_of_the_whole_nlp(robot_name, sche
     rng = np.random.default_rng(11)
     for _ in range(3):
         w = rng.uniform(-0.8, 0.8, nlp.layout.size)
-        if nlp.layout.free_time:   # the duration copies, not all equal: the derivatives hold anywhere
-            w[:nlp.layout.n_time] = rng.uniform(0.5, 3.0, nlp.layout.n_time)
+        if nlp.layout.free_time:
+            w[0] = rng.uniform(0.5, 3.0)
         lam_g = rng.normal(size=nlp.lbg.size)
         lam_f = rng.uniform(0.5, 2.0)
         g_ref, jac_ref = ref.get_function("nlp_jac_g")(w, [])
@@ -123,8 +123,7 @@ def test_no_compiler_auto_interprets_and_always_fails(monkeypatch):
 
 def test_every_derivative_mode_finds_the_same_optimum():
     problem = load_scenario("planar3-flip")
-    results = {mode: solve(problem, SolverSettings(nodes=40, max_refinements=0, tolerance_deg=0.05, derivatives=d,
-                                                   compile=c))
+    results = {mode: solve(problem, SolverSettings(nodes=40, max_refinements=0, derivatives=d, compile=c))
                for mode, (d, c) in {"casadi": ("casadi", "never"), "assembled": ("assembled", "never"),
                                     "compiled": ("assembled", "auto")}.items()}
     ref = results["casadi"]

@@ -60,7 +60,7 @@ def test_controller_exact_makes_linear_rates_exact(tmp_path):
     exact = solve(problem, SolverSettings(nodes=40, controller_exact=True))
     lin_plain = plain.verification.extra["linear_rate_error_deg"]
     lin_exact = exact.verification.extra["linear_rate_error_deg"]
-    assert lin_plain > 0.01          # beyond the 0.01 deg tolerance (0.03-0.4 deg at 125 Hz, by plan)
+    assert lin_plain > 0.05          # a few tenths of a degree at 125 Hz
     # a controller interpolating the rates linearly replays exactly what the verification
     # integrated: only the (verified) collocation error remains
     assert lin_exact == pytest.approx(exact.verification.attitude_error_deg, abs=1e-6)

@@ -122,15 +122,13 @@ def eval_g(nlp, w: np.ndarray) -> np.ndarray:
 
 
 def split_g(nlp, g: np.ndarray) -> dict[str, np.ndarray]:
-    """``g`` -> defects (nx, ns, N), continuity (nx, N), terminal (3,), chain (N - 1 or 0,), ranges (rows, N)."""
+    """``g`` -> defects (nx, ns, N), continuity (nx, N), terminal (3,), ranges (rows, N)."""
     n, ns, nx = nlp.layout.n_intervals, nlp.layout.n_stage, nlp.layout.nx
     i = nx * ns * n
-    n_chain = max(nlp.layout.n_time - 1, 0)
     out = {"defects": g[:i].reshape(nx, ns, n, order="F"),
            "continuity": g[i:i + nx * n].reshape(nx, n, order="F"),
-           "terminal": g[i + nx * n:i + nx * n + 3],
-           "chain": g[i + nx * n + 3:i + nx * n + 3 + n_chain]}
-    rest = g[i + nx * n + 3 + n_chain:]
+           "terminal": g[i + nx * n:i + nx * n + 3]}
+    rest = g[i + nx * n + 3:]
     assert rest.size % n == 0
     out["ranges"] = rest.reshape(-1, n, order="F")
     return out
@@ -153,15 +151,14 @@ def test_layout_pack_unpack_roundtrip_is_exact_and_follows_the_documented_order(
     rng = np.random.default_rng(7)
     states, stages, controls = rng.normal(size=(nx, n + 1)), rng.normal(size=(nx, ns, n)), rng.normal(size=(nu, n))
     w = layout.pack(2.5, states, stages, controls)
-    assert w.shape == (layout.size,) == (n * int(free_time) + nx * (n + 1) + nx * ns * n + nu * n,)
+    assert w.shape == (layout.size,) == (int(free_time) + nx * (n + 1) + nx * ns * n + nu * n,)
     duration, s2, c2, u2 = layout.unpack(w, None if free_time else 2.5)
     assert duration == 2.5
     assert np.array_equal(s2, states) and np.array_equal(c2, stages) and np.array_equal(u2, controls)
-    # the documented layout: [T_0 .. T_{N-1}], vec(Zs), vec(Zc) (column k = stages of interval k), vec(Zu)
-    i0 = n * int(free_time)
-    assert layout.n_time == i0
+    # the documented layout: [T], vec(Zs), vec(Zc) (column k = stages of interval k), vec(Zu)
+    i0 = int(free_time)
     if free_time:
-        assert np.array_equal(w[:n], np.full(n, 2.5))
+        assert w[0] == 2.5
     for k in range(n + 1):
         assert np.array_equal(w[i0 + nx * k:i0 + nx * (k + 1)], states[:, k] / sx)
     i1 = i0 + nx * (n + 1)
