@@ -289,13 +289,18 @@ def sample_solution(solution: NLPSolution, times: np.ndarray) -> tuple[np.ndarra
     k = np.clip((np.asarray(times) / h).astype(int), 0, n - 1)
     tau = np.clip(np.asarray(times) / h - k, 0.0, 1.0)
     out = np.empty((len(times), layout.nx))
-    f = nlp.dynamics
-    for interval in np.unique(k):
+    used = np.unique(k)
+    per = layout.n_stage + 1
+    # the dynamics at [x0, stages] of every interval used, in one mapped call: (nx, per * len(used))
+    pts = np.concatenate([states[:, used][:, None, :], stages[:, :, used]], axis=1)       # (nx, per, m)
+    u = np.repeat(controls[:, used][:, None, :], per, axis=1)                            # (nu, per, m)
+    fx_all = np.asarray(nlp.dynamics.map(per * used.size)(pts.reshape(layout.nx, -1, order="F"),
+                                                          u.reshape(layout.nu, -1, order="F")))
+    fx_all = fx_all.reshape(layout.nx, per, used.size, order="F")
+    for i, interval in enumerate(used):
         sel = k == interval
-        x0, xc, u = states[:, interval], stages[:, :, interval], controls[:, interval]
-        pts = np.column_stack([x0, xc])
-        fx = np.asarray(f.map(pts.shape[1])(pts, np.tile(u[:, None], (1, pts.shape[1]))))
-        out[sel] = nlp.transcription.interpolate(x0, xc, fx, tau[sel], h)
+        out[sel] = nlp.transcription.interpolate(states[:, interval], stages[:, :, interval], fx_all[:, :, i],
+                                                 tau[sel], h)
     quat = normalize_quat(out[:, 0:4])
     theta, dtheta = out[:, 4:4 + j], out[:, 4 + j:4 + 2 * j]
     if problem.control == "jerk":
