@@ -46,11 +46,10 @@ CASES = {
     "random5-s4-90x": (lambda: random_chain(5, seed=4), QUARTER_X),
     "random4-s3-90x": (lambda: random_chain(4, seed=3), QUARTER_X),
 }
-# Wall time of one case on 1 core (solve, most of it the warm-start loop search, + replay):
-# planar3 ~4 s, random4-s0 8-11 s, random5-s4 ~16 s. random4-s3 solves and replays fine too,
-# but its warm-start loop search alone takes 48-95 s (SLSQP on CVODES with sensitivities, about
-# 50 ms a call), so it runs only with REORIENT_SLOW_TESTS=1.
-SLOW_CASES = {"random4-s3-90x"}
+# Wall time of one case on 1 core (solve and replay): a few seconds each. random4-s3 used to take
+# 50-100 s in its warm-start loop search (SLSQP on CVODES adjoints) and ran only with
+# REORIENT_SLOW_TESTS=1; with the compiled RK4 search its four tests take about 7 s.
+SLOW_CASES: set[str] = set()      # cases that run only with REORIENT_SLOW_TESTS=1
 RUN_SLOW = os.environ.get("REORIENT_SLOW_TESTS", "") not in ("", "0")
 
 
