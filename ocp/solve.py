@@ -81,7 +81,8 @@ class SolverSettings:
         ``REORIENT_COMPILE`` says ``never``; ``always``: fail without a compiler.
     linear_solver : str
         IPOPT's linear solver; ``auto`` picks HSL's MA57 when an HSL library is installed
-        (``libhsl``/``libcoinhsl``), else MUMPS.
+        (``libhsl``/``libcoinhsl``), else MUMPS (with its QAMD ordering,
+        ``mumps_pivot_order = 6``, unless ``ipopt`` sets another).
     refine_mu_init : float or None
         IPOPT ``mu_init`` for the runs that start from a previous solution (mesh refinement,
         controller-exact): the start is nearly optimal, and the default 0.1 would push it back
@@ -212,6 +213,11 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
         opts["iteration_callback"] = callback
     setup_started = time.perf_counter()
     opts["ipopt.linear_solver"] = pick_linear_solver(settings.linear_solver)
+    if opts["ipopt.linear_solver"] == "mumps":
+        # QAMD ordering (quasi-dense row detection): the free duration is a dense column of the
+        # KKT matrix. Measured on planar3-flip, N = 800: 152 vs 227 ms per iteration and 55 vs
+        # 127 iterations against MUMPS's automatic choice; planar3-flip-limited 45 vs 50 s.
+        opts["ipopt.mumps_pivot_order"] = 6
     derivative_note = "CasADi AD of the NLP graph"
     if settings.derivatives == "assembled":
         derivs = _interval_derivatives(nlp.interval, compile_mode(settings.compile))

@@ -29,9 +29,10 @@ class Variant:
 VARIANTS: tuple[Variant, ...] = (
     Variant("CasADi AD of the whole NLP (MX)", {"derivatives": "casadi", "compile": "never"}),
     Variant("assembled blocks, interpreted (SX)", {"derivatives": "assembled", "compile": "never"}),
-    Variant("assembled blocks, compiled (default)", {"derivatives": "assembled", "compile": "auto"}),
+    Variant("assembled blocks, compiled, QAMD (default)", {"derivatives": "assembled", "compile": "auto"}),
     Variant("compiled + limited-memory Hessian", {"compile": "auto"}, {"hessian_approximation": "limited-memory"}),
     Variant("compiled + mu_strategy adaptive", {"compile": "auto"}, {"mu_strategy": "adaptive"}),
+    Variant("compiled + MUMPS automatic ordering", {"compile": "auto"}, {"mumps_pivot_order": 7}),
     Variant("compiled + MUMPS AMF ordering", {"compile": "auto"}, {"mumps_pivot_order": 2}),
 )
 
