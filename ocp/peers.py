@@ -60,8 +60,8 @@ from ocp.guess import Guess, guess_to_w
 from ocp.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
-from ocp.solve import (NLPSolution, SolverSettings, describe_status, export_grid, make_guesses, sample_solution,
-                       solve_nlp)
+from ocp.solve import (NLPSolution, SolverSettings, describe_status, export_grid, linear_solver_options, make_guesses,
+                       sample_solution, solve_nlp)
 from ocp.transcription import make_transcription
 from ocp.verify import verify
 
@@ -165,6 +165,7 @@ def _ipopt_options(settings: SolverSettings) -> dict[str, Any]:
     """The options :func:`~ocp.solve.solve_nlp` gives IPOPT (``record_time``: rockit's solve time)."""
     opts: dict[str, Any] = {"print_time": False, "record_time": True, "ipopt.max_iter": settings.max_iter,
                             "ipopt.tol": settings.tol, "ipopt.print_level": 0, "ipopt.sb": "yes"}
+    opts.update(linear_solver_options(settings))   # the same linear solver and ordering as ours
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
     return opts
 

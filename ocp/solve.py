@@ -32,7 +32,7 @@ from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
 __all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "coarse_nodes", "export_grid",
-           "evaluation_time", "pick_linear_solver", "NLPSolution", "describe_status"]
+           "evaluation_time", "pick_linear_solver", "linear_solver_options", "NLPSolution", "describe_status"]
 
 Progress = Callable[[str], None]
 
@@ -212,12 +212,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
         callback = _ProgressCallback(nlp.layout.size, len(nlp.lbg), n_eq, progress, label)
         opts["iteration_callback"] = callback
     setup_started = time.perf_counter()
-    opts["ipopt.linear_solver"] = pick_linear_solver(settings.linear_solver)
-    if opts["ipopt.linear_solver"] == "mumps":
-        # QAMD ordering (quasi-dense row detection): the free duration is a dense column of the
-        # KKT matrix. Measured on planar3-flip, N = 800: 152 vs 227 ms per iteration and 55 vs
-        # 127 iterations against MUMPS's automatic choice; planar3-flip-limited 45 vs 50 s.
-        opts["ipopt.mumps_pivot_order"] = 6
+    opts.update(linear_solver_options(settings))
     derivative_note = "CasADi AD of the NLP graph"
     if settings.derivatives == "assembled":
         derivs = _interval_derivatives(nlp.interval, compile_mode(settings.compile))
@@ -258,6 +253,21 @@ _DERIVATIVES: dict[tuple[str, str], IntervalDerivatives] = {}
 def evaluation_time(stats: Mapping[str, Any]) -> float:
     """Seconds IPOPT spent in our function evaluations (its ``t_wall_nlp_*`` statistics)."""
     return float(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") and isinstance(v, (int, float))))
+
+
+def linear_solver_options(settings: SolverSettings) -> dict[str, Any]:
+    """IPOPT's linear-solver options (``ipopt.``-prefixed) for ``settings``.
+
+    MUMPS gets its QAMD ordering (quasi-dense row detection): the free duration is a dense
+    column of the KKT matrix. Measured against MUMPS's automatic choice: planar3-flip at
+    N = 800, 55 vs 127 iterations and 163 vs 291 ms per iteration; planar3-flip-limited, 31.9
+    vs 50.4 s of solve. ``settings.ipopt`` may override either option.
+    """
+    solver = pick_linear_solver(settings.linear_solver)
+    opts: dict[str, Any] = {"ipopt.linear_solver": solver}
+    if solver == "mumps":
+        opts["ipopt.mumps_pivot_order"] = 6
+    return opts
 
 
 @lru_cache(maxsize=8)
