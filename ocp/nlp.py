@@ -132,6 +132,11 @@ class NLP:
     def n_intervals(self) -> int:
         return self.layout.n_intervals
 
+    def unpack(self, w: np.ndarray):
+        """:meth:`Layout.unpack` of ``w``, with this problem's duration when it is fixed."""
+        problem = self.problem
+        return self.layout.unpack(w, problem.duration if problem.is_fixed_duration else None)
+
 
 def dynamics_function(problem: ReorientationProblem) -> ca.Function:
     """``f(x, u)``: zero-momentum attitude rate and joint integrators (state layout above)."""

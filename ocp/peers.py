@@ -131,7 +131,7 @@ def start_point(problem: ReorientationProblem, guess: Guess, n_intervals: int) -
     _check_supported(problem)
     nlp = build_nlp(problem, make_transcription("radau", DEGREE), n_intervals)
     w0 = guess_to_w(nlp, guess)
-    duration, states, stages, controls = nlp.layout.unpack(w0, problem.duration if problem.is_fixed_duration else None)
+    duration, states, stages, controls = nlp.unpack(w0)
     return StartPoint(guess, nlp, duration, states, stages, controls)
 
 
@@ -326,7 +326,7 @@ def _verified_result(side: str, start: StartPoint, w: np.ndarray, status: str, i
     ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     sol = NLPSolution(nlp=start.nlp, w=w, success=ok, status=status, iterations=iterations, solve_time_s=solve_s,
                       stats={})
-    duration = start.nlp.layout.unpack(w, problem.duration if problem.is_fixed_duration else None)[0]
+    duration = sol.duration
     t = export_grid(duration, settings.rate_hz)
     q, th, dth, ddth = sample_solution(sol, t)
     terms = np.asarray(start.nlp.terms(w)).ravel()

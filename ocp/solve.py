@@ -137,6 +137,11 @@ class NLPSolution:
     stats: dict
     setup_time_s: float = 0.0   # derivative functions (compiling or loading them) and IPOPT's setup
 
+    @property
+    def duration(self) -> float:
+        """The duration T of this solution (s)."""
+        return self.nlp.unpack(self.w)[0]
+
 
 _STATUS_WORDS = {
     "Solve_Succeeded": "IPOPT converged",
@@ -299,7 +304,7 @@ def sample_solution(solution: NLPSolution, times: np.ndarray) -> tuple[np.ndarra
     nlp = solution.nlp
     problem = nlp.problem
     layout = nlp.layout
-    duration, states, stages, controls = layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)
+    duration, states, stages, controls = nlp.unpack(solution.w)
     n, j = layout.n_intervals, problem.n_joints
     h = duration / n
     k = np.clip((np.asarray(times) / h).astype(int), 0, n - 1)
@@ -408,16 +413,10 @@ def _sinusoid_guess(problem: ReorientationProblem, turn: float, seed: int, progr
 
 
 def _guess_from_solution(solution: NLPSolution, samples: int = 2000) -> Guess:
-    problem = solution.nlp.problem
-    duration = solution.nlp.layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)[0]
+    duration = solution.duration
     t = np.linspace(0.0, duration, samples)
     q, th, dth, ddth = sample_solution(solution, t)
     return guess_from_arrays(t, q, th, dth, ddth, "previous solution")
-
-
-def _duration_of(solution: NLPSolution) -> float:
-    problem = solution.nlp.problem
-    return solution.nlp.layout.unpack(solution.w, problem.duration if problem.is_fixed_duration else None)[0]
 
 
 def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
@@ -468,9 +467,9 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         iterations += sol.iterations
         history.append({"nodes": n, "status": sol.status, "iterations": sol.iterations,
                         "solve_time_s": sol.solve_time_s, "evaluations_s": evaluation_time(sol.stats),
-                        "setup_time_s": sol.setup_time_s, "duration": _duration_of(sol), "label": label})
+                        "setup_time_s": sol.setup_time_s, "duration": sol.duration, "label": label})
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
-            f"T = {_duration_of(sol):.4g} s ({sol.solve_time_s:.2f} s)")
+            f"T = {sol.duration:.4g} s ({sol.solve_time_s:.2f} s)")
         return sol
 
     sol, start_guess = None, guesses[0]
@@ -482,10 +481,10 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
             sol, start_guess = trial, candidate
     n0 = sol.nlp.n_intervals
     if settings.nodes is None and sol.success:
-        want = int(np.clip(math.ceil(_duration_of(sol) / settings.interval_s), settings.min_nodes, settings.max_nodes))
+        want = int(np.clip(math.ceil(sol.duration / settings.interval_s), settings.min_nodes, settings.max_nodes))
         want = n0 * max(1, round(want / n0))  # a multiple: old mesh points stay mesh points
         if want > n0:
-            sol = run(want, _guess_from_solution(sol), _duration_of(sol), f"mesh {want}")
+            sol = run(want, _guess_from_solution(sol), sol.duration, f"mesh {want}")
     result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
     refinements = 0
     while (sol.success and not result.verification.success and refinements < settings.max_refinements
@@ -496,7 +495,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         factor = max(2, math.ceil(1.3 * (err / settings.tolerance_deg) ** (1.0 / (2 * settings.degree - 1))))
         n = int(min(settings.max_nodes, sol.nlp.n_intervals * factor))
         say(f"verification: attitude error {err:.3g} deg > {settings.tolerance_deg:g}: refining the mesh to {n} intervals")
-        sol = run(n, _guess_from_solution(sol), _duration_of(sol), f"mesh {n}")
+        sol = run(n, _guess_from_solution(sol), sol.duration, f"mesh {n}")
         result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
     if settings.controller_exact and sol.success:
         sol, result = _controller_exact(problem, sol, settings, run, start_guess, history,
@@ -536,7 +535,7 @@ def _controller_exact(problem, sol, settings, run, start_guess, history, totals,
     rate = settings.rate_hz
     # a little slack (0.5 %) over the optimum, and intervals no longer than the solved mesh's:
     # the aligned mesh's own minimum time must fit in the rounded duration
-    samples = math.ceil(_duration_of(sol) * (1.0 if problem.is_fixed_duration else 1.005) * rate - 1e-9)
+    samples = math.ceil(sol.duration * (1.0 if problem.is_fixed_duration else 1.005) * rate - 1e-9)
     per = max(1, samples // sol.nlp.n_intervals)
     samples = math.ceil(samples / per) * per
     duration = samples / rate
@@ -556,7 +555,7 @@ def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSet
             history: list, build_time: float, solve_time: float, iterations: int, guess_time: float,
             extra: dict | None = None) -> Result:
     """Sample, package and verify one solution."""
-    duration = _duration_of(sol)
+    duration = sol.duration
     t = export_grid(duration, settings.rate_hz)
     q, th, dth, ddth = sample_solution(sol, t)
     terms = np.asarray(sol.nlp.terms(sol.w)).ravel()

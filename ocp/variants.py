@@ -85,7 +85,7 @@ def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callab
             evals = statistics.median(evaluation_time(s.stats) for s in sols)
             total = statistics.median(s.solve_time_s for s in sols)
             last = sols[-1]
-            duration = nlp.layout.unpack(last.w, problem.duration if problem.is_fixed_duration else None)[0]
+            duration = last.duration
             rows.append({"scenario": name, "N": nodes, "variant": v.name, "iterations": last.iterations,
                          "evaluations s": evals, "IPOPT internal s": max(0.0, total - evals), "solve s": total,
                          "duration T s": duration, "status": last.status})
