@@ -37,8 +37,6 @@ import csv
 import dataclasses
 import math
 import numbers
-import os
-import platform
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -46,12 +44,13 @@ from typing import Callable, Literal, Sequence
 
 import numpy as np
 
+from ocp.bench import machine_description
 from ocp.chains import random_chain
 from ocp.errors import InputError, ReorientError
 from ocp.problem import ReorientationProblem
 from ocp.result import Limits, Result
 from ocp.robot import Robot
-from ocp.solve import SolverSettings, make_guesses, solve
+from ocp.solve import SolverSettings, evaluation_time, make_guesses, solve
 
 __all__ = ["ScalingConfig", "ScalingPoint", "PowerFit", "ScalingStudy", "CSV_COLUMNS", "SCHEMA_VERSION",
            "DEFAULT_INTERVALS", "DEFAULT_LINKS", "TARGET_SLOPE", "TARGET_LINKS", "TARGET_WALL_S",
@@ -392,10 +391,6 @@ def chain_problem(robot: Robot, turn_deg: float = 90.0, axis: Sequence[float] = 
                                 objective={"time": 1.0}, name=robot.name)
 
 
-def _eval_seconds(stats: dict) -> float:
-    return float(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp_") and isinstance(v, (int, float))))
-
-
 def _point(sweep: Sweep, problem: ReorientationProblem, result: Result, wall: float) -> ScalingPoint:
     params = result.params
     history = params.get("history", [])
@@ -403,7 +398,7 @@ def _point(sweep: Sweep, problem: ReorientationProblem, result: Result, wall: fl
     # coarse mesh that need not be the last run; its entry has the result's mesh and duration
     kept = [h for h in history if h["nodes"] == params["nodes"] and h["duration"] == result.duration]
     kept_solve = float(kept[-1]["solve_time_s"]) if kept else math.nan
-    evals = _eval_seconds(params.get("ipopt_stats", {}))
+    evals = evaluation_time(params.get("ipopt_stats", {}))
     guess = float(params.get("guess_time_s", 0.0))
     ver = result.verification
     note = ""
@@ -515,7 +510,7 @@ def run_scaling(config: ScalingConfig | None = None, progress: Progress | None =
                  fit_points("wall time vs links", links, lambda p: p.wall_s)]
     return ScalingStudy(config=config, intervals=tuple(intervals), links=tuple(links), fits=tuple(fits),
                         guess_s=guess_s, guess_source=guess_source, elapsed_s=time.perf_counter() - started,
-                        machine=f"{os.cpu_count()}-core {platform.machine()} machine, Python {platform.python_version()}")
+                        machine=machine_description())
 
 
 # --------------------------------------------------------------------------------------------
