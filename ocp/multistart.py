@@ -28,10 +28,10 @@ from typing import Callable
 
 from ocp.errors import InputError, ReorientError
 from ocp.executor import TaskDone, run_tasks
-from ocp.guess import guess_from_arrays
+from ocp.guess import Guess
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
-from ocp.solve import SolverSettings, solve
+from ocp.solve import SolverSettings, loop_guess, sinusoid_guess, solve
 
 __all__ = ["start_guess", "solve_multistart"]
 
@@ -39,39 +39,19 @@ __all__ = ["start_guess", "solve_multistart"]
 SINUSOID_SCALES = {2: 0.85, 3: 0.85, 4: 1.0, 5: 1.0, 6: 0.7, 7: 0.7}  # start -> amplitude factor
 
 
-def start_guess(problem: ReorientationProblem, k: int, seed: int):
+def start_guess(problem: ReorientationProblem, k: int, seed: int) -> Guess:
     """The warm start of start ``k`` (see the module docstring)."""
-    from ocp.loops import plan_loops
     angle = problem.turn_angle
     turn = angle if k % 2 == 0 or abs(angle) < 1e-12 else angle - 2 * math.pi
-    extra = 0 if k < 2 else max(1, (k - 6) // 2)
+    guess = None
     if k in SINUSOID_SCALES:
-        try:
-            return _sinusoid_start(problem, k, turn, seed, SINUSOID_SCALES[k])
+        try:  # one amplitude search (seed, not seed + k): k picks the scale
+            guess = sinusoid_guess(problem, turn, seed, amplitude_scale=SINUSOID_SCALES[k])
         except ReorientError:
             pass  # no sinusoid turns this robot toward the target: loops with an extra loop instead
-    _, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
-                                              problem.turn_axis_world, turn, problem.joint_start, seed=seed + k,
-                                              extra_loops=extra)
-    return guess_from_arrays(t, q, th, dth, ddth, f"start {k}: loops ({math.degrees(turn):+.0f} deg, "
-                                                  f"{loop.loops} loops, {loop.duration:.3g} s)")
-
-
-def _sinusoid_start(problem: ReorientationProblem, k: int, turn: float, seed: int, scale: float):
-    """The sinusoid baseline's plan with its searched amplitudes times ``scale`` (cycles re-counted)."""
-    import numpy as np
-
-    from baselines.sinusoid import plan_sinusoid  # baselines build on ocp, not the reverse
-    args = (problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world, turn)
-    res = plan_sinusoid(*args, theta0=problem.joint_start, starts=1, seed=seed)  # one search; k picks the scale
-    if res.status == "ok" and scale != 1.0:
-        res = plan_sinusoid(*args, theta0=problem.joint_start, amplitudes=scale * np.ravel(res.params["amplitudes"]),
-                            ratio=float(np.ravel(res.params["ratios"])[-1]))
-    if res.status != "ok":
-        raise ReorientError(res.message)
-    return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
-                             f"start {k}: sinusoid ({math.degrees(turn):+.0f} deg, {scale:.0%} amplitude, "
-                             f"{res.params['cycles']} cycles, {res.duration:.3g} s)")
+    if guess is None:
+        guess, _ = loop_guess(problem, turn, seed + k, extra_loops=0 if k < 2 else max(1, (k - 6) // 2))
+    return replace(guess, source=f"start {k}: {guess.source}")
 
 
 def _one(args: tuple) -> Result:

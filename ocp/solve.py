@@ -31,7 +31,7 @@ from ocp.rotations import normalize_quat
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "coarse_nodes", "export_grid",
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "loop_guess", "sinusoid_guess", "coarse_nodes", "export_grid",
            "evaluation_time", "pick_linear_solver", "linear_solver_options", "NLPSolution", "describe_status"]
 
 Progress = Callable[[str], None]
@@ -365,10 +365,10 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     for turn in turns:
         try:
             if name in ("auto", "loops"):
-                guess, base_loop = _loop_guess(problem, turn, seed, base_loop)
+                guess, base_loop = loop_guess(problem, turn, seed, base_loop)
                 found.append(guess)
             else:
-                found.append(_sinusoid_guess(problem, turn, seed, progress))
+                found.append(sinusoid_guess(problem, turn, seed, progress))
         except ReorientError as exc:
             failures.append(str(exc))
     if not found:
@@ -378,12 +378,16 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     return found
 
 
-def _loop_guess(problem: ReorientationProblem, turn: float, seed: int, base=None):
-    """Loops turning ``turn`` rad; ``base``: a loop found already (reused, reversed if needed)."""
+def loop_guess(problem: ReorientationProblem, turn: float, seed: int, base=None, extra_loops: int = 0):
+    """Loops turning ``turn`` rad (:func:`ocp.loops.plan_loops`); returns ``(guess, loop found)``.
+
+    ``base``: a loop found already (reused, reversed if needed); ``extra_loops``: that many more,
+    smaller loops.
+    """
     from ocp.loops import plan_loops
     found, loop, t, q, th, dth, ddth = plan_loops(problem.robot, problem.limits, problem.initial_quaternion,
                                                   problem.turn_axis_world, turn, problem.joint_start, seed=seed,
-                                                  loop=base)
+                                                  loop=base, extra_loops=extra_loops)
     guess = guess_from_arrays(t, q, th, dth, ddth, f"loops ({math.degrees(turn):+.0f} deg, {loop.loops} loops, "
                                                    f"{loop.duration:.3g} s)")
     return guess, found
@@ -402,14 +406,27 @@ def _gradient_guess(problem: ReorientationProblem, method: str, seed: int) -> Gu
                              f"{method} ({res.duration:.3g} s{eta})")
 
 
-def _sinusoid_guess(problem: ReorientationProblem, turn: float, seed: int, progress: Progress | None) -> Guess:
+def sinusoid_guess(problem: ReorientationProblem, turn: float, seed: int, progress: Progress | None = None,
+                   amplitude_scale: float | None = None) -> Guess:
+    """The thesis's repeated sinusoids turning ``turn`` rad (:func:`baselines.sinusoid.plan_sinusoid`).
+
+    ``amplitude_scale``: re-plan with the searched amplitudes times this factor (the cycles are
+    re-counted); the source then names the factor. Raises :class:`ReorientError` when no
+    sinusoid turns the robot toward the target.
+    """
     from baselines.sinusoid import plan_sinusoid  # baselines build on ocp, not the reverse
-    res = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world,
-                        turn, theta0=problem.joint_start, starts=1, seed=seed, progress=progress)
+    args = (problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world, turn)
+    res = plan_sinusoid(*args, theta0=problem.joint_start, starts=1, seed=seed, progress=progress)
+    if res.status == "ok" and amplitude_scale is not None and amplitude_scale != 1.0:
+        res = plan_sinusoid(*args, theta0=problem.joint_start,
+                            amplitudes=amplitude_scale * np.ravel(res.params["amplitudes"]),
+                            ratio=float(np.ravel(res.params["ratios"])[-1]))
     if res.status != "ok":
         raise ReorientError(res.message)
+    scale = "" if amplitude_scale is None else f"{amplitude_scale:.0%} amplitude, "
     return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
-                             f"sinusoid ({math.degrees(turn):+.0f} deg, {res.params['cycles']} cycles, {res.duration:.3g} s)")
+                             f"sinusoid ({math.degrees(turn):+.0f} deg, {scale}{res.params['cycles']} cycles, "
+                             f"{res.duration:.3g} s)")
 
 
 def _guess_from_solution(solution: NLPSolution, samples: int = 2000) -> Guess:
