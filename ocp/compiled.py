@@ -26,7 +26,7 @@ import casadi as ca
 
 from ocp.errors import InputError, ReorientError
 
-__all__ = ["cache_dir", "find_compiler", "compile_functions", "compile_mode", "maybe_compiled", "CompiledLibrary",
+__all__ = ["cache_dir", "find_compiler", "compile_functions", "should_compile", "maybe_compiled", "CompiledLibrary",
            "COMPILE_FLAGS"]
 
 COMPILE_FLAGS = ("-O0", "-fPIC", "-shared")
@@ -107,16 +107,14 @@ def compile_functions(functions: Sequence[ca.Function], compiler: str | None = N
     return CompiledLibrary(functions=loaded, path=path, cached=cached, seconds=time.perf_counter() - started)
 
 
-def compile_mode(requested: str = "auto") -> str:
-    """``requested``, except that ``auto`` becomes ``never`` when ``$REORIENT_COMPILE`` is ``never``."""
-    if requested == "auto" and os.environ.get("REORIENT_COMPILE", "").lower() == "never":
-        return "never"
-    return requested
+def should_compile(mode: str = "auto") -> bool:
+    """Whether ``mode`` compiles: ``never`` no, ``always`` yes (and fails without a compiler),
+    ``auto`` when a C compiler is found, unless ``$REORIENT_COMPILE`` is ``never``."""
+    if mode == "auto":
+        return os.environ.get("REORIENT_COMPILE", "").lower() != "never" and find_compiler() is not None
+    return mode == "always"
 
 
 def maybe_compiled(function: ca.Function, mode: str = "auto") -> ca.Function:
-    """``function`` compiled (cached) when ``mode`` allows and a compiler exists, else itself."""
-    mode = compile_mode(mode)
-    if mode == "never" or (mode == "auto" and find_compiler() is None):
-        return function
-    return compile_functions([function]).functions[0]
+    """``function`` compiled (cached) when :func:`should_compile` says so, else itself."""
+    return compile_functions([function]).functions[0] if should_compile(mode) else function

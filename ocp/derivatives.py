@@ -70,8 +70,8 @@ def interval_derivatives(interval: ca.Function, compile: str = "never") -> Inter
     interval : casadi.Function
         ``(x0, vec(xc), u, h) -> outputs``, SX, as built by :func:`ocp.nlp.build_nlp`.
     compile : {"never", "auto", "always"}
-        ``auto`` compiles when a C compiler is found and otherwise interprets; ``always``
-        raises :class:`~ocp.errors.ReorientError` without one.
+        See :func:`ocp.compiled.should_compile`; ``always`` raises
+        :class:`~ocp.errors.InputError` without a compiler.
     """
     sizes = [interval.size1_in(i) for i in range(interval.n_in())]
     v = ca.SX.sym("v", sum(sizes))
@@ -87,18 +87,17 @@ def interval_derivatives(interval: ca.Function, compile: str = "never") -> Inter
     hess_rows, hess_cols = (np.asarray(a, int) for a in hess.sparsity().get_triplet())
     jac_fn = ca.Function("interval_jac", [v], [ca.vertcat(*jac.nonzeros())])
     hess_fn = ca.Function("interval_hess", [v, mu], [ca.vertcat(*hess.nonzeros())])
-    note = "interpreted (CasADi SX)"
-    compiled = False
-    if compile != "never":
-        from ocp.compiled import compile_functions, find_compiler
-        if compile == "always" or find_compiler() is not None:
-            lib = compile_functions([jac_fn, hess_fn])
-            jac_fn, hess_fn = lib.functions
-            compiled = True
-            note = (f"compiled, loaded from the cache ({lib.seconds:.2f} s)" if lib.cached
-                    else f"compiled now ({lib.seconds:.1f} s, cached for next time)")
-        else:
-            note = "interpreted (no C compiler found)"
+    from ocp.compiled import compile_functions, find_compiler, should_compile
+    compiled = should_compile(compile)
+    if compiled:
+        lib = compile_functions([jac_fn, hess_fn])
+        jac_fn, hess_fn = lib.functions
+        note = (f"compiled, loaded from the cache ({lib.seconds:.2f} s)" if lib.cached
+                else f"compiled now ({lib.seconds:.1f} s, cached for next time)")
+    elif compile == "auto" and find_compiler() is None:
+        note = "interpreted (no C compiler found)"
+    else:
+        note = "interpreted (CasADi SX)"
     return IntervalDerivatives(jac_fn, hess_fn, jac_rows, jac_cols, hess_rows, hess_cols, compiled, note)
 
 

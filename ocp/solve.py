@@ -19,7 +19,7 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
-from ocp.compiled import compile_mode
+from ocp.compiled import should_compile
 from ocp.derivatives import IntervalDerivatives, assembled_options, interval_derivatives
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
@@ -220,7 +220,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     opts.update(linear_solver_options(settings))
     derivative_note = "CasADi AD of the NLP graph"
     if settings.derivatives == "assembled":
-        derivs = _interval_derivatives(nlp.interval, compile_mode(settings.compile))
+        derivs = _interval_derivatives(nlp.interval, settings.compile)
         opts.update(assembled_options(nlp, nlp.interval, derivs))
         derivative_note = f"assembled per interval, {derivs.note}"
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
@@ -242,7 +242,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
 
 def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivatives:
     """Per-interval derivative functions, reused within a process when the interval is the same."""
-    key = (interval.serialize(), mode)
+    key = (interval.serialize(), mode, should_compile(mode))
     found = _DERIVATIVES.get(key)
     if found is None:
         found = interval_derivatives(interval, mode)
@@ -252,7 +252,7 @@ def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivativ
     return found
 
 
-_DERIVATIVES: dict[tuple[str, str], IntervalDerivatives] = {}
+_DERIVATIVES: dict[tuple[str, str, bool], IntervalDerivatives] = {}
 
 
 def evaluation_time(stats: Mapping[str, Any]) -> float:
