@@ -41,23 +41,13 @@ def _one(task: tuple[str, tuple[str, ...]]) -> dict:
             raise error(f"bench: {scenario}: {last}")
         summary = json.loads((out / "summary.json").read_text())
     params = summary["params"]
-    derivatives = params.get("ipopt_stats", {}).get("derivatives", "")
     return {"scenario": scenario, "N": params["nodes"], "degree": params["degree"],
             "warm start s": params.get("guess_time_s", float("nan")),
             "build s": summary["build_time_s"], "solve s": summary["solve_time_s"],
             "evaluations s": sum(h.get("evaluations_s", 0.0) for h in params.get("history", [])),
-            "derivatives": _derivatives_word(derivatives), "in-process s": summary.get("wall_time_s", float("nan")),
+            "derivatives": params.get("ipopt_stats", {}).get("derivatives_source", "?"), "in-process s": summary.get("wall_time_s", float("nan")),
             "iterations": summary["iterations"], "duration T s": summary["duration"],
             "attitude error deg": summary["attitude_error_deg"], "verified": summary["success"], "wall s": wall}
-
-
-def _derivatives_word(note: str) -> str:
-    """Short form of the summary's derivative note: how the derivative functions were obtained."""
-    if "from the cache" in note:
-        return "compiled, cached"
-    if "compiled now" in note:
-        return "compiled now"
-    return "interpreted" if note else "?"
 
 
 def bench_table(rows: list[dict]) -> str:

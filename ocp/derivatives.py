@@ -47,9 +47,10 @@ class IntervalDerivatives:
     jac_rows, jac_cols : ndarray of int, shape (nnz_j,)
         Output row and input column of each Jacobian nonzero.
     hess_rows, hess_cols : ndarray of int, shape (nnz_h,)
-    compiled : bool
+    source : {"compiled, cached", "compiled now", "interpreted"}
+        How the functions were obtained.
     note : str
-        How the functions were obtained (compiled now, loaded from the cache, interpreted).
+        The same in words, with the time it took.
     """
 
     jac: ca.Function
@@ -58,8 +59,13 @@ class IntervalDerivatives:
     jac_cols: np.ndarray
     hess_rows: np.ndarray
     hess_cols: np.ndarray
-    compiled: bool
+    source: str
     note: str
+
+    @property
+    def compiled(self) -> bool:
+        """True when the functions are compiled C code."""
+        return self.source != "interpreted"
 
 
 def interval_derivatives(interval: ca.Function, compile: str = "never") -> IntervalDerivatives:
@@ -88,17 +94,17 @@ def interval_derivatives(interval: ca.Function, compile: str = "never") -> Inter
     jac_fn = ca.Function("interval_jac", [v], [ca.vertcat(*jac.nonzeros())])
     hess_fn = ca.Function("interval_hess", [v, mu], [ca.vertcat(*hess.nonzeros())])
     from ocp.compiled import compile_functions, find_compiler, should_compile
-    compiled = should_compile(compile)
-    if compiled:
+    if should_compile(compile):
         lib = compile_functions([jac_fn, hess_fn])
         jac_fn, hess_fn = lib.functions
+        source = "compiled, cached" if lib.cached else "compiled now"
         note = (f"compiled, loaded from the cache ({lib.seconds:.2f} s)" if lib.cached
                 else f"compiled now ({lib.seconds:.1f} s, cached for next time)")
-    elif compile == "auto" and find_compiler() is None:
-        note = "interpreted (no C compiler found)"
     else:
-        note = "interpreted (CasADi SX)"
-    return IntervalDerivatives(jac_fn, hess_fn, jac_rows, jac_cols, hess_rows, hess_cols, compiled, note)
+        source = "interpreted"
+        note = ("interpreted (no C compiler found)" if compile == "auto" and find_compiler() is None
+                else "interpreted (CasADi SX)")
+    return IntervalDerivatives(jac_fn, hess_fn, jac_rows, jac_cols, hess_rows, hess_cols, source, note)
 
 
 def _to_dm(matrix: sparse.spmatrix) -> ca.DM:

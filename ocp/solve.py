@@ -218,11 +218,11 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
         opts["iteration_callback"] = callback
     setup_started = time.perf_counter()
     opts.update(linear_solver_options(settings))
-    derivative_note = "CasADi AD of the NLP graph"
+    derivative_note, derivative_source = "CasADi AD of the NLP graph", "CasADi AD"
     if settings.derivatives == "assembled":
         derivs = _interval_derivatives(nlp.interval, settings.compile)
         opts.update(assembled_options(nlp, nlp.interval, derivs))
-        derivative_note = f"assembled per interval, {derivs.note}"
+        derivative_note, derivative_source = f"assembled per interval, {derivs.note}", derivs.source
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
     solver = ca.nlpsol("reorient", "ipopt", nlp.nlp, opts)
     started = time.perf_counter()
@@ -234,6 +234,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool)) and k.startswith(("t_", "n_", "iter", "return", "success"))}
     keep["derivatives"] = derivative_note
+    keep["derivatives_source"] = derivative_source
     keep["linear_solver"] = opts["ipopt.linear_solver"]
     return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
                        iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep,

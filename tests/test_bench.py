@@ -18,6 +18,7 @@ def test_bench_row_reports_every_phase(tmp_path):
     cells = [c.strip() for c in row.strip("|").split("|")]
     values = dict(zip(COLUMNS, cells))
     assert values["verified"] == "yes"
+    assert values["derivatives"] in ("compiled, cached", "compiled now", "interpreted")   # not "?": the summary says
     timings = [float(values[k]) for k in ("warm start s", "build s", "solve s", "evaluations s", "in-process s", "wall s")]
     assert all(t >= 0 for t in timings)
     warm, build, solve, evals, inproc, wall = timings
