@@ -60,10 +60,9 @@ from ocp.guess import Guess, guess_to_w
 from ocp.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
-from ocp.solve import (NLPSolution, SolverSettings, describe_status, export_grid, linear_solver_options, make_guesses,
-                       sample_solution, solve_nlp)
+from ocp.solve import (NLPSolution, SolverSettings, describe_status, linear_solver_options, make_guesses, solve_nlp,
+                       verified_result)
 from ocp.transcription import make_transcription
-from ocp.verify import verify
 
 __all__ = ["PEER_SCENARIOS", "MISSING_ROCKIT", "StartPoint", "PeerRun", "PeerComparison", "require_rockit",
            "start_point", "default_nodes", "rockit_ocp", "run_ours", "run_rockit", "compare_peers", "peers_table",
@@ -322,23 +321,12 @@ class PeerRun:
 def _verified_result(side: str, start: StartPoint, w: np.ndarray, status: str, iterations: int,
                      build_s: float, solve_s: float, settings: SolverSettings) -> Result:
     """Sample a solution vector ``w`` (our layout) at the export rate and verify it."""
-    problem = start.nlp.problem
     ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
     sol = NLPSolution(nlp=start.nlp, w=w, success=ok, status=status, iterations=iterations, solve_time_s=solve_s,
                       stats={})
-    duration = sol.duration
-    t = export_grid(duration, settings.rate_hz)
-    q, th, dth, ddth = sample_solution(sol, t)
-    terms = np.asarray(start.nlp.terms(w)).ravel()
-    result = Result(method=side, robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
-                    initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
-                    converged=ok, status=status, message=describe_status(status), limits=problem.limits,
-                    params={"nodes": start.n_intervals, "degree": DEGREE, "warm_start": start.guess.source,
-                            "scenario": problem.name},
-                    iterations=iterations, build_time_s=build_s, solve_time_s=solve_s,
-                    objective=dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms))))
-    return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
+    params = {"nodes": start.n_intervals, "degree": DEGREE, "warm_start": start.guess.source,
+              "scenario": start.nlp.problem.name}
+    return verified_result(sol, settings, side, params, iterations, build_s, solve_s)
 
 
 def run_ours(problem: ReorientationProblem, start: StartPoint, settings: SolverSettings | None = None) -> PeerRun:

@@ -31,7 +31,7 @@ from ocp.rotations import normalize_quat
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "loop_guess", "sinusoid_guess", "coarse_nodes", "export_grid",
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "verified_result", "loop_guess", "sinusoid_guess", "coarse_nodes", "export_grid",
            "evaluation_time", "pick_linear_solver", "linear_solver_options", "NLPSolution", "describe_status"]
 
 Progress = Callable[[str], None]
@@ -572,28 +572,33 @@ def _controller_exact(problem, sol, settings, run, start_guess, history, totals,
 def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSettings, start_guess: Guess,
             history: list, build_time: float, solve_time: float, iterations: int, guess_time: float,
             extra: dict | None = None) -> Result:
-    """Sample, package and verify one solution."""
-    duration = sol.duration
-    t = export_grid(duration, settings.rate_hz)
-    q, th, dth, ddth = sample_solution(sol, t)
-    terms = np.asarray(sol.nlp.terms(sol.w)).ravel()
-    objective = dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
+    """Sample, package and verify one solution of :func:`solve`."""
     params = {"transcription": sol.nlp.transcription.describe(), "degree": settings.degree,
               "nodes": sol.nlp.n_intervals, "control": problem.control, "objective_weights": dict(problem.objective),
               "warm_start": start_guess.source, "warm_start_duration": start_guess.duration,
               "guess_time_s": guess_time, "rate_hz": settings.rate_hz, "wrap_turns": sol.nlp.wrap_turns.tolist(),
               "history": list(history), "ipopt_stats": sol.stats, "scenario": problem.name}
     params.update(extra or {})
+    return verified_result(sol, settings, "ocp", params, iterations, build_time, solve_time)
+
+
+def verified_result(sol: NLPSolution, settings: SolverSettings, method: str, params: dict, iterations: int,
+                    build_time_s: float, solve_time_s: float) -> Result:
+    """``sol`` sampled at ``settings.rate_hz``, packaged as a :class:`Result` and verified by re-simulation."""
+    problem = sol.nlp.problem
+    t = export_grid(sol.duration, settings.rate_hz)
+    q, th, dth, ddth = sample_solution(sol, t)
+    terms = np.asarray(sol.nlp.terms(sol.w)).ravel()
+    objective = dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
 
     def interpolant(s):
         out = sample_solution(sol, np.atleast_1d(s))
         return out[1][0], out[2][0], out[3][0]
 
-    result = Result(method="ocp", robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
+    result = Result(method=method, robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
                     initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
                     converged=sol.success, status=sol.status, message=describe_status(sol.status),
-                    limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time,
-                    solve_time_s=solve_time, objective=objective, interpolant=interpolant)
-    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                    tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
-    return result
+                    limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time_s,
+                    solve_time_s=solve_time_s, objective=objective, interpolant=interpolant)
+    return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
+                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
