@@ -43,7 +43,6 @@ solutions with the same independent re-simulation (:func:`~ocp.verify.verify`).
 
 from __future__ import annotations
 
-import math
 import statistics
 import time
 from dataclasses import dataclass
@@ -60,8 +59,8 @@ from ocp.guess import Guess, guess_to_w
 from ocp.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
-from ocp.solve import (NLPSolution, SolverSettings, describe_status, linear_solver_options, make_guesses, solve_nlp,
-                       verified_result)
+from ocp.solve import (NLPSolution, SolverSettings, coarse_nodes, describe_status, linear_solver_options, make_guesses,
+                       refined_nodes, solve_nlp, verified_result)
 from ocp.transcription import make_transcription
 
 __all__ = ["PEER_SCENARIOS", "MISSING_ROCKIT", "StartPoint", "PeerRun", "PeerComparison", "require_rockit",
@@ -140,11 +139,9 @@ def default_nodes(guess: Guess, settings: SolverSettings | None = None) -> list[
     Coarse: about 4 intervals per joint stroke (``coarse_nodes``), its first IPOPT run;
     refined: the multiple of it nearest ``duration / interval_s``, its second.
     """
-    from ocp.solve import coarse_nodes  # the solver's own rule, so the two never drift apart
     settings = settings or SolverSettings()
-    n0 = coarse_nodes(guess, settings)
-    want = int(np.clip(math.ceil(guess.duration / settings.interval_s), settings.min_nodes, settings.max_nodes))
-    refined = n0 * max(1, round(want / n0))
+    n0 = coarse_nodes(guess, settings)   # the solver's own rules, so the two never drift apart
+    refined = refined_nodes(guess.duration, n0, settings)
     return [n0] + ([refined] if refined > n0 else [])
 
 

@@ -31,7 +31,7 @@ from ocp.rotations import normalize_quat
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "verified_result", "loop_guess", "sinusoid_guess", "coarse_nodes", "export_grid",
+__all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "make_guesses", "verified_result", "loop_guess", "sinusoid_guess", "coarse_nodes", "refined_nodes", "export_grid",
            "evaluation_time", "pick_linear_solver", "linear_solver_options", "NLPSolution", "describe_status"]
 
 Progress = Callable[[str], None]
@@ -499,8 +499,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
             sol, start_guess = trial, candidate
     n0 = sol.nlp.n_intervals
     if settings.nodes is None and sol.success:
-        want = int(np.clip(math.ceil(sol.duration / settings.interval_s), settings.min_nodes, settings.max_nodes))
-        want = n0 * max(1, round(want / n0))  # a multiple: old mesh points stay mesh points
+        want = refined_nodes(sol.duration, n0, settings)
         if want > n0:
             sol = run(want, _guess_from_solution(sol), sol.duration, f"mesh {want}")
     result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
@@ -519,6 +518,13 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         sol, result = _controller_exact(problem, sol, settings, run, start_guess, history,
                                         lambda: (build_time, solve_time, iterations), guess_time)
     return result
+
+
+def refined_nodes(duration: float, n0: int, settings: SolverSettings) -> int:
+    """The mesh fitted to ``duration``: about ``duration / interval_s`` intervals, a multiple of the
+    coarse ``n0`` (so the old mesh points stay mesh points, and the transfer is exact)."""
+    want = int(np.clip(math.ceil(duration / settings.interval_s), settings.min_nodes, settings.max_nodes))
+    return n0 * max(1, round(want / n0))
 
 
 def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
