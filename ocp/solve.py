@@ -243,17 +243,14 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
 
 def _interval_derivatives(interval: ca.Function, mode: str) -> IntervalDerivatives:
     """Per-interval derivative functions, reused within a process when the interval is the same."""
-    key = (interval.serialize(), mode, should_compile(mode))
-    found = _DERIVATIVES.get(key)
-    if found is None:
-        found = interval_derivatives(interval, mode)
-        if len(_DERIVATIVES) > 32:
-            _DERIVATIVES.clear()
-        _DERIVATIVES[key] = found
-    return found
+    return _derivatives_of(interval.serialize(), mode, should_compile(mode))
 
 
-_DERIVATIVES: dict[tuple[str, str, bool], IntervalDerivatives] = {}
+@lru_cache(maxsize=32)
+def _derivatives_of(serialized_interval: str, mode: str, compiles: bool) -> IntervalDerivatives:
+    # keyed by the interval's serialisation (a Function is not hashable) and by whether this
+    # mode compiles now ($REORIENT_COMPILE, the compiler on PATH)
+    return interval_derivatives(ca.Function.deserialize(serialized_interval), mode)
 
 
 def evaluation_time(stats: Mapping[str, Any]) -> float:
