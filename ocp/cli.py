@@ -72,6 +72,11 @@ def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True,
     parser.add_argument("--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP.format(what=what))
 
 
+INTERPOLATION_CHOICES = ("linear", "cubic", "quintic")
+_INTERPOLATION_HELP = ("what the robot's controller does between samples: linear (rates linear, a velocity-controlled "
+                       "motor), cubic (C1 through angles and rates) or quintic (C2 through angles, rates and "
+                       "accelerations); the export is made exact under it and verified with it")
+
 _EXPORT_HELP = ("also write the plan for robot software, repeatable: ros (trajectory_msgs/JointTrajectory-shaped "
                 "joint_trajectory.yaml) or npz (trajectory.npz, arrays with units); both at the export rate")
 
@@ -147,8 +152,11 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|gradient|adaptive|FILE.csv",
                      help="initial guess (default auto: elliptic joint loops, both ways round)")
     sol.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
-    sol.add_argument("--controller-exact", action="store_true",
-                     help="align the mesh with the export grid so that linear rate interpolation is exact")
+    sol.add_argument("--interpolation", choices=INTERPOLATION_CHOICES,
+                     help=_INTERPOLATION_HELP + " (default linear; quintic with --control jerk)")
+    sol.add_argument("--controller-exact", action=argparse.BooleanOptionalAction, default=True,
+                     help="re-solve on a mesh aligned with the export grid so that the export is exact under "
+                          "--interpolation (default; --no-controller-exact keeps the plan as solved)")
     sol.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
     sol.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit (default 3000)")
@@ -181,6 +189,9 @@ def build_parser() -> argparse.ArgumentParser:
     smo.add_argument("--jerk-limit", type=_positive, metavar="RAD_S3",
                      help="|jerk| bound (default 20 x the largest acceleration limit)")
     smo.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    smo.add_argument("--interpolation", choices=("cubic", "quintic"), default="quintic",
+                     help=_INTERPOLATION_HELP.replace("linear (rates linear, a velocity-controlled motor), ", "")
+                     + " (default quintic; a smoothed plan is C2, which linear rates cannot follow exactly)")
     smo.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
     smo.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit per solve (default 3000)")
@@ -373,7 +384,7 @@ def _problem_from_args(args: argparse.Namespace):
 
 def _run_solve(args: argparse.Namespace) -> int:
     from ocp.io import write_result
-    from ocp.solve import SolverSettings, solve
+    from ocp.solve import SolverSettings, check_controller_exact, solve
     from ocp.warmstart import family_names
 
     started = time.perf_counter()
@@ -383,11 +394,14 @@ def _run_solve(args: argparse.Namespace) -> int:
     if warm not in strategies and not Path(warm).is_file():
         raise InputError(f"--warm-start must be {', '.join(strategies)} or an existing trajectory.csv "
                          f"(got {warm!r})")
+    interpolation = args.interpolation or ("quintic" if problem.control == "jerk" else "linear")
     settings = SolverSettings(transcription=args.transcription, degree=args.degree, nodes=args.nodes,
-                              tolerance_deg=args.tolerance, rate_hz=args.rate, controller_exact=args.controller_exact,
+                              tolerance_deg=args.tolerance, rate_hz=args.rate, interpolation=interpolation,
+                              controller_exact=args.controller_exact,
                               max_iter=args.max_iter, ipopt=_ipopt_options(args.ipopt), verbose=args.verbose,
                               seed=args.seed, compile=args.compile, derivatives=args.derivatives,
                               linear_solver=args.linear_solver)
+    check_controller_exact(problem, settings)
     out = args.out or Path("out") / problem.name
     _check_out(out, [Path(warm)] if warm not in strategies else [])
     print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
@@ -473,7 +487,8 @@ def _run_smooth(args: argparse.Namespace) -> int:
     _check_out(out, [path])
     if out.exists() and out.resolve() == path.resolve().parent:
         raise InputError(f"--out {out} is the input's own directory; choose another --out")
-    settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, max_iter=args.max_iter)
+    settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, max_iter=args.max_iter,
+                              interpolation=args.interpolation)
     source = f"scenario {problem.name}" if problem is not None else "the file (smoothing keeps the input's own end attitude)"
     print(f"reorient smooth: {path} on {robot.name}, {len(traj.t)} samples, {traj.t[-1]:.4g} s; target from {source}",
           file=sys.stderr)
@@ -912,11 +927,21 @@ def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
         lines.append(f"  verified by re-simulation: attitude error {ver.attitude_error_deg:.4f} deg{split}, "
                      f"shape error {ver.shape_error:.2g} rad{eta}, momentum drift {ver.momentum_drift:.1e}, "
                      f"limit excess {ver.max_limit_excess:.2g}")
-        if "linear_rate_error_deg" in ver.extra:
-            lines.append(f"  a controller interpolating the {p.get('rate_hz', 125):g} Hz rates linearly would end "
-                         f"{ver.extra['linear_rate_error_deg']:.4f} deg off (shape {ver.extra['linear_rate_shape_error']:.2g} rad)"
-                         + ("; --controller-exact removes that" if result.method == "ocp" and not p.get("controller_exact")
-                            else ""))
+        interpolation = ver.extra.get("interpolation")
+        errors = ver.extra.get("replay_error_deg") or {}
+        if interpolation is not None and errors:
+            others = ", ".join(f"{name} {value:.4f}" for name, value in errors.items() if name != interpolation)
+            lines.append(f"  replayed as the controller moves the joints ({interpolation} interpolation at "
+                         f"{p.get('rate_hz', 125):g} Hz); other controllers would end off by: {others} deg")
+        exact = p.get("controller_exact")
+        if isinstance(exact, dict):
+            before = exact.get("replay_error_before_deg") or {}
+            gain = (f"; before it, {exact['interpolation']} replay {before[exact['interpolation']]:.4f} deg off"
+                    if exact.get("interpolation") in before else "")
+            lines.append(f"  controller-exact: {exact['mesh']}; duration {exact['duration_before_s']:.4f} -> "
+                         f"{exact['duration_after_s']:.4f} s ({100 * exact['duration_increase']:+.2f} %), "
+                         f"{exact['extra_solve_s']:.2f} s and {exact['extra_iterations']} iterations more{gain}"
+                         + ("" if exact.get("applied") else "; NOT applied (the aligned re-solve failed)"))
     verdict = "SUCCESS" if result.success else "FAILED: " + summary["message"]
     lines.append(f"  {verdict}")
     names = ["trajectory.csv", "summary.json"] + (["robot.toml"] if summary.get("robot_file") else []) + \

@@ -46,7 +46,7 @@ from ocp.phases import MultiPhaseNLP, Phase, PhaseSolution
 from ocp.problem import ReorientationProblem
 from ocp.transcription import make_transcription
 
-__all__ = ["GaitPlanSettings", "GaitPlan", "plan_gait", "mirror_cycle", "quat_power_sx"]
+__all__ = ["GaitPlanSettings", "GaitPlan", "plan_gait", "align_gait_plan", "mirror_cycle", "quat_power_sx"]
 
 Progress = Callable[[str], None]
 
@@ -151,7 +151,8 @@ class GaitPlan:
             last = index == len(self.segments) - 1
             for r in range(seg.repeat):
                 end = start + period
-                sel = (times >= start) & ((times < end) | (last and r == seg.repeat - 1))
+                # a time on a phase boundary belongs to the phase it starts (its acceleration is that one's)
+                sel = (times >= start - 1e-9) & ((times < end - 1e-9) | (last and r == seg.repeat - 1))
                 if np.any(sel):
                     local = np.clip(times[sel] - start, 0.0, period)
                     q, th, dth, ddth = self.nlp.sample(seg.phase, w, local)
@@ -273,7 +274,6 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
     n_cycle = settings.cycle_intervals or gait.intervals
     n_tr = settings.transition_intervals
     nlp = MultiPhaseNLP(problem, make_transcription("radau", gait.degree))
-    start = np.concatenate([problem.joint_start, np.zeros(j)])
     pieces: list[tuple[str, int, int, tuple]] = []
     prev = (problem.joint_start, np.zeros(j))
     for (name, cyc), rep in zip(cycle_list, reps):
@@ -289,20 +289,7 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
         segments.append(Segment(phase, rep))
         q = _body_attitude(problem, t, th, dth)
         blocks.append(cycle_guess(nlp, phase, t[-1], t, th, dth, ddth, q))
-    nlp.fix_state(segments[0].phase, 0, slice(4, 4 + 2 * j), start)
-    nlp.fix_state(segments[-1].phase, -1, slice(4, 4 + 2 * j), start)
-    sj = ca.DM(nlp.sx[4:4 + 2 * j])
-    for a, b in zip(segments[:-1], segments[1:]):
-        nlp.add_constraint((b.phase.states[4:4 + 2 * j, 0] - a.phase.states[4:4 + 2 * j, -1]) / sj)
-    for seg in segments:
-        if seg.repeat > 1:
-            nlp.add_constraint((seg.phase.states[4:4 + 2 * j, -1] - seg.phase.states[4:4 + 2 * j, 0]) / sj)
-    rotation = None
-    for seg in segments:
-        power = quat_power_sx(seg.phase.states[0:4, -1], seg.repeat)
-        rotation = power if rotation is None else _qmul_sx(rotation, power)
-    relative = quat_multiply(quat_conjugate(problem.initial_quaternion), problem.target_quaternion)
-    nlp.add_constraint(terminal_attitude(rotation, relative))
+    _link_phases(nlp, problem, segments)
     duration = sum(seg.repeat * seg.phase.duration for seg in segments)
     if problem.is_fixed_duration:
         nlp.add_constraint(duration - problem.duration)
@@ -323,3 +310,81 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
     say(f"gait plan: {sol.status} after {sol.iterations} iterations, T = {total_time:.4g} s ({sol.solve_time_s:.2f} s)")
     return GaitPlan(problem, nlp, segments, sol, total_time, build, description,
                     {"cycles": reps, "two_cycles": use_two})
+
+
+def _link_phases(nlp: MultiPhaseNLP, problem: ReorientationProblem, segments: list) -> None:
+    """The rows that make ``segments`` one motion: rest in the start shape at both ends, joint angles
+    and rates continuous from phase to phase, repeated phases periodic, and the terminal attitude."""
+    j = problem.n_joints
+    start = np.concatenate([problem.joint_start, np.zeros(j)])
+    nlp.fix_state(segments[0].phase, 0, slice(4, 4 + 2 * j), start)
+    nlp.fix_state(segments[-1].phase, -1, slice(4, 4 + 2 * j), start)
+    sj = ca.DM(nlp.sx[4:4 + 2 * j])
+    for a, b in zip(segments[:-1], segments[1:]):
+        nlp.add_constraint((b.phase.states[4:4 + 2 * j, 0] - a.phase.states[4:4 + 2 * j, -1]) / sj)
+    for seg in segments:
+        if seg.repeat > 1:
+            nlp.add_constraint((seg.phase.states[4:4 + 2 * j, -1] - seg.phase.states[4:4 + 2 * j, 0]) / sj)
+    rotation = None
+    for seg in segments:
+        power = quat_power_sx(seg.phase.states[0:4, -1], seg.repeat)
+        rotation = power if rotation is None else _qmul_sx(rotation, power)
+    relative = quat_multiply(quat_conjugate(problem.initial_quaternion), problem.target_quaternion)
+    nlp.add_constraint(terminal_attitude(rotation, relative))
+
+
+ALIGN_WEIGHT = 1e-12
+"""Acceleration weight of the aligned gait plan's objective when the problem has only a time term.
+Measured on planar3-flip-limited at 125 Hz: 20 IPOPT iterations (3.0 s) against 71 (6.6 s) with 1e-6."""
+
+
+def align_gait_plan(plan: GaitPlan, rate_hz: float, progress: Progress | None = None, compile: str = "auto",
+                    max_iter: int = 1500, options: dict | None = None,
+                    weights: dict[str, float] | None = None) -> GaitPlan:
+    """``plan`` re-solved with every phase a whole number of export samples, one mesh interval per sample.
+
+    Every mesh point is then an export sample, so the exported rows are exact under linear rate
+    interpolation (accelerations constant between samples; :mod:`ocp.resample`). Each phase's
+    duration is rounded up to whole samples of ``1 / rate_hz`` and fixed, its mesh refined to one
+    interval per sample (a repeated cycle is transcribed once, so this costs a few hundred
+    intervals however many times it repeats), and the NLP re-solved from the plan with the
+    fixed-time objective (the problem's non-time weights, else a small acceleration weight). The
+    total duration grows by less than one sample per phase traversed.
+
+    Raises
+    ------
+    ReorientError
+        For a fixed-duration problem (rounding every phase up would change its duration).
+    """
+    problem = plan.problem
+    if problem.is_fixed_duration:
+        raise ReorientError("a fixed-duration gait plan cannot round its phases up to whole samples")
+    started = time.perf_counter()
+    say = progress or (lambda line: None)
+    old, w_old = plan.nlp, plan.solution.w
+    nlp = MultiPhaseNLP(problem, old.transcription)
+    segments, blocks = [], []
+    for seg in plan.segments:
+        period = old.phase_values(seg.phase, w_old)[0]
+        samples = max(1, math.ceil(period * rate_hz - 1e-9))
+        aligned = samples / rate_hz
+        phase = nlp.add_phase(seg.phase.name, samples, (aligned, aligned))
+        segments.append(Segment(phase, seg.repeat))
+        t = np.linspace(0.0, period, max(201, 4 * samples + 1))
+        q, th, dth, ddth = old.sample(seg.phase, w_old, t)
+        blocks.append(cycle_guess(nlp, phase, aligned, t, th, dth, ddth, q))
+    _link_phases(nlp, problem, segments)
+    if weights is None:
+        weights = {k: v for k, v in problem.objective.items() if k != "time" and v > 0} or {"acceleration": ALIGN_WEIGHT}
+    interval_weights = {seg.phase.name: tuple(seg.repeat * weights.get(k, 0.0) for k in ("energy", "acceleration", "jerk"))
+                        for seg in segments}
+    solver = nlp.solver(ca.MX(0.0), {"ipopt.max_iter": max_iter, "ipopt.mu_init": 1e-3, **(options or {})},
+                        interval_weights=interval_weights, compile=compile)
+    build = time.perf_counter() - started
+    say(f"controller-exact gait plan: {sum(s.phase.n for s in segments)} intervals of one sample")
+    sol = solver(nlp.pack(blocks))
+    total = float(sum(seg.repeat * nlp.phase_values(seg.phase, sol.w)[0] for seg in segments))
+    say(f"controller-exact gait plan: {sol.status} after {sol.iterations} iterations, T = {total:.4g} s "
+        f"({sol.solve_time_s:.2f} s)")
+    return GaitPlan(problem, nlp, segments, sol, total, build, plan.description,
+                    {**plan.extra, "aligned_rate_hz": rate_hz})

@@ -41,7 +41,7 @@ from ocp.problem import ReorientationProblem
 from ocp.transcription import Transcription
 
 __all__ = ["Layout", "NLP", "build_nlp", "dynamics_function", "interval_function", "state_box", "scales",
-           "terminal_attitude", "sample_mesh", "Q_BOUND", "RANGE_MARGIN"]
+           "terminal_attitude", "sample_mesh", "variable_bounds", "Q_BOUND", "RANGE_MARGIN"]
 
 Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
 # Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
@@ -343,14 +343,23 @@ def state_box(problem: ReorientationProblem) -> tuple[np.ndarray, np.ndarray, np
     return lo, hi, np.asarray(ulim, float)
 
 
+def variable_bounds(problem: ReorientationProblem, layout: Layout,
+                    wrap_turns: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``lbx, ubx`` (layout.size,): the bounds :func:`build_nlp` gives a decision vector of ``layout``
+    (start state, end shape at rest, every limit), for NLPs built elsewhere on the same layout."""
+    return _bounds(problem, layout, np.zeros(problem.n_joints) if wrap_turns is None else np.asarray(wrap_turns, float))
+
+
 def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Physical bounds on every state, stage and control, packed and scaled like ``w``."""
+    """Physical bounds on every state, stage and control, packed and scaled like ``w``: the start
+    state is fixed (``problem.start_joints`` and ``start_rates``), the end at rest in the start shape."""
     j, n, ns = problem.n_joints, layout.n_intervals, layout.n_stage
     jerk = problem.control == "jerk"
     lo, hi, ulim = state_box(problem)
     s_lo = np.tile(lo[:, None], (1, n + 1))
     s_hi = np.tile(hi[:, None], (1, n + 1))
-    start = np.concatenate([problem.initial_quaternion, problem.joint_start, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    start = np.concatenate([problem.initial_quaternion, problem.start_joints, problem.start_rates]
+                           + ([np.zeros(j)] if jerk else []))
     s_lo[:, 0] = s_hi[:, 0] = start
     end = problem.joint_start + 2 * math.pi * wrap_turns
     s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
@@ -388,7 +397,9 @@ def sample_mesh(transcription: Transcription, dynamics: ca.Function, control: st
     j = nu
     times = np.asarray(times, float)
     h = duration / n
-    k = np.clip((times / h).astype(int), 0, n - 1)
+    # a time on a mesh point belongs to the interval it starts (its acceleration is that one's),
+    # also when round-off puts it a hair before the point (export grids aligned with the mesh)
+    k = np.clip(np.floor(times / h + 1e-9).astype(int), 0, n - 1)
     tau = np.clip(times / h - k, 0.0, 1.0)
     out = np.empty((len(times), nx))
     used = np.unique(k)

@@ -1,7 +1,8 @@
 """The reorientation problem, declared once and handed to a transcription.
 
 A :class:`ReorientationProblem` says *what* is wanted: turn link 1 from one attitude to another
-with zero angular momentum, starting and ending at rest in the same joint shape, within joint
+with zero angular momentum, starting and ending at rest in the same joint shape (or starting from
+a given joint state, as a re-plan from a measured state does), within joint
 position, speed and acceleration (and optionally jerk) limits, minimising a weighted sum of
 objective terms. It knows nothing of file formats (see :mod:`ocp.scenario`) or of the
 discretisation (see :mod:`ocp.transcription`).
@@ -55,6 +56,10 @@ class ReorientationProblem:
     pointing : Pointing or None
         The thesis's eta vectors, for reports and baselines.
     name : str
+    initial_joints, initial_rates : ndarray, shape (j,), or None
+        The joint angles (rad) and rates (rad/s) the motion starts from, when it does not start
+        at rest in ``joint_start`` (a re-plan from a measured state, :mod:`ocp.track`); it still
+        ends at rest in ``joint_start``. None: ``joint_start`` and zero.
     """
 
     robot: Robot
@@ -69,6 +74,8 @@ class ReorientationProblem:
     wrap: np.ndarray | None = None
     pointing: Pointing | None = None
     name: str = "problem"
+    initial_joints: np.ndarray | None = None
+    initial_rates: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         j = self.robot.n_joints
@@ -133,6 +140,34 @@ class ReorientationProblem:
             k = int(np.argmax(wrap & finite)) + 1
             raise InputError(f"joint {k} has position limits, so it cannot wrap by 2 pi", field="wrap")
         set_(self, "wrap", wrap)
+        for name, bound in (("initial_joints", None), ("initial_rates", lim.velocity)):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            value = np.asarray(value, float).ravel()
+            if value.shape != (j,) or not np.all(np.isfinite(value)):
+                raise InputError(f"needs {j} finite values, one per joint (got {value.tolist()})", field=name)
+            if bound is None:
+                bad = (value < lim.position[:, 0]) | (value > lim.position[:, 1])
+                what = "outside its position limits"
+            else:
+                bad = np.abs(value) > bound
+                what = "above its speed limit"
+            if np.any(bad):
+                k = int(np.argmax(bad)) + 1
+                raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
+                                 "the limits", field=name)
+            set_(self, name, value)
+
+    @property
+    def start_joints(self) -> np.ndarray:
+        """Joint angles (j,) at the start: ``initial_joints``, else ``joint_start``."""
+        return self.joint_start if self.initial_joints is None else self.initial_joints
+
+    @property
+    def start_rates(self) -> np.ndarray:
+        """Joint rates (j,) at the start: ``initial_rates``, else zero."""
+        return np.zeros(self.n_joints) if self.initial_rates is None else self.initial_rates
 
     @property
     def n_joints(self) -> int:

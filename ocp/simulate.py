@@ -2,9 +2,11 @@
 
 This is the check every trajectory is verified with: it integrates
 ``dq/dt = 1/2 q (x) [0, w1(theta, dtheta)]`` at tight tolerances (scipy's DOP853, or CasADi's
-CVODES for sampled motions), where the joint motion is a callable or a C1 (cubic Hermite)
-interpolation of samples. It shares the momentum map with the planner but nothing of its
-discretisation.
+CVODES for sampled motions), where the joint motion is a callable or a piecewise polynomial
+through samples, read the way a controller reads them (:class:`JointMotion`): rates linear between
+samples (a velocity-controlled motor), a C1 cubic Hermite through angles and rates, or a C2
+quintic Hermite through angles, rates and accelerations. It shares the momentum map with the
+planner but nothing of its discretisation.
 """
 
 from __future__ import annotations
@@ -23,7 +25,10 @@ from ocp.errors import InputError
 from ocp.model.robot import Robot
 from ocp.model.rotations import euler_xyz_from_quat, normalize_quat, quat_to_matrix
 
-__all__ = ["JointMotion", "Simulation", "simulate", "Pointing", "eta_series"]
+__all__ = ["JointMotion", "Simulation", "simulate", "Pointing", "eta_series", "INTERPOLATIONS"]
+
+INTERPOLATIONS = ("linear", "cubic", "quintic")
+"""How a controller reads exported samples between them (:meth:`JointMotion.from_interpolation`)."""
 
 MotionFunc = Callable[[float], tuple[np.ndarray, np.ndarray]]
 
@@ -33,11 +38,13 @@ class JointMotion:
     """A joint trajectory on ``[t0, t1]``: ``motion(t) -> (theta (j,), dtheta (j,))``.
 
     Build it with :meth:`from_samples` (C1 cubic Hermite through sampled angles and rates, or a
-    C2 cubic spline when no rates are given) or :meth:`from_callable`.
-    ``knots`` lists the sample times, where the motion is only C1: the integrator restarts
-    there so that its error control is not fooled by the jump in acceleration. ``coefficients``
-    (4, N-1, j) holds the cubic pieces in powers of ``t - knots[k]``, highest first (scipy's
-    ``PPoly.c``), so that the simulator can evaluate them inside one compiled call.
+    C2 cubic spline when no rates are given), :meth:`from_linear_rates`, :meth:`from_quintic`,
+    :meth:`from_interpolation` (one of :data:`INTERPOLATIONS` by name) or :meth:`from_callable`.
+    ``knots`` lists the sample times, where the motion may be only C1: the integrator restarts
+    there so that its error control is not fooled by a jump in a higher derivative.
+    ``coefficients`` (K, N-1, j) holds the polynomial pieces (degree K - 1: 4 for cubics, 6 for
+    quintics) in powers of ``t - knots[k]``, highest first (scipy's ``PPoly.c``), so that the
+    simulator can evaluate them inside one compiled call.
     """
 
     t0: float
@@ -89,6 +96,52 @@ class JointMotion:
         poly = PPoly(coef, t)
         deriv = poly.derivative()
         return cls(float(t[0]), float(t[-1]), lambda s: (poly(s), deriv(s)), knots=t, coefficients=coef)
+
+    @classmethod
+    def from_quintic(cls, t, theta, dtheta, ddtheta) -> "JointMotion":
+        """C2 quintic Hermite through sampled angles, rates and accelerations, each (N, j).
+
+        On ``[t_k, t_k + h]`` the piece matches ``theta, dtheta, ddtheta`` at both ends; with
+        ``D = theta_1 - theta_0 - h dtheta_0 - h^2 ddtheta_0 / 2``, ``V = dtheta_1 - dtheta_0 - h ddtheta_0``
+        and ``A = ddtheta_1 - ddtheta_0`` its top coefficients are ``(20 D - 8 h V + h^2 A) / (2 h^3)``,
+        ``(-30 D + 14 h V - 2 h^2 A) / (2 h^4)`` and ``(12 D - 6 h V + h^2 A) / (2 h^5)``. It reproduces any
+        polynomial of degree <= 5, so a jerk-controlled plan (cubic angles) sampled on a mesh aligned with
+        the samples is replayed exactly.
+        """
+        t = np.asarray(t, float)
+        if len(t) < 2 or np.any(np.diff(t) <= 0):
+            raise InputError("sample times must be strictly increasing, with at least 2 samples")
+        th, dth, ddth = (np.asarray(v, float).reshape(len(t), -1) for v in (theta, dtheta, ddtheta))
+        h = np.diff(t)[:, None]
+        d = th[1:] - th[:-1] - h * dth[:-1] - 0.5 * h ** 2 * ddth[:-1]
+        v = dth[1:] - dth[:-1] - h * ddth[:-1]
+        a = ddth[1:] - ddth[:-1]
+        c3 = (20 * d - 8 * h * v + h ** 2 * a) / (2 * h ** 3)
+        c4 = (-30 * d + 14 * h * v - 2 * h ** 2 * a) / (2 * h ** 4)
+        c5 = (12 * d - 6 * h * v + h ** 2 * a) / (2 * h ** 5)
+        coef = np.stack([c5, c4, c3, 0.5 * ddth[:-1], dth[:-1], th[:-1]])  # (6, N-1, j)
+        poly = PPoly(coef, t)
+        deriv = poly.derivative()
+        return cls(float(t[0]), float(t[-1]), lambda s: (poly(s), deriv(s)), knots=t, coefficients=coef)
+
+    @classmethod
+    def from_interpolation(cls, interpolation: str, t, theta, dtheta, ddtheta=None) -> "JointMotion":
+        """The motion a controller makes of exported samples (N,), (N, j) under ``interpolation``.
+
+        ``linear``: rates linear between samples, angles their integral from ``theta[0]``
+        (:meth:`from_linear_rates`); ``cubic``: C1 Hermite through angles and rates
+        (:meth:`from_samples`); ``quintic``: C2 Hermite through angles, rates and accelerations
+        (:meth:`from_quintic`, needs ``ddtheta``).
+        """
+        if interpolation == "linear":
+            return cls.from_linear_rates(t, dtheta, np.asarray(theta, float).reshape(len(np.ravel(t)), -1)[0])
+        if interpolation == "cubic":
+            return cls.from_samples(t, theta, dtheta)
+        if interpolation == "quintic":
+            if ddtheta is None:
+                raise InputError("quintic interpolation needs the accelerations", field="interpolation")
+            return cls.from_quintic(t, theta, dtheta, ddtheta)
+        raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {interpolation!r})", field="interpolation")
 
 
 @dataclass(frozen=True)
@@ -146,26 +199,30 @@ class Simulation:
 
 
 @lru_cache(maxsize=32)
-def _cubic_rhs(robot: Robot) -> ca.Function:
-    """``dq/dt`` with the joint motion one cubic piece: (q[4], s, coef[4j]) -> (4,).
+def _piece_rhs(robot: Robot, order: int = 4) -> ca.Function:
+    """``dq/dt`` with the joint motion one polynomial piece: (q[4], s, coef[order j]) -> (4,).
 
-    ``coef`` is the (j, 4) block of one piece, row per joint, highest power first.
+    ``coef`` is the (j, order) block of one piece, row per joint, highest power first (degree
+    ``order - 1``).
     """
     model = momentum_model(robot)
     j = robot.n_joints
     q = ca.SX.sym("q", 4)
     s = ca.SX.sym("s")
-    c = ca.reshape(ca.SX.sym("c", 4 * j), 4, j)  # column per joint
-    theta = ((c[0, :] * s + c[1, :]) * s + c[2, :]) * s + c[3, :]
-    dtheta = (3 * c[0, :] * s + 2 * c[1, :]) * s + c[2, :]
-    return ca.Function("cubic_rhs", [q, s, ca.vec(c)], [model.qdot(q, theta.T, dtheta.T)])
+    c = ca.reshape(ca.SX.sym("c", order * j), order, j)  # column per joint
+    theta, dtheta = c[0, :], (order - 1) * c[0, :]
+    for i in range(1, order):  # Horner
+        theta = theta * s + c[i, :]
+        if i < order - 1:
+            dtheta = dtheta * s + (order - 1 - i) * c[i, :]
+    return ca.Function("piece_rhs", [q, s, ca.vec(c)], [model.qdot(q, theta.T, dtheta.T)])
 
 
 def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
                       t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
     """scipy DOP853, restarted at the motion's knots. Returns (N, 4) attitudes and nfev."""
     qdot = momentum_model(robot).qdot
-    cubic_rhs = _cubic_rhs(robot) if motion.coefficients is not None else None
+    piece_rhs = _piece_rhs(robot, motion.coefficients.shape[0]) if motion.coefficients is not None else None
 
     def rhs(t: float, q: np.ndarray) -> np.ndarray:
         theta, dtheta = motion(t)
@@ -180,10 +237,10 @@ def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: flo
         last = b == edges[-1]
         inside = (t_eval >= a) & ((t_eval <= b) if last else (t_eval < b))
         fun = rhs
-        if cubic_rhs is not None:
+        if piece_rhs is not None:
             k = int(np.clip(np.searchsorted(motion.knots, a, side="right") - 1, 0, len(motion.knots) - 2))
             coef, origin = motion.coefficients[:, k, :].T.ravel(), motion.knots[k]
-            fun = lambda t, q, c=coef, o=origin: np.asarray(cubic_rhs(q, t - o, c)).ravel()  # noqa: E731
+            fun = lambda t, q, c=coef, o=origin: np.asarray(piece_rhs(q, t - o, c)).ravel()  # noqa: E731
         sol = solve_ivp(fun, (a, b), q, method="DOP853", rtol=rtol, atol=atol, dense_output=True)
         if not sol.success:
             raise RuntimeError(f"attitude integration failed on [{a}, {b}]: {sol.message}")
@@ -195,13 +252,13 @@ def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: flo
 
 
 @lru_cache(maxsize=32)
-def _piece_integrator(robot: Robot, rtol: float, atol: float) -> ca.Function:
-    """CVODES over one cubic piece: (q0[4], [coef (4j); h]) -> q(h), time scaled to [0, 1]."""
-    rhs = _cubic_rhs(robot)
+def _piece_integrator(robot: Robot, rtol: float, atol: float, order: int = 4) -> ca.Function:
+    """CVODES over one polynomial piece: (q0[4], [coef (order j); h]) -> q(h), time scaled to [0, 1]."""
+    rhs = _piece_rhs(robot, order)
     j = robot.n_joints
     q = ca.SX.sym("q", 4)
     s = ca.SX.sym("s")
-    c = ca.SX.sym("c", 4 * j)
+    c = ca.SX.sym("c", order * j)
     h = ca.SX.sym("h")
     f = ca.integrator("piece", "cvodes", {"x": q, "t": s, "p": ca.vertcat(c, h), "ode": h * rhs(q, h * s, c)},
                       0.0, 1.0, {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
@@ -211,13 +268,13 @@ def _piece_integrator(robot: Robot, rtol: float, atol: float) -> ca.Function:
 
 def _integrate_pieces_cvodes(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
                              t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
-    """CVODES chained over the cubic pieces (one compiled call), then to each output time."""
+    """CVODES chained over the polynomial pieces (one compiled call), then to each output time."""
     knots = motion.knots
     if t0 != knots[0] or t1 != knots[-1]:
         raise InputError("simulate: a sampled motion is integrated over its own span only")
-    step = _piece_integrator(robot, rtol, atol)
+    step = _piece_integrator(robot, rtol, atol, motion.coefficients.shape[0])
     n_pieces = len(knots) - 1
-    coef = np.transpose(motion.coefficients, (1, 2, 0)).reshape(n_pieces, -1)  # (pieces, 4j)
+    coef = np.transpose(motion.coefficients, (1, 2, 0)).reshape(n_pieces, -1)  # (pieces, order j)
     params = np.column_stack([coef, np.diff(knots)]).T
     at_knots = np.asarray(step.mapaccum(n_pieces)(ca.DM(q0), params)).T  # q at knots[1:]
     at_knots = np.vstack([q0, at_knots])

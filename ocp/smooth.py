@@ -127,7 +127,8 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     jerk_limit : float or array (j,), optional
         |jerk| bound, rad/s^3 (default ``20 x`` the largest acceleration limit).
     settings : SolverSettings, optional
-        ``nodes`` None (default) picks the mesh from the input's duration.
+        ``nodes`` None (default) picks the mesh from the input's duration; the default
+        interpolation is ``quintic`` (``linear`` cannot follow C2 motion exactly and is refused).
     progress : callable, optional
 
     Returns
@@ -187,15 +188,21 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     hi = t_in if kept else LONGEST_FACTOR * t_in
     objective = {"time": 1.0, "jerk": JERK_WEIGHT}
     base = problem.replace(duration=(lo, hi), objective=objective, control="jerk", jerk_limit=jl)
-    settings = settings or SolverSettings()
+    settings = settings or SolverSettings(interpolation="quintic")
+    if settings.interpolation == "linear" and settings.controller_exact:
+        raise InputError("a smoothed plan is C2 (jerk control), which linear rate interpolation cannot follow exactly; "
+                         "use interpolation quintic or cubic", field="interpolation")
     if settings.nodes is None:
         nodes = int(np.clip(math.ceil(t_in / MESH_INTERVAL_S), MIN_NODES, MAX_NODES))
         settings = dataclasses.replace(settings, nodes=nodes)
     file_guess = guess_from_arrays(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta, "the input trajectory")
     runs: list[dict[str, Any]] = []
 
-    def attempt(prob: ReorientationProblem, guess: Guess, label: str, nodes: int | None = None) -> Result:
+    def attempt(prob: ReorientationProblem, guess: Guess, label: str, nodes: int | None = None,
+                stage: bool = False) -> Result:
         s = settings if nodes is None else dataclasses.replace(settings, nodes=nodes)
+        if stage:  # a warm start for the jerk-controlled plan only: no export of its own
+            s = dataclasses.replace(s, controller_exact=False, interpolation="cubic")
         say(f"{label}: control {prob.control}, duration in [{prob.duration_bounds[0]:.4g}, "
             f"{prob.duration_bounds[1]:.4g}] s, {s.nodes} intervals")
         t0 = time.perf_counter()
@@ -212,7 +219,7 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
             return res  # infeasible within the input's duration: the caller widens it first
         say(f"{label}: {res.message}; trying two stages (acceleration control first)")
         acc_prob = prob.replace(control="acceleration", jerk_limit=None, objective={"time": 1.0, "acceleration": 1e-6})
-        first = attempt(acc_prob, file_guess, f"{label}, stage 1")
+        first = attempt(acc_prob, file_guess, f"{label}, stage 1", stage=True)
         if not first.converged:
             return res
         second = attempt(prob, _guess_of(first, "stage 1 (acceleration control)"), f"{label}, stage 2")
@@ -252,7 +259,8 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     result = dataclasses.replace(result, limits=limits, method="smooth",
                                  params={**result.params, "smoothing_runs": runs})
     result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                    tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
+                    tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
+                    interpolation=settings.interpolation)
     dev = deviation(traj.t, traj.theta, result.t, result.theta)
     dt = np.diff(result.t)
     jerk_used = np.max(np.abs(np.diff(result.ddtheta, axis=0)) / dt[:, None], axis=0) if len(dt) else np.zeros(robot.n_joints)

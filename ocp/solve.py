@@ -27,13 +27,14 @@ from ocp.nlp import NLP, build_nlp, sample_mesh
 from ocp.problem import ReorientationProblem
 from ocp.reachability import check_reachable
 from ocp.result import Result
+from ocp.simulate import INTERPOLATIONS
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 from ocp.warmstart import make_guesses
 
 __all__ = ["SolverSettings", "solve", "solve_nlp", "sample_solution", "verified_result", "coarse_nodes",
            "refined_nodes", "export_grid", "evaluation_time", "pick_linear_solver", "linear_solver_options",
-           "NLPSolution", "describe_status"]
+           "NLPSolution", "describe_status", "check_controller_exact"]
 
 Progress = Callable[[str], None]
 
@@ -61,10 +62,19 @@ class SolverSettings:
         Final attitude error counted as success.
     rate_hz : float
         Export (controller) sample rate.
+    interpolation : {"linear", "cubic", "quintic"}
+        What the robot's controller does between samples (:data:`ocp.simulate.INTERPOLATIONS`):
+        ``linear`` (default) interpolates the rates linearly, as a velocity-controlled motor at
+        the export rate does; ``cubic`` follows the C1 Hermite through angles and rates;
+        ``quintic`` the C2 Hermite through angles, rates and accelerations (needs jerk control).
+        Verification replays the samples the same way.
     controller_exact : bool
-        Make the exported trajectory exact under linear interpolation of the rates between
-        samples: the mesh is aligned with the export grid (duration rounded up to whole samples),
-        so accelerations are constant between samples.
+        Make the export exact under ``interpolation`` (default True): the plan is re-solved on a
+        mesh aligned with the export grid, the duration rounded up to whole samples, so that
+        each joint's motion between two samples is one polynomial piece the interpolation
+        reproduces (constant accelerations for ``linear``). The summary reports its cost
+        (``params["controller_exact"]``). ``linear`` needs acceleration control (jerk control
+        makes the rates quadratic between samples).
     max_iter : int
     tol : float
         IPOPT ``tol``.
@@ -106,7 +116,8 @@ class SolverSettings:
     max_refinements: int = 3
     tolerance_deg: float = DEFAULT_TOLERANCE_DEG
     rate_hz: float = 125.0
-    controller_exact: bool = False
+    interpolation: str = "linear"
+    controller_exact: bool = True
     max_iter: int = 3000
     tol: float = 1e-8
     ipopt: Mapping[str, Any] = field(default_factory=dict)
@@ -132,6 +143,9 @@ class SolverSettings:
             raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
         if self.polish not in ("auto", "always", "never"):
             raise InputError(f"must be auto, always or never (got {self.polish!r})", field="polish")
+        if self.interpolation not in INTERPOLATIONS:
+            raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {self.interpolation!r})",
+                             field="interpolation")
 
 
 @dataclass(frozen=True)
@@ -344,7 +358,13 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     """
     settings = settings or SolverSettings()
     say = progress or (lambda line: None)
+    check_controller_exact(problem, settings)
     check_reachable(problem, settings.tolerance_deg)
+    final = settings
+    # until the plan is final (aligned with the export grid), judge and refine it by how well its
+    # samples follow its own polynomials (C1 Hermite), not by what a controller would make of them:
+    # a finer mesh cannot fix what interpolation does between samples
+    settings = replace(settings, interpolation="cubic")
     transcription = make_transcription(settings.transcription, settings.degree)
     started = time.perf_counter()
     guesses = make_guesses(problem, guess, settings.seed, progress)
@@ -395,15 +415,17 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
             sol, start_guess = trial, candidate
     if start_guess.plan is not None and sol is start_guess.plan:
         result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
-        if not (settings.polish == "always" or settings.controller_exact or not result.success
+        if not (settings.polish == "always" or not result.success
                 or (settings.polish == "auto" and refined_nodes(sol.duration, 1, settings) <= POLISH_MAX_NODES)):
-            return result
+            return _aligned_gait(problem, sol, result, final, start_guess, history,
+                                 (build_time, solve_time, iterations), guess_time, say)
         plan_result = result
         n = settings.nodes or refined_nodes(sol.duration, 1, settings)
         sol = run(n, start_guess, sol.duration, f"mesh {n} (from the gait transcription)")
         result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
         if plan_result.success and not (result.success and _objective_of(result) < _objective_of(plan_result)):
-            return plan_result
+            return _aligned_gait(problem, start_guess.plan, plan_result, final, start_guess, history,
+                                 (build_time, solve_time, iterations), guess_time, say)
     else:
         n0 = sol.nlp.n_intervals
         if settings.nodes is None and sol.success:
@@ -422,10 +444,20 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         say(f"verification: attitude error {err:.3g} deg > {settings.tolerance_deg:g}: refining the mesh to {n} intervals")
         sol = run(n, _guess_from_solution(sol), sol.duration, f"mesh {n}")
         result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
-    if settings.controller_exact and sol.success:
-        sol, result = _controller_exact(problem, sol, settings, run, start_guess, history,
+    if final.controller_exact and sol.success:
+        sol, result = _controller_exact(problem, sol, result, final, run, start_guess, history,
                                         lambda: (build_time, solve_time, iterations), guess_time)
-    return result
+    return _verified_as(result, problem, final)
+
+
+def _verified_as(result: Result, problem: ReorientationProblem, settings: SolverSettings) -> Result:
+    """``result``, verified with ``settings.interpolation`` when it was not already."""
+    if result.verification is not None and result.verification.extra.get("interpolation") == settings.interpolation:
+        return result
+    result.params["interpolation"] = settings.interpolation
+    return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
+                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
+                  interpolation=settings.interpolation)
 
 
 def refined_nodes(duration: float, n0: int, settings: SolverSettings) -> int:
@@ -468,25 +500,108 @@ def _fixed_time_objective(problem: ReorientationProblem) -> dict[str, float]:
     return weights or {"acceleration": 1e-6}
 
 
-def _controller_exact(problem, sol, settings, run, start_guess, history, totals, guess_time):
+def check_controller_exact(problem: ReorientationProblem, settings: SolverSettings) -> None:
+    """Raise :class:`InputError` before solving when the export cannot be made exact under
+    ``settings.interpolation`` (:attr:`SolverSettings.controller_exact`)."""
+    if not settings.controller_exact:
+        return
+    if settings.interpolation == "linear" and problem.control == "jerk":
+        raise InputError("linear rate interpolation cannot follow a jerk-controlled plan exactly (its rates are "
+                         "quadratic between samples); use --interpolation quintic or cubic, or --control acceleration",
+                         field="interpolation")
+    if settings.interpolation == "quintic" and problem.control != "jerk":
+        raise InputError("quintic interpolation needs continuous accelerations; plan with --control jerk, or use "
+                         "--interpolation linear or cubic", field="interpolation")
+    if problem.is_fixed_duration:
+        samples = problem.duration * settings.rate_hz
+        if abs(samples - round(samples)) > 1e-6:
+            raise InputError(f"a fixed duration of {problem.duration:g} s is {samples:.6g} samples at "
+                             f"{settings.rate_hz:g} Hz: an export exact under {settings.interpolation} interpolation "
+                             f"needs a whole number of samples; give a multiple of 1/{settings.rate_hz:g} s, or "
+                             "--no-controller-exact", field="duration")
+
+
+CONTROLLER_EXACT_SLACK = 0.002
+"""Extra duration (fraction) a free-duration plan gets before rounding to whole samples: the aligned
+mesh's own minimum time must fit in the rounded duration."""
+
+
+def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int | None = None) -> tuple[int, int]:
+    """``(samples, per)``: the shortest whole number of samples covering ``duration``, split into
+    intervals of ``per`` samples each, no longer than ``duration / n_intervals`` (the solved mesh's)
+    nor ``longest`` samples, and at least half as long (not too many more intervals); among equally
+    short ones, the longest intervals."""
+    need = max(1, math.ceil(duration * rate_hz - 1e-9))
+    longest = max(1, min(need // n_intervals, longest or need))
+    options = [(math.ceil(need / per) * per, -per) for per in range(max(1, longest // 2), longest + 1)]
+    samples, per = min(options)
+    return samples, -per
+
+
+def _controller_exact(problem, sol, result, settings, run, start_guess, history, totals, guess_time):
     """Re-solve on a mesh aligned with the export grid (duration rounded up to whole samples)."""
+    started = time.perf_counter()
+    before_totals = totals()
     rate = settings.rate_hz
-    # a little slack (0.5 %) over the optimum, and intervals no longer than the solved mesh's:
-    # the aligned mesh's own minimum time must fit in the rounded duration
-    samples = math.ceil(sol.duration * (1.0 if problem.is_fixed_duration else 1.005) * rate - 1e-9)
-    per = max(1, samples // sol.nlp.n_intervals)
-    samples = math.ceil(samples / per) * per
+    # a little slack over the optimum, and intervals no longer than the solved mesh's: the aligned
+    # mesh's own minimum time must fit in the rounded duration
+    slack = 0.0 if problem.is_fixed_duration else CONTROLLER_EXACT_SLACK
+    # torque rows hold at the collocation points only: with torque limits every sample is a mesh point,
+    # so that every exported row's torque is one the NLP bounds
+    samples, per = aligned_mesh(sol.duration * (1.0 + slack), rate, sol.nlp.n_intervals,
+                                1 if problem.limits.has_torque_limits else None)
     duration = samples / rate
     n = samples // per
     fixed = None if problem.is_fixed_duration else duration
-    if problem.is_fixed_duration and abs(problem.duration * rate - round(problem.duration * rate)) > 1e-9:
-        raise InputError("--controller-exact with a fixed duration needs a whole number of samples "
-                         f"(duration * rate = {problem.duration * rate:.6g})", field="duration")
-    sol = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed)
+    aligned = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed)
     build_time, solve_time, iterations = totals()
-    result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time,
-                     extra={"controller_exact": True, "samples_per_interval": per})
-    return sol, result
+    report = _exact_report(result, settings.interpolation, sol.duration, duration, time.perf_counter() - started,
+                           iterations - before_totals[2], f"{n} intervals of {per} samples", aligned.success)
+    if not aligned.success:
+        # keep the plan that converged; its summary says the export is not exact
+        result.params["controller_exact"] = report
+        return sol, _verified_as(result, problem, settings)
+    result = _finish(problem, aligned, settings, start_guess, history, build_time, solve_time, iterations, guess_time,
+                     extra={"controller_exact": report, "samples_per_interval": per})
+    return aligned, result
+
+
+def _exact_report(before: Result, interpolation: str, duration_before: float, duration_after: float, seconds: float,
+                  iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
+    """``params["controller_exact"]``: what aligning the plan with the export grid cost."""
+    ver = before.verification
+    return {"applied": bool(converged), "interpolation": interpolation,
+            "mesh": mesh, "duration_before_s": duration_before, "duration_after_s": duration_after,
+            "duration_increase": duration_after / duration_before - 1.0, "extra_solve_s": seconds,
+            "extra_iterations": iterations,
+            "error_before_deg": None if ver is None else ver.attitude_error_deg,
+            "replay_error_before_deg": None if ver is None else ver.extra.get("replay_error_deg")}
+
+
+def _aligned_gait(problem, plan, result, settings, start_guess, history, totals, guess_time, say):
+    """The gait plan ``plan`` (verified as ``result``) aligned with the export grid (:func:`ocp.gaitplan.align_gait_plan`)."""
+    if not settings.controller_exact or not result.success:
+        return _verified_as(result, problem, settings)
+    from ocp.gaitplan import align_gait_plan
+
+    started = time.perf_counter()
+    build_time, solve_time, iterations = totals
+    aligned = align_gait_plan(plan, settings.rate_hz, progress=say, compile=settings.compile)
+    build_time += aligned.build_time_s
+    solve_time += aligned.solution.solve_time_s
+    iterations += aligned.solution.iterations
+    history.append({"nodes": aligned.n_intervals, "status": aligned.status, "iterations": aligned.solution.iterations,
+                    "solve_time_s": aligned.solution.solve_time_s, "setup_time_s": aligned.build_time_s,
+                    "duration": aligned.duration, "label": f"controller-exact gait transcription: {aligned.description}"})
+    report = _exact_report(result, settings.interpolation, plan.duration, aligned.duration, time.perf_counter() - started,
+                           aligned.solution.iterations, f"gait phases of whole samples ({aligned.n_intervals} "
+                           "intervals of one sample)", aligned.success)
+    if not aligned.success:
+        say(f"controller-exact gait transcription: {describe_status(aligned.status)}; keeping the plan as it was")
+        result.params["controller_exact"] = report
+        return _verified_as(result, problem, settings)
+    return _finish(problem, aligned, settings, start_guess, history, build_time, solve_time, iterations, guess_time,
+                   extra={"controller_exact": report, "samples_per_interval": 1})
 
 
 def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSettings, start_guess: Guess,
@@ -501,7 +616,8 @@ def _finish(problem: ReorientationProblem, sol: NLPSolution, settings: SolverSet
     params = {"transcription": scheme, "degree": settings.degree,
               "nodes": nodes, "control": problem.control, "objective_weights": dict(problem.objective),
               "warm_start": start_guess.source, "warm_start_duration": start_guess.duration,
-              "guess_time_s": guess_time, "rate_hz": settings.rate_hz, "wrap_turns": turns,
+              "guess_time_s": guess_time, "rate_hz": settings.rate_hz, "interpolation": settings.interpolation,
+              "wrap_turns": turns,
               "history": list(history), "ipopt_stats": sol.stats, "scenario": problem.name}
     params.update(extra or {})
     return verified_result(sol, settings, "ocp", params, iterations, build_time, solve_time)
@@ -531,4 +647,5 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
                     solve_time_s=solve_time_s, objective=objective, interpolant=interpolant,
                     torque=joint_torques(problem.robot, th, dth, ddth))
     return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
+                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
+                  interpolation=settings.interpolation)

@@ -6,13 +6,15 @@ import dataclasses
 
 import numpy as np
 
+from ocp.errors import InputError
 from ocp.model.collision import DEFAULT_MARGIN, min_clearance
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.result import Limits, Result, Verification
 from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply
-from ocp.simulate import JointMotion, Pointing, simulate
+from ocp.simulate import INTERPOLATIONS, JointMotion, Pointing, simulate
 
-__all__ = ["verify", "limit_excess", "shape_error", "split_error", "DEFAULT_TOLERANCE_DEG", "LIMIT_TOLERANCE"]
+__all__ = ["verify", "limit_excess", "shape_error", "split_error", "replay", "DEFAULT_TOLERANCE_DEG",
+           "LIMIT_TOLERANCE"]
 
 DEFAULT_TOLERANCE_DEG = 0.01
 LIMIT_TOLERANCE = 1e-6
@@ -65,19 +67,35 @@ def split_error(q_end: np.ndarray, q_target: np.ndarray, axis) -> dict[str, floa
     return {"turn_error_deg": float(np.degrees(twist)), "tilt_error_deg": float(np.degrees(tilt))}
 
 
+def replay(result: Result, interpolation: str, t_eval: np.ndarray | None = None,
+           pointing: Pointing | None = None):
+    """The exported samples of ``result`` replayed as a controller using ``interpolation`` would
+    move the joints (:meth:`ocp.simulate.JointMotion.from_interpolation`), from
+    ``result.initial_quaternion``: ``(motion, Simulation)``; ``t_eval`` defaults to the first and
+    last sample times."""
+    motion = JointMotion.from_interpolation(interpolation, result.t, result.theta, result.dtheta, result.ddtheta)
+    t_eval = result.t[[0, -1]] if t_eval is None else t_eval
+    return motion, simulate(result.robot, motion, result.initial_quaternion, t_eval=t_eval, pointing=pointing)
+
+
 def verify(result: Result, pointing: Pointing | None = None, theta_start: np.ndarray | None = None,
            wrap: np.ndarray | None = None, tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
            limit_tolerance: float = LIMIT_TOLERANCE, shape_tolerance: float = 1e-6,
-           turn_axis=None, clearance_margin: float = DEFAULT_MARGIN) -> Result:
+           turn_axis=None, clearance_margin: float = DEFAULT_MARGIN, interpolation: str = "linear") -> Result:
     """Re-simulate ``result``'s sampled joint motion and attach a :class:`Verification`.
 
-    The joint motion is rebuilt from the exported samples only (C1 cubic Hermite through
-    ``theta`` and ``dtheta``) and integrated from ``result.initial_quaternion`` by the
-    independent simulator (rtol 1e-11). A second re-simulation interpolates the exported rates
-    linearly between samples, as a velocity-controlled motor would, and reports its final
-    attitude and shape errors as ``linear_rate_error_deg`` / ``linear_rate_shape_error``.
-    The joint torques of the samples (``result.torque``, computed here by the zero-momentum
-    inverse dynamics when the method did not) are checked against ``result.limits.torque``.
+    The joint motion is rebuilt from the exported samples only, the way the robot's controller
+    reads them (``interpolation``, :data:`ocp.simulate.INTERPOLATIONS`): ``linear`` (the default,
+    a velocity-controlled motor: rates linear between samples, angles their integral), ``cubic``
+    (C1 Hermite through angles and rates) or ``quintic`` (C2 Hermite through angles, rates and
+    accelerations). It is integrated from ``result.initial_quaternion`` by the independent
+    simulator (rtol 1e-11); the final attitude and shape errors are those of that replay. The
+    other two readings are replayed too, and their final attitude errors reported in
+    ``extra['replay_error_deg']`` (by name; the linear one also as ``linear_rate_error_deg``,
+    with its shape error ``linear_rate_shape_error``), so that a plan made for one controller
+    says what another would make of it. The joint torques of the samples (``result.torque``,
+    computed here by the zero-momentum inverse dynamics when the method did not) are checked
+    against ``result.limits.torque``.
 
     Parameters
     ----------
@@ -101,21 +119,26 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
         For robots with capsules: the smallest distance (m) between checked capsules counted as
         success. The exact capsule distances are evaluated at the exported samples and three
         points inside every interval (``extra['min_clearance_m']``, and the pair and time).
+    interpolation : {"linear", "cubic", "quintic"}
+        What the robot's controller does between samples (``extra['interpolation']``).
 
     Returns
     -------
     Result
         A copy with ``verification`` and ``torque`` set.
     """
+    if interpolation not in INTERPOLATIONS:
+        raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {interpolation!r})", field="interpolation")
     if result.torque is None:
         result = dataclasses.replace(result, torque=joint_torques(result.robot, result.theta, result.dtheta,
                                                                   result.ddtheta))
-    motion = JointMotion.from_samples(result.t, result.theta, result.dtheta)
-    sim = simulate(result.robot, motion, result.initial_quaternion, t_eval=result.t, pointing=pointing)
+    motion, sim = replay(result, interpolation, result.t, pointing)
     q_end = sim.final_quaternion
     err = float(attitude_error_deg(q_end, result.target_quaternion))
     start = result.theta[0] if theta_start is None else np.asarray(theta_start, float)
-    shape = max(shape_error(result.theta[-1], start, wrap), shape_error(result.theta[0], start, wrap))
+    replayed_end = np.asarray(motion(result.t[-1])[0], float).ravel()
+    shape = max(shape_error(result.theta[-1], start, wrap), shape_error(result.theta[0], start, wrap),
+                shape_error(replayed_end, start, wrap))
     excess = limit_excess(result.limits, result.theta, result.dtheta, result.ddtheta, result.torque)
     worst = max(excess.values())
     drift = float(np.max(np.linalg.norm(sim.angular_momentum, axis=1)))
@@ -127,12 +150,18 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
         reasons.append(f"{kind} limit exceeded by {100 * excess[kind]:.3g}%")
     if shape > shape_tolerance:
         reasons.append(f"final shape off by {shape:.3g} rad")
-    extra = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
-    # What a controller that interpolates the exported rates linearly would get.
-    linear = JointMotion.from_linear_rates(result.t, result.dtheta, result.theta[0])
-    q_lin = simulate(result.robot, linear, result.initial_quaternion, t_eval=result.t[[0, -1]]).final_quaternion
-    extra["linear_rate_error_deg"] = float(attitude_error_deg(q_lin, result.target_quaternion))
-    extra["linear_rate_shape_error"] = shape_error(linear(result.t[-1])[0], start, wrap)
+    extra: dict = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
+    extra["interpolation"] = interpolation
+    # What the other controllers would make of the same samples.
+    errors, ends = {interpolation: err}, {interpolation: replayed_end}
+    for other in INTERPOLATIONS:
+        if other != interpolation:
+            other_motion, other_sim = replay(result, other)
+            errors[other] = float(attitude_error_deg(other_sim.final_quaternion, result.target_quaternion))
+            ends[other] = np.asarray(other_motion(result.t[-1])[0], float).ravel()
+    extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS}
+    extra["linear_rate_error_deg"] = errors["linear"]
+    extra["linear_rate_shape_error"] = shape_error(ends["linear"], start, wrap)
     report = min_clearance(result.robot, result.t, result.theta, result.dtheta)
     if report.pairs:
         extra.update(min_clearance_m=report.min_clearance_m, min_clearance_links=list(report.links),

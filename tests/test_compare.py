@@ -67,7 +67,12 @@ def test_committed_limited_plan_verifies_where_the_gradient_stalls():
                   ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
                   target_quaternion=problem.target_quaternion, converged=True, status="file", message="",
                   limits=problem.limits)
-    ver = verify(plan, pointing=problem.pointing, theta_start=problem.joint_start).verification
+    # replayed the way the plan's own summary says it was verified (plans written before exports were
+    # aligned with the controller by default were verified with the C1 Hermite replay)
+    import json
+    recorded = json.loads((root / "ocp" / "summary.json").read_text())["verification"].get("interpolation", "cubic")
+    ver = verify(plan, pointing=problem.pointing, theta_start=problem.joint_start,
+                 interpolation=recorded).verification
     assert ver.success and ver.attitude_error_deg <= 0.01
     assert np.max(np.abs(traj.theta)) <= np.pi / 2 * (1 + 1e-6)
     rows = {r["method"]: r for r in csv.DictReader((root / "comparison.csv").open())}

@@ -56,10 +56,12 @@ def test_planar3_flip_export_replays_independently(flip):
 
 def test_controller_exact_makes_linear_rates_exact(tmp_path):
     problem = load_scenario("planar3-flip")
-    plain = solve(problem, SolverSettings(nodes=40))
-    exact = solve(problem, SolverSettings(nodes=40, controller_exact=True))
+    plain = solve(problem, SolverSettings(nodes=40, controller_exact=False))
+    exact = solve(problem, SolverSettings(nodes=40))     # the default: aligned, verified with linear rates
     lin_plain = plain.verification.extra["linear_rate_error_deg"]
     lin_exact = exact.verification.extra["linear_rate_error_deg"]
+    assert not plain.success and plain.verification.extra["interpolation"] == "linear"
+    assert lin_plain == plain.verification.attitude_error_deg
     assert lin_plain > 0.05          # a few tenths of a degree at 125 Hz
     # a controller interpolating the rates linearly replays exactly what the verification
     # integrated: only the (verified) collocation error remains
@@ -69,6 +71,10 @@ def test_controller_exact_makes_linear_rates_exact(tmp_path):
     n = round(exact.duration * 125)
     assert exact.duration == pytest.approx(n / 125, abs=1e-12)  # whole samples
     assert exact.duration <= 1.03 * plain.duration
+    cost = exact.params["controller_exact"]
+    assert cost["applied"] and cost["duration_after_s"] == exact.duration
+    assert cost["duration_increase"] == pytest.approx(exact.duration / cost["duration_before_s"] - 1, abs=1e-12)
+    assert cost["replay_error_before_deg"]["linear"] > 0.05 and cost["extra_solve_s"] > 0
 
 
 def test_spatial4_flip_solves_and_verifies():

@@ -16,8 +16,9 @@ from ocp.scenario import load_scenario
 from ocp.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
 
-# a 60 deg turn on a fixed 30-interval mesh, interpreted derivatives: seconds, no compile
-SETTINGS = SolverSettings(compile="never", nodes=30)
+# a 60 deg turn on a fixed 30-interval mesh, interpreted derivatives: seconds, no compile; the rows
+# themselves are under test, so the plan is not re-solved on the export grid (tests/test_interpolation.py)
+SETTINGS = SolverSettings(compile="never", nodes=30, controller_exact=False, interpolation="cubic")
 
 
 def test_plan_keeps_torque_limits():

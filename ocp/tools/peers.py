@@ -45,7 +45,7 @@ from __future__ import annotations
 
 import statistics
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from types import ModuleType
 from typing import Any, Callable
@@ -324,7 +324,9 @@ def _verified_result(side: str, start: StartPoint, w: np.ndarray, status: str, i
                       stats={})
     params = {"nodes": start.n_intervals, "degree": DEGREE, "warm_start": start.guess.source,
               "scenario": start.nlp.problem.name}
-    return verified_result(sol, settings, side, params, iterations, build_s, solve_s)
+    # one IPOPT run on a mesh not aligned with the export grid: judged, as solve judges such meshes,
+    # by how well the samples follow the collocation polynomials (C1 Hermite replay)
+    return verified_result(sol, replace(settings, interpolation="cubic"), side, params, iterations, build_s, solve_s)
 
 
 def run_ours(problem: ReorientationProblem, start: StartPoint, settings: SolverSettings | None = None) -> PeerRun:

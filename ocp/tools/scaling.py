@@ -110,7 +110,8 @@ class ScalingConfig:
         Upper bound of the chains' free duration, s (the lower bound is 0.1 s).
     settings : SolverSettings
         Solver settings of both sweeps; the intervals sweep replaces ``nodes`` by each ``N`` and
-        sets ``max_refinements = 0`` and ``controller_exact = False`` (one IPOPT run per point).
+        sets ``max_refinements = 0`` and ``controller_exact = False`` (one IPOPT run per point, verified by
+        the C1 Hermite replay, as the planner judges a mesh before aligning it with the export grid).
     """
 
     intervals: tuple[int, ...] = DEFAULT_INTERVALS
@@ -441,7 +442,8 @@ def _intervals_sweep(config: ScalingConfig, say: Progress) -> tuple[list[Scaling
         f"in {guess_s:.1f} s, the same for every N")
     points = []
     for k, n in enumerate(config.intervals, start=1):
-        settings = dataclasses.replace(config.settings, nodes=n, max_refinements=0, controller_exact=False)
+        settings = dataclasses.replace(config.settings, nodes=n, max_refinements=0, controller_exact=False,
+                                       interpolation="cubic")
         started = time.perf_counter()
         result = solve(problem, settings, guess=guess)
         p = _point("intervals", problem, result, time.perf_counter() - started)
