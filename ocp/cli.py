@@ -56,6 +56,17 @@ def _positive(text: str) -> float:
     return value
 
 
+def _percent(text: str) -> float:
+    """A percentage ``P`` or ``P%`` in [0, 100), returned as given (percent)."""
+    try:
+        value = float(text.strip().removesuffix("%"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a percentage such as 5 or 5%, got {text!r}") from None
+    if not (math.isfinite(value) and 0 <= value < 100):
+        raise argparse.ArgumentTypeError(f"must be a percentage in [0, 100), got {text!r}")
+    return value
+
+
 def _progress(line: str) -> None:
     print(f"  {line}", file=sys.stderr, flush=True)
 
@@ -73,6 +84,29 @@ def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True,
 
 
 INTERPOLATION_CHOICES = ("linear", "cubic", "quintic")
+def _add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> None:
+    """The plant, its model errors, delay, noise and re-planning of ``track`` and ``study robustness``."""
+    if plants:
+        parser.add_argument("--plant", choices=("nominal", "perturbed", "mujoco"), default="nominal",
+                            help="nominal: our model; perturbed: our model with seeded mass, inertia and CM errors; "
+                                 "mujoco: MuJoCo with PD servos and the plan's torques as feed-forward (needs "
+                                 "reorient[mujoco]) (default nominal)")
+    parser.add_argument("--perturb", type=_percent, default=5.0, metavar="PCT",
+                        help="model errors of the perturbed plant: masses and inertias scaled by factors in "
+                             "[1 - PCT, 1 + PCT], CMs moved by up to PCT of each link's size (default 5%%)")
+    parser.add_argument("--cm-error", type=_percent, metavar="PCT",
+                        help="CM offsets in %% of each link's size (default: --perturb; 0: masses and inertias only)")
+    parser.add_argument("--delay", type=float, default=0.0, metavar="S",
+                        help="measurement-to-actuation delay of a re-plan, s (rounded up to whole ticks; default 0)")
+    parser.add_argument("--noise", type=float, default=0.0, metavar="DEG",
+                        help="standard deviation of each component of the attitude measurement error, deg (default 0)")
+    parser.add_argument("--replan-hz", type=float, default=10.0, metavar="H",
+                        help="re-plans per second, counted back from the end (0: open loop; default 10)")
+    parser.add_argument("--bandwidth", type=_positive, default=20.0, metavar="HZ",
+                        help="the mujoco plant's PD servo bandwidth (default 20 Hz)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the model errors and the noise (default 0)")
+
+
 _INTERPOLATION_HELP = ("what the robot's controller does between samples: linear (rates linear, a velocity-controlled "
                        "motor), cubic (C1 through angles and rates) or quintic (C2 through angles, rates and "
                        "accelerations); the export is made exact under it and verified with it")
@@ -157,6 +191,9 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--controller-exact", action=argparse.BooleanOptionalAction, default=True,
                      help="re-solve on a mesh aligned with the export grid so that the export is exact under "
                           "--interpolation (default; --no-controller-exact keeps the plan as solved)")
+    sol.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
+                     help="extra duration over the optimum of the controller-exact plan, %% (default 0.2); more "
+                          "leaves a closed-loop controller room to correct model errors (reorient track)")
     sol.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
     sol.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit (default 3000)")
@@ -241,6 +278,17 @@ def build_parser() -> argparse.ArgumentParser:
                         help="output directory (default results/studies)")
         _add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
         st.set_defaults(handler=_run_study)
+
+    trk = sub.add_parser("track", help="execute a plan in closed loop on a simulated plant, re-planning from "
+                                       "measurements (shrinking horizon)")
+    trk.add_argument("plan", type=Path, help="plan directory written by reorient solve (trajectory.csv, summary.json, "
+                                             "robot.toml), exported for linear rate interpolation")
+    _add_plant_options(trk)
+    trk.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                     help="final attitude error counted as success (default 0.01)")
+    trk.add_argument("--no-plots", action="store_true", help="skip tracking.png")
+    trk.add_argument("--out", required=True, type=Path, help="output directory")
+    trk.set_defaults(handler=_run_track)
 
     rob = sub.add_parser("robot", help="robot files: import a URDF as an editable robot TOML")
     robot_cmds = rob.add_subparsers(dest="robot_command", required=True, parser_class=_Parser)
@@ -397,7 +445,7 @@ def _run_solve(args: argparse.Namespace) -> int:
     interpolation = args.interpolation or ("quintic" if problem.control == "jerk" else "linear")
     settings = SolverSettings(transcription=args.transcription, degree=args.degree, nodes=args.nodes,
                               tolerance_deg=args.tolerance, rate_hz=args.rate, interpolation=interpolation,
-                              controller_exact=args.controller_exact,
+                              controller_exact=args.controller_exact, time_margin=args.time_margin / 100.0,
                               max_iter=args.max_iter, ipopt=_ipopt_options(args.ipopt), verbose=args.verbose,
                               seed=args.seed, compile=args.compile, derivatives=args.derivatives,
                               linear_solver=args.linear_solver)
@@ -421,6 +469,59 @@ def _run_solve(args: argparse.Namespace) -> int:
     _print_summary(result, summary, out, figures)
     _write_exports(out, args.export)
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _track_settings(args: argparse.Namespace, plant: str):
+    from ocp.track import TrackSettings
+
+    if not (math.isfinite(args.delay) and args.delay >= 0):
+        raise InputError(f"--delay must be a number of seconds >= 0 (got {args.delay:g})")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise InputError(f"--noise must be a standard deviation >= 0 deg (got {args.noise:g})")
+    if not (math.isfinite(args.replan_hz) and args.replan_hz >= 0):
+        raise InputError(f"--replan-hz must be >= 0 (got {args.replan_hz:g}; 0 runs open loop)")
+    cm = args.perturb if args.cm_error is None else args.cm_error
+    try:
+        return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=cm / 100.0, delay_s=args.delay,
+                             noise_deg=args.noise, replan_hz=args.replan_hz, seed=args.seed,
+                             bandwidth_hz=args.bandwidth)
+    except InputError as exc:   # name the option, not the dataclass field
+        raise InputError(exc.detail, field=f"--{(exc.field or 'track').replace('_', '-')}") from None
+
+
+def _run_track(args: argparse.Namespace) -> int:
+    from ocp.track import read_plan, track, write_track
+
+    settings = _track_settings(args, args.plant)
+    problem, rows, per = read_plan(args.plan)
+    _check_out(args.out, [])
+    if args.out.resolve() == args.plan.resolve():
+        raise InputError(f"--out {args.out} is the plan's own directory; choose another --out")
+    if settings.plant == "mujoco":
+        from ocp.model.mjcf import mujoco_model
+        mujoco_model(problem.robot)   # fails early, in one line, without MuJoCo
+    print(f"reorient track: {args.plan} ({problem.name}, {rows.end / rows.rate_hz:.3f} s at {rows.rate_hz:g} Hz) "
+          f"on the {settings.plant} plant, re-planning at {settings.replan_hz:g} Hz", file=sys.stderr)
+    run = track(problem, rows, settings, samples_per_interval=per, progress=_progress)
+    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, plots=not args.no_plots,
+                                 tolerance_deg=args.tolerance)
+    stats = run.replan_stats()
+    lines = [f"  plant: {settings.plant}" + (f", model errors +-{100 * settings.perturb:g} % (CM {100 * settings.cm_error:g} "
+                                             f"% of link size), seed {settings.seed}" if settings.plant == "perturbed" else "")
+             + (f", PD servos at {settings.bandwidth_hz:g} Hz with torque feed-forward" if settings.plant == "mujoco" else "")
+             + f"; delay {settings.delay_s:g} s, attitude noise {settings.noise_deg:g} deg"]
+    if stats["count"]:
+        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['failed']} kept the plan, "
+                     f"{sum(1 for r in run.replans if r['success'] and not r['landed'])} best effort); time median "
+                     f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
+                     f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
+                     f"{run.prepare_s:.2f} s before the run")
+    lines.append(f"  final attitude error: closed loop {run.final_error_deg:.4g} deg, open loop {run.open_loop_error_deg:.4g} "
+                 f"deg; final shape error {run.final_shape_error:.2g} rad")
+    lines.append(f"  {'SUCCESS' if summary['success'] else 'FAILED: ' + summary['message']}")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({run.elapsed_s:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK if summary["success"] else EXIT_FAILED
 
 
 def _run_robot_import(args: argparse.Namespace) -> int:

@@ -139,12 +139,17 @@ def _pattern(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tu
     return ca.Sparsity(n_rows, n_cols, colind.tolist(), u_rows.tolist()), where
 
 
-def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivatives) -> dict:
+def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivatives,
+                      step_parameter: ca.MX | None = None) -> dict:
     """``jac_g`` and ``hess_lag`` nlpsol options for ``nlp`` (an :class:`ocp.nlp.NLP`).
 
     The interval outputs are, in order: defects (nx ns), end state (nx), energy, acceleration,
     jerk (1 each), range rows (nr); the rows of ``g`` are the defects, the continuity, the
     terminal attitude (3) and the range rows (see :mod:`ocp.nlp`).
+
+    ``step_parameter``: for an NLP on a fixed mesh of unequal intervals whose lengths are its
+    parameter (``nlp.nlp["p"]``, an (N, 1) symbol, :mod:`ocp.replan`): that symbol, used as the
+    interval lengths instead of ``T / N``.
     """
     layout, problem = nlp.layout, nlp.problem
     n, ns, nx, nu = layout.n_intervals, layout.n_stage, layout.nx, layout.nu
@@ -222,14 +227,19 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
 
     # the same interval inputs as the NLP's own expressions
     w = ca.MX.sym("x", nw)
-    p = ca.MX.sym("p", 0, 1)
     t_sym, zs, zc, zu = layout.split(w)
-    step = (t_sym if free else problem.duration) / n
     states = zs[:, :n] * ca.DM(np.tile(sx[:, None], (1, n)))
     stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
     controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
-    inputs = ca.vertcat(states, stages, controls, ca.repmat(step, 1, n))
-    g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
+    if step_parameter is None:
+        p = ca.MX.sym("p", 0, 1)
+        steps = ca.repmat((t_sym if free else problem.duration) / n, 1, n)
+        g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
+    else:
+        p = ca.MX.sym("p", n, 1)
+        steps = p.T
+        g = ca.Function("g", [nlp.nlp["x"], step_parameter], [nlp.nlp["g"]])(w, p)
+    inputs = ca.vertcat(states, stages, controls, steps)
     jac_nz = ca.mtimes(assemble_j, ca.vec(derivatives.jac.map(n, "serial")(inputs))) + ca.DM(const_j)
     jac_g = ca.Function("nlp_jac_g", [w, p], [g, ca.MX(jac_sp, jac_nz)], ["x", "p"], ["g", "jac_g_x"])
 

@@ -614,3 +614,54 @@ def plot_scaling(study, path: str | Path, target: tuple[int, float] | None = Non
         ax.legend(fontsize=8)
     fig.savefig(png_path, dpi=DPI)
     return png_path
+
+
+def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
+    """Planned against executed motion of a closed-loop run (:class:`ocp.track.TrackResult`), three panels.
+
+    Top: joint angles, the original plan dashed, the executed motion solid. Middle: how far the
+    executed attitude is from the planned one, open loop (the same plant on the original plan)
+    and closed loop (against the plan being followed, re-plans included); the legend gives each
+    final error to the target. Bottom: each re-plan's time against the re-plan period.
+    """
+    from ocp.model.rotations import attitude_error_deg
+
+    png_path = Path(path)
+    fig = Figure(figsize=(8, 8.5), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    t = run.t
+    colours = _colours(run.theta.shape[1])
+    planned = run.planned
+    for k, colour in enumerate(colours):
+        axes[0].plot(planned.t, planned.theta[:, k], "--", color=colour, linewidth=1.0)
+        axes[0].plot(t, run.theta[:, k], "-", color=colour, linewidth=1.2, label=f"joint {k + 1}")
+    axes[0].plot([], [], "k--", linewidth=1.0, label="planned")
+    _finish(axes[0], "", "angle (rad)")
+    # executed against planned attitude: open loop against the original plan, closed loop against
+    # the plan it was following at the time (the original spliced with every re-plan)
+    followed = run.executed_plan
+    series = ((run.open_loop_quaternion, planned.attitude_at(t),
+               f"open loop, off the plan (ends {run.open_loop_error_deg:.3g} deg from the target)", "C3"),
+              (run.quaternion, followed.attitude_at(t),
+               f"closed loop, off the plan followed (ends {run.final_error_deg:.3g} deg from the target)", "C0"))
+    for quats, reference, label, colour in series:
+        gap = np.maximum(attitude_error_deg(quats, reference), 1e-9)
+        axes[1].plot(t, gap, "-", color=colour, label=label)
+    axes[1].set_yscale("log")
+    _finish(axes[1], "", "attitude off the plan (deg)")
+    if run.replans:
+        times = np.array([r["time_s"] for r in run.replans])
+        ms = np.array([1000 * r["replan_s"] for r in run.replans])
+        ok = np.array([r["success"] for r in run.replans], bool)
+        axes[2].plot(times[ok], ms[ok], "o", color="C0", label="re-plan time")
+        if np.any(~ok):
+            axes[2].plot(times[~ok], ms[~ok], "x", color="C3", markersize=8, label="failed (plan kept)")
+        if run.settings.replan_hz > 0:
+            axes[2].axhline(1000 / run.settings.replan_hz, color="0.5", linestyle="--", linewidth=1.0,
+                            label=f"re-plan period ({run.settings.replan_hz:g} Hz)")
+        _finish(axes[2], "time (s)", "re-plan time (ms)")
+    else:
+        axes[2].text(0.5, 0.5, "open loop: no re-plans", ha="center", va="center", transform=axes[2].transAxes)
+        _finish(axes[2], "time (s)", "re-plan time (ms)", legend=False)
+    _title(fig, title)
+    return _save(fig, png_path)

@@ -75,6 +75,11 @@ class SolverSettings:
         reproduces (constant accelerations for ``linear``). The summary reports its cost
         (``params["controller_exact"]``). ``linear`` needs acceleration control (jerk control
         makes the rates quadratic between samples).
+    time_margin : float
+        Extra duration (fraction of the optimum) of the controller-exact plan of a free-duration
+        problem before it is rounded up to whole samples: 0.002 by default (the aligned mesh's own
+        minimum time must fit); more leaves a closed-loop controller room to correct model errors
+        (:mod:`ocp.track`: the re-plans keep the end time), at that cost in duration.
     max_iter : int
     tol : float
         IPOPT ``tol``.
@@ -118,6 +123,7 @@ class SolverSettings:
     rate_hz: float = 125.0
     interpolation: str = "linear"
     controller_exact: bool = True
+    time_margin: float = 0.002
     max_iter: int = 3000
     tol: float = 1e-8
     ipopt: Mapping[str, Any] = field(default_factory=dict)
@@ -143,6 +149,8 @@ class SolverSettings:
             raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
         if self.polish not in ("auto", "always", "never"):
             raise InputError(f"must be auto, always or never (got {self.polish!r})", field="polish")
+        if not (math.isfinite(self.time_margin) and 0.0 <= self.time_margin < 1.0):
+            raise InputError(f"must be in [0, 1) (got {self.time_margin})", field="time_margin")
         if self.interpolation not in INTERPOLATIONS:
             raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {self.interpolation!r})",
                              field="interpolation")
@@ -521,21 +529,13 @@ def check_controller_exact(problem: ReorientationProblem, settings: SolverSettin
                              "--no-controller-exact", field="duration")
 
 
-CONTROLLER_EXACT_SLACK = 0.002
-"""Extra duration (fraction) a free-duration plan gets before rounding to whole samples: the aligned
-mesh's own minimum time must fit in the rounded duration."""
-
-
 def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int | None = None) -> tuple[int, int]:
-    """``(samples, per)``: the shortest whole number of samples covering ``duration``, split into
-    intervals of ``per`` samples each, no longer than ``duration / n_intervals`` (the solved mesh's)
-    nor ``longest`` samples, and at least half as long (not too many more intervals); among equally
-    short ones, the longest intervals."""
+    """``(samples, per)``: intervals of ``per`` samples, the longest no longer than the solved mesh's
+    (``duration / n_intervals``) nor ``longest`` samples, and the fewest whole intervals of them that
+    cover ``duration`` (so at most ``per - 1`` samples more than it needs)."""
     need = max(1, math.ceil(duration * rate_hz - 1e-9))
-    longest = max(1, min(need // n_intervals, longest or need))
-    options = [(math.ceil(need / per) * per, -per) for per in range(max(1, longest // 2), longest + 1)]
-    samples, per = min(options)
-    return samples, -per
+    per = max(1, min(need // n_intervals, longest or need))
+    return math.ceil(need / per) * per, per
 
 
 def _controller_exact(problem, sol, result, settings, run, start_guess, history, totals, guess_time):
@@ -545,7 +545,7 @@ def _controller_exact(problem, sol, result, settings, run, start_guess, history,
     rate = settings.rate_hz
     # a little slack over the optimum, and intervals no longer than the solved mesh's: the aligned
     # mesh's own minimum time must fit in the rounded duration
-    slack = 0.0 if problem.is_fixed_duration else CONTROLLER_EXACT_SLACK
+    slack = 0.0 if problem.is_fixed_duration else settings.time_margin
     # torque rows hold at the collocation points only: with torque limits every sample is a mesh point,
     # so that every exported row's torque is one the NLP bounds
     samples, per = aligned_mesh(sol.duration * (1.0 + slack), rate, sol.nlp.n_intervals,

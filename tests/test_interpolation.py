@@ -87,8 +87,9 @@ def test_three_readings_of_a_smooth_motion_converge_as_expected():
 
 def test_aligned_mesh_picks_whole_samples():
     assert aligned_mesh(2.9988 * 1.002, 125.0, 80) == (376, 4)         # 94 intervals of 4 samples
+    assert aligned_mesh(2.9988 * 1.05, 125.0, 80) == (396, 4)          # 394 needed: 99 intervals
     samples, per = aligned_mesh(1.0, 125.0, 40)
-    assert samples % per == 0 and samples >= 125 and samples / per >= 40
+    assert samples % per == 0 and 125 <= samples < 125 + per and samples / per >= 40
     assert aligned_mesh(1.0, 125.0, 40, longest=1) == (125, 1)
 
 

@@ -10,7 +10,7 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 __all__ = ["quat_from_euler_xyz", "euler_xyz_from_quat", "quat_to_matrix", "quat_from_matrix",
-           "attitude_error_deg", "axis_angle", "normalize_quat", "quat_multiply", "quat_conjugate"]
+           "attitude_error_deg", "axis_angle", "normalize_quat", "quat_multiply", "quat_conjugate", "quat_from_rotvec"]
 
 
 def normalize_quat(q) -> np.ndarray:
@@ -75,3 +75,10 @@ def attitude_error_deg(q, q_target) -> float | np.ndarray:
 def axis_angle(q) -> np.ndarray:
     """Rotation vectors (axis * angle, rad) of quaternions (N, 4) -> (N, 3)."""
     return Rotation.from_quat(np.atleast_2d(np.asarray(q, float)), scalar_first=True).as_rotvec()
+
+
+def quat_from_rotvec(v) -> np.ndarray:
+    """Unit quaternions of rotation vectors (axis * angle, rad): (3,) -> (4,), (N, 3) -> (N, 4)."""
+    v = np.asarray(v, float)
+    q = Rotation.from_rotvec(np.atleast_2d(v)).as_quat(scalar_first=True)
+    return q[0] if v.ndim == 1 else q

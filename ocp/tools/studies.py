@@ -43,6 +43,7 @@ from ocp.errors import InputError
 from ocp.executor import TaskDone, raise_failure, run_tasks
 from ocp.problem import ReorientationProblem
 from ocp.result import Result
+from ocp.model.perturb import perturbed_robot as model_perturbed_robot
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
 from ocp.simulate import JointMotion, eta_series, simulate
@@ -424,12 +425,8 @@ def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.
 # --------------------------------------------------------------------------------------------
 
 def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: float) -> tuple[Robot, np.ndarray]:
-    """``robot`` with every link's mass and inertia tensor scaled by its own random factor.
-
-    Each factor is uniform in ``[1 - e, 1 + e]``. Scaling a whole inertia tensor by a positive
-    factor keeps it symmetric positive definite with the same principal axes and moment ratios,
-    so a rigid body's tensor stays a rigid body's (triangle inequality) and a rotor-loaded one
-    (``reflected_rotor_inertia``) stays what it was. Geometry and joints are unchanged.
+    """``robot`` with every link's mass and inertia tensor scaled by its own random factor
+    (:func:`ocp.model.perturb.perturbed_robot` without CM errors).
 
     Returns
     -------
@@ -437,11 +434,8 @@ def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: floa
     factors : ndarray, shape (n, 2)
         Mass and inertia factor of every link.
     """
-    factors = 1.0 + rng.uniform(-relative_error, relative_error, size=(robot.n_links, 2))
-    links = tuple(dataclasses.replace(link, mass=link.mass * float(f[0]), inertia=link.inertia * float(f[1]))
-                  for link, f in zip(robot.links, factors))
-    return Robot(robot.name + "-perturbed", links, robot.joints, robot.description, robot.source,
-                 robot.allowed_collisions), factors
+    perturbed, factors = model_perturbed_robot(robot, rng, relative_error)
+    return perturbed, factors[:, :2]
 
 
 def _replay_error(res: Result, robot: Robot) -> float:
