@@ -278,6 +278,19 @@ def build_parser() -> argparse.ArgumentParser:
                         help="output directory (default results/studies)")
         _add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
         st.set_defaults(handler=_run_study)
+    rb = studies.add_parser("robustness", help="Monte-Carlo over mass, inertia and CM errors: the plan's final error "
+                                               "open loop, and closed loop (re-plans) with --closed-loop")
+    rb.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
+                                                               "(default planar3-flip)")
+    rb.add_argument("--closed-loop", action="store_true", help="also execute every sample in closed loop (reorient "
+                                                               "track's perturbed plant)")
+    rb.add_argument("--samples", type=int, default=50, help="perturbed robots (default 50)")
+    rb.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
+                    help="the nominal plan's time margin, as reorient solve --time-margin (default 0.2)")
+    _add_plant_options(rb, plants=False)
+    rb.add_argument("--out", type=Path, default=Path("results/studies"), help="output directory (default results/studies)")
+    _add_executor(rb, "the samples")
+    rb.set_defaults(handler=_run_robustness)
 
     trk = sub.add_parser("track", help="execute a plan in closed loop on a simulated plant, re-planning from "
                                        "measurements (shrinking horizon)")
@@ -864,6 +877,48 @@ def _run_study(args: argparse.Namespace) -> int:
                          f"{mc.percentile(method, 50):.4g} deg, 90th percentile {mc.percentile(method, 90):.4g} deg")
     lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files)
                  + f" ({time.perf_counter() - started:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK
+
+
+def _run_robustness(args: argparse.Namespace) -> int:
+    from ocp.scenario import load_scenario
+    from ocp.solve import SolverSettings, solve
+    from ocp.tools import studies
+
+    started = time.perf_counter()
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1 (got {args.jobs})")
+    if args.samples < 1:
+        raise InputError(f"--samples must be >= 1 (got {args.samples})")
+    settings = _track_settings(args, "perturbed")   # checks the plant options, names them on failure
+    _check_out(args.out, [])
+    problem = load_scenario(args.scenario)
+    print(f"reorient study robustness: {problem.name} on {problem.robot.name}, {args.samples} samples", file=sys.stderr)
+    plan = solve(problem, SolverSettings(time_margin=args.time_margin / 100.0), progress=_progress)
+    if not plan.success:
+        raise ReorientError(f"the nominal plan did not verify ({plan.message})")
+    study = studies.robustness_study(problem, plan, settings.perturb, settings.cm_error, args.samples, args.seed,
+                                     closed_loop=args.closed_loop, delay_s=settings.delay_s,
+                                     noise_deg=settings.noise_deg, replan_hz=settings.replan_hz, progress=_progress,
+                                     jobs=args.jobs, scheduler=args.scheduler)
+    files = studies.write_robustness(study, args.out)
+    table = [[loop, f"{study.percentile(loop, 50):.4g}", f"{study.percentile(loop, 90):.4g}",
+              f"{float(np.max(study.errors[loop])):.4g}"] for loop in study.errors]
+    files += (_study_page(args.out / f"robustness_{problem.name}.html",
+                          f"{problem.name}: +-{args.perturb:g} % mass/inertia, CM {100 * settings.cm_error:g} %, "
+                          f"{args.samples} samples", {"ocp": plan}, figure=files[2],
+                          table=(("loop", "median deg", "90th percentile deg", "max deg"), table)),)
+    lines = [f"  nominal plan: {plan.duration:.4f} s, verified {plan.verification.attitude_error_deg:.2g} deg"]
+    for loop in study.errors:
+        lines.append(f"  {loop}: final attitude error median {study.percentile(loop, 50):.4g} deg, 90th percentile "
+                     f"{study.percentile(loop, 90):.4g} deg, max {float(np.max(study.errors[loop])):.4g} deg")
+    times = study.replan_times_s
+    if times.size:
+        lines.append(f"  re-plans: {times.size} in all, time median {1000 * np.median(times):.0f} ms, max "
+                     f"{1000 * np.max(times):.0f} ms; {int(study.failed.sum())} kept the plan, "
+                     f"{int(study.best_effort.sum())} best effort")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({time.perf_counter() - started:.1f} s)")
     print("\n".join(lines))
     return EXIT_OK
 

@@ -665,3 +665,41 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
         _finish(axes[2], "time (s)", "re-plan time (ms)", legend=False)
     _title(fig, title)
     return _save(fig, png_path)
+
+
+def plot_robustness(study, path: str | Path) -> Path:
+    """Final attitude errors open against closed loop (:class:`ocp.tools.studies.Robustness`): box and strip
+    plot on a log scale, and the closed loop's re-plan times."""
+    png_path = Path(path)
+    loops = list(study.errors)
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    data = [np.maximum(study.errors[loop], 1e-6) for loop in loops]
+    ax.boxplot(data, positions=range(1, len(loops) + 1), widths=0.5, showfliers=False)
+    jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
+    for k, values in enumerate(data, start=1):
+        ax.plot(k + jitter.uniform(-0.12, 0.12, len(values)), values, "o", color=f"C{k - 1}", alpha=0.6, markersize=4)
+        ax.annotate(f"median {np.median(values):.3g}\np90 {np.percentile(values, 90):.3g}", (k + 0.28, np.median(values)),
+                    fontsize=8, va="center")
+    ax.set_xticks(range(1, len(loops) + 1), loops)
+    ax.set_yscale("log")
+    ax.set_ylabel("final attitude error (deg)")
+    st = study.settings
+    ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM {100 * st['cm_error']:g} % "
+                 f"of link size; delay {1000 * st['delay_s']:g} ms, noise {st['noise_deg']:g} deg; "
+                 f"{st['samples']} samples", fontsize=9)
+    ax.grid(True, alpha=0.3, axis="y")
+    times = study.replan_times_s
+    if times.size:
+        bx.hist(1000 * times, bins=30, color="C1", alpha=0.8)
+        bx.axvline(1000 * np.median(times), color="k", linewidth=1.0, label=f"median {1000 * np.median(times):.0f} ms")
+        if st["replan_hz"] > 0:
+            bx.axvline(1000 / st["replan_hz"], color="0.5", linestyle="--", linewidth=1.0,
+                       label=f"period ({st['replan_hz']:g} Hz)")
+        bx.set_xlabel("re-plan time (ms)")
+        bx.set_ylabel("re-plans")
+        bx.legend(fontsize=8)
+    else:
+        bx.text(0.5, 0.5, "open loop only", ha="center", va="center", transform=bx.transAxes)
+        bx.set_axis_off()
+    return _save(fig, png_path)

@@ -9,7 +9,10 @@ This module owns the computations behind ``reorient study`` and the files they w
   planner's) replayed open loop;
 * :func:`amplitude_study` (Fig. 2.33): turn per sinusoidal shape cycle against the amplitude;
 * :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans replayed
-  open loop on perturbed robots.
+  open loop on perturbed robots;
+* :func:`robustness_study`: Monte-Carlo over mass, inertia and CM errors, the planner's plan
+  executed open loop and in closed loop (:mod:`ocp.track`: re-plans from measurements, with a
+  delay and measurement noise).
 
 The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
 through an optional ``progress`` callback and never print. Their grid points (and Monte-Carlo
@@ -48,7 +51,7 @@ from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
 from ocp.simulate import JointMotion, eta_series, simulate
 
-__all__ = ["Sweep", "MonteCarlo", "delay_study", "delayed_final_attitude", "initial_offset_study",
+__all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "delay_study", "delayed_final_attitude", "initial_offset_study",
            "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "nominal_plans", "write_sweep",
            "write_monte_carlo"]
 
@@ -540,6 +543,139 @@ def nominal_plans(problem: ReorientationProblem, methods: Sequence[str], seed: i
 
 
 # --------------------------------------------------------------------------------------------
+# Robustness: open against closed loop (Monte-Carlo)
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Robustness:
+    """Outcome of :func:`robustness_study`.
+
+    Attributes
+    ----------
+    scenario : str
+    errors : dict of str to ndarray, shape (S,)
+        Final attitude error (deg) of each sample robot: ``"open loop"`` and, when run,
+        ``"closed loop"``.
+    replan_median_s, replan_max_s : ndarray, shape (S,)
+        Each closed-loop run's median and longest re-plan time (NaN open loop only).
+    replans, failed, best_effort : ndarray of int, shape (S,)
+        Each run's re-plans, those that kept the plan and those that could only come closest.
+    replan_times_s : ndarray, shape (R,)
+        Every re-plan's time, all runs together.
+    factors : ndarray, shape (S, n, 5)
+        Per sample and link: mass and inertia factors and the CM offset (m).
+    settings : dict
+        What the runs were made with (relative and CM errors, delay, noise, re-plan rate, seed).
+    plan : dict
+        The nominal plan: duration (s), its verification error (deg), its time margin.
+    elapsed_s : float
+    """
+
+    scenario: str
+    errors: dict[str, np.ndarray]
+    replan_median_s: np.ndarray
+    replan_max_s: np.ndarray
+    replans: np.ndarray
+    failed: np.ndarray
+    best_effort: np.ndarray
+    replan_times_s: np.ndarray
+    factors: np.ndarray
+    settings: dict
+    plan: dict
+    elapsed_s: float = 0.0
+
+    def percentile(self, loop: str, q: float) -> float:
+        """``q``-th percentile (0-100) of ``loop``'s final errors (deg)."""
+        return float(np.percentile(self.errors[loop], q))
+
+
+def _robust_task(args: tuple) -> dict:
+    from ocp.track import track
+
+    problem, rows, per, robot, settings = args
+    run = track(problem, rows, settings, samples_per_interval=per, plant_robot=robot)
+    times = [r["replan_s"] for r in run.replans]
+    return {"open": run.open_loop_error_deg, "closed": run.final_error_deg, "times": times,
+            "failed": sum(not r["success"] for r in run.replans),
+            "best_effort": sum(r["success"] and not r["landed"] for r in run.replans)}
+
+
+def robustness_study(problem: ReorientationProblem, plan: Result, relative_error: float = 0.05,
+                     cm_error: float | None = None, samples: int = 50, seed: int = 0, closed_loop: bool = True,
+                     delay_s: float = 0.0, noise_deg: float = 0.0, replan_hz: float = 10.0,
+                     progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> Robustness:
+    """Monte-Carlo: the plan on robots with wrong masses, inertias and CMs, open and closed loop.
+
+    Sample ``k`` draws one perturbed robot (:func:`ocp.model.perturb.perturbed_robot`, factors in
+    ``[1 - e, 1 + e]``, CM offsets up to ``cm_error`` of each link's size); the plan is executed on
+    it open loop (its rows followed as exported) and, with ``closed_loop``, by :func:`ocp.track.track`
+    (re-plans at ``replan_hz`` from measurements ``delay_s`` old, attitude noise ``noise_deg`` seeded
+    ``seed + k``). Every robot is drawn here first, in sample order, so the numbers do not depend on
+    the executor.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+    plan : Result
+        The planner's plan on the nominal robot, exported for linear rate interpolation (the
+        default of :func:`ocp.solve.solve`).
+    relative_error, cm_error : float
+        ``e`` in ``[0, 1)``; ``cm_error`` defaults to ``e``.
+    samples : int
+        ``S >= 1``.
+    seed : int
+    closed_loop : bool
+        Also run the closed loop (else open loop only).
+    delay_s, noise_deg, replan_hz : float
+        See :class:`ocp.track.TrackSettings`.
+    progress : callable, optional
+        One line per sample.
+    jobs, scheduler
+        Where the samples run (:func:`ocp.executor.run_tasks`).
+    """
+    from ocp.track import TrackSettings, plan_rows
+
+    cm_error = relative_error if cm_error is None else cm_error
+    if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
+        raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
+    say = progress or _quiet
+    started = time.perf_counter()
+    rows = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="the nominal plan")
+    per = int(plan.params.get("samples_per_interval") or 4)
+    per = 4 if per == 1 else per
+    rng = np.random.default_rng(seed)
+    robots, factors = [], np.empty((samples, problem.robot.n_links, 5))
+    for k in range(samples):
+        robot, factors[k] = model_perturbed_robot(problem.robot, rng, relative_error, cm_error=cm_error)
+        robots.append(robot)
+    settings = [TrackSettings(plant="perturbed", perturb=relative_error, cm_error=cm_error, delay_s=delay_s,
+                              noise_deg=noise_deg, replan_hz=replan_hz if closed_loop else 0.0, seed=seed + k)
+                for k in range(samples)]
+    tasks = [(problem, rows, per, robot, s) for robot, s in zip(robots, settings)]
+    values = _sweep(_robust_task, tasks, jobs, scheduler,
+                    lambda done: (f"study robustness: {done.done}/{done.total}: open loop {done.value['open']:.3g} deg"
+                                  + (f", closed loop {done.value['closed']:.3g} deg" if closed_loop else "")), say)
+    errors = {"open loop": np.array([v["open"] for v in values], float)}
+    if closed_loop:
+        errors["closed loop"] = np.array([v["closed"] for v in values], float)
+    med = np.array([np.median(v["times"]) if v["times"] else np.nan for v in values], float)
+    top = np.array([np.max(v["times"]) if v["times"] else np.nan for v in values], float)
+    ver = plan.verification
+    return Robustness(scenario=problem.name, errors=errors, replan_median_s=med, replan_max_s=top,
+                      replans=np.array([len(v["times"]) for v in values], int),
+                      failed=np.array([v["failed"] for v in values], int),
+                      best_effort=np.array([v["best_effort"] for v in values], int),
+                      replan_times_s=np.array([t for v in values for t in v["times"]], float), factors=factors,
+                      settings={"relative_error": relative_error, "cm_error": cm_error, "delay_s": delay_s,
+                                "noise_deg": noise_deg, "replan_hz": replan_hz if closed_loop else 0.0,
+                                "seed": seed, "samples": samples},
+                      plan={"duration_s": plan.duration,
+                            "attitude_error_deg": None if ver is None else ver.attitude_error_deg,
+                            "controller_exact": plan.params.get("controller_exact")},
+                      elapsed_s=time.perf_counter() - started)
+
+
+# --------------------------------------------------------------------------------------------
 # Files (leaves): CSV + PNG
 # --------------------------------------------------------------------------------------------
 
@@ -586,4 +722,39 @@ def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters")
                              _fmt(mc.percentile(name, 90)), _fmt(float(np.max(mc.errors[name]))),
                              len(mc.errors[name]), _fmt(mc.relative_error), mc.seed])
     plot_monte_carlo(mc, png_path)
+    return csv_path, summary_path, png_path
+
+
+def write_robustness(study: Robustness, out: str | Path, stem: str | None = None) -> tuple[Path, Path, Path]:
+    """Write ``STEM.csv`` (one row per sample), ``STEM_summary.csv`` (per loop: median, 90th percentile,
+    max; re-plan times) and ``STEM.png``; ``STEM`` defaults to ``robustness_SCENARIO``."""
+    from ocp.plots import plot_robustness  # local: the computations above never need matplotlib
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    stem = stem or f"robustness_{study.scenario}"
+    csv_path, summary_path, png_path = out / f"{stem}.csv", out / f"{stem}_summary.csv", out / f"{stem}.png"
+    loops = list(study.errors)
+    with csv_path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["sample", *(f"{loop.replace(' ', '_')}_error_deg" for loop in loops), "replans", "failed",
+                         "best_effort", "replan_median_s", "replan_max_s"])
+        for k in range(len(study.factors)):
+            writer.writerow([k, *(_fmt(study.errors[loop][k]) for loop in loops), study.replans[k], study.failed[k],
+                             study.best_effort[k], _fmt(study.replan_median_s[k]), _fmt(study.replan_max_s[k])])
+    times = study.replan_times_s
+    with summary_path.open("w", newline="", encoding="utf-8") as fh:
+        writer = csv.writer(fh)
+        writer.writerow(["loop", "median_error_deg", "p90_error_deg", "max_error_deg", "samples", "relative_error",
+                         "cm_error", "delay_s", "noise_deg", "replan_hz", "replan_median_s", "replan_max_s", "seed"])
+        for loop in loops:
+            closed = loop == "closed loop" and times.size
+            writer.writerow([loop, _fmt(study.percentile(loop, 50)), _fmt(study.percentile(loop, 90)),
+                             _fmt(float(np.max(study.errors[loop]))), len(study.errors[loop]),
+                             _fmt(study.settings["relative_error"]), _fmt(study.settings["cm_error"]),
+                             _fmt(study.settings["delay_s"]), _fmt(study.settings["noise_deg"]),
+                             _fmt(study.settings["replan_hz"] if loop == "closed loop" else 0.0),
+                             _fmt(float(np.median(times))) if closed else "", _fmt(float(np.max(times))) if closed else "",
+                             study.settings["seed"]])
+    plot_robustness(study, png_path)
     return csv_path, summary_path, png_path
