@@ -102,6 +102,9 @@ def _add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> 
                         help="standard deviation of each component of the attitude measurement error, deg (default 0)")
     parser.add_argument("--replan-hz", type=float, default=10.0, metavar="H",
                         help="re-plans per second, counted back from the end (0: open loop; default 10)")
+    parser.add_argument("--corrections", type=int, default=0, metavar="K",
+                        help="after the plan's end, up to K correction manoeuvres from the measured attitude while it "
+                             "is off by more than --tolerance (default 0: the plan's end time is kept)")
     parser.add_argument("--bandwidth", type=_positive, default=20.0, metavar="HZ",
                         help="the mujoco plant's PD servo bandwidth (default 20 Hz)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model errors and the noise (default 0)")
@@ -285,6 +288,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--closed-loop", action="store_true", help="also execute every sample in closed loop (reorient "
                                                                "track's perturbed plant)")
     rb.add_argument("--samples", type=int, default=50, help="perturbed robots (default 50)")
+    rb.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                    help="with --corrections: correct while the attitude is off by more (default 0.01)")
     rb.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
                     help="the nominal plan's time margin, as reorient solve --time-margin (default 0.2)")
     _add_plant_options(rb, plants=False)
@@ -497,7 +502,8 @@ def _track_settings(args: argparse.Namespace, plant: str):
     try:
         return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=cm / 100.0, delay_s=args.delay,
                              noise_deg=args.noise, replan_hz=args.replan_hz, seed=args.seed,
-                             bandwidth_hz=args.bandwidth)
+                             bandwidth_hz=args.bandwidth, corrections=args.corrections,
+                             correct_above_deg=args.tolerance)
     except InputError as exc:   # name the option, not the dataclass field
         raise InputError(exc.detail, field=f"--{(exc.field or 'track').replace('_', '-')}") from None
 
@@ -529,8 +535,13 @@ def _run_track(args: argparse.Namespace) -> int:
                      f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
                      f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
                      f"{run.prepare_s:.2f} s before the run")
-    lines.append(f"  final attitude error: closed loop {run.final_error_deg:.4g} deg, open loop {run.open_loop_error_deg:.4g} "
-                 f"deg; final shape error {run.final_shape_error:.2g} rad")
+    lines.append(f"  final attitude error: closed loop {run.end_error_deg:.4g} deg at the plan's end, open loop "
+                 f"{run.open_loop_error_deg:.4g} deg; final shape error {run.final_shape_error:.2g} rad")
+    if run.corrections:
+        lines.append(f"  corrections: {len(run.corrections)} in {run.overrun_s:.3f} s after the end (planned in "
+                     f"{sum(c['compute_s'] for c in run.corrections):.1f} s): "
+                     + " -> ".join([f"{run.corrections[0]['error_before_deg']:.3g}"]
+                                   + [f"{c['error_after_deg']:.3g}" for c in run.corrections if c["success"]]) + " deg")
     lines.append(f"  {'SUCCESS' if summary['success'] else 'FAILED: ' + summary['message']}")
     lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({run.elapsed_s:.1f} s)")
     print("\n".join(lines))
@@ -898,10 +909,13 @@ def _run_robustness(args: argparse.Namespace) -> int:
     plan = solve(problem, SolverSettings(time_margin=args.time_margin / 100.0), progress=_progress)
     if not plan.success:
         raise ReorientError(f"the nominal plan did not verify ({plan.message})")
+    if args.corrections and not args.closed_loop:
+        raise InputError("--corrections goes with --closed-loop")
     study = studies.robustness_study(problem, plan, settings.perturb, settings.cm_error, args.samples, args.seed,
                                      closed_loop=args.closed_loop, delay_s=settings.delay_s,
-                                     noise_deg=settings.noise_deg, replan_hz=settings.replan_hz, progress=_progress,
-                                     jobs=args.jobs, scheduler=args.scheduler)
+                                     noise_deg=settings.noise_deg, replan_hz=settings.replan_hz,
+                                     corrections=settings.corrections, correct_above_deg=settings.correct_above_deg,
+                                     progress=_progress, jobs=args.jobs, scheduler=args.scheduler)
     files = studies.write_robustness(study, args.out)
     table = [[loop, f"{study.percentile(loop, 50):.4g}", f"{study.percentile(loop, 90):.4g}",
               f"{float(np.max(study.errors[loop])):.4g}"] for loop in study.errors]
@@ -914,6 +928,8 @@ def _run_robustness(args: argparse.Namespace) -> int:
         lines.append(f"  {loop}: final attitude error median {study.percentile(loop, 50):.4g} deg, 90th percentile "
                      f"{study.percentile(loop, 90):.4g} deg, max {float(np.max(study.errors[loop])):.4g} deg")
     times = study.replan_times_s
+    if study.overrun_s.size and np.any(study.overrun_s > 0):
+        lines.append(f"  corrections: overrun median {np.median(study.overrun_s):.3f} s, max {np.max(study.overrun_s):.3f} s")
     if times.size:
         lines.append(f"  re-plans: {times.size} in all, time median {1000 * np.median(times):.0f} ms, max "
                      f"{1000 * np.max(times):.0f} ms; {int(study.failed.sum())} kept the plan, "

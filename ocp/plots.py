@@ -640,13 +640,18 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
     # executed against planned attitude: open loop against the original plan, closed loop against
     # the plan it was following at the time (the original spliced with every re-plan)
     followed = run.executed_plan
-    series = ((run.open_loop_quaternion, planned.attitude_at(t),
+    t_plan = t[:len(run.open_loop_quaternion)]
+    series = ((t_plan, run.open_loop_quaternion, planned.attitude_at(t_plan),
                f"open loop, off the plan (ends {run.open_loop_error_deg:.3g} deg from the target)", "C3"),
-              (run.quaternion, followed.attitude_at(t),
+              (t, run.quaternion, followed.attitude_at(t),
                f"closed loop, off the plan followed (ends {run.final_error_deg:.3g} deg from the target)", "C0"))
-    for quats, reference, label, colour in series:
+    for times, quats, reference, label, colour in series:
         gap = np.maximum(attitude_error_deg(quats, reference), 1e-9)
-        axes[1].plot(t, gap, "-", color=colour, label=label)
+        axes[1].plot(times, gap, "-", color=colour, label=label)
+    for k, corr in enumerate(getattr(run, "corrections", [])):
+        for ax in axes:
+            ax.axvline(corr["start_s"], color="0.6", linestyle=":", linewidth=1.0,
+                       label="correction" if k == 0 and ax is axes[1] else None)
     axes[1].set_yscale("log")
     _finish(axes[1], "", "attitude off the plan (deg)")
     if run.replans:

@@ -81,11 +81,14 @@ class ReplanSettings:
         model error), re-plan again with the terminal attitude a penalty of this weight on the
         squared terminal rows (next to the objective's ``1e-6`` on the squared accelerations): the
         plan that comes closest. 0: keep the current plan instead.
+    soft_max_iter : int
+        IPOPT iteration cap of that best-effort re-plan; its last iterate is used when it keeps the
+        dynamics and limits (to :data:`FEASIBLE`), converged or not.
     """
 
     rate_hz: float = 125.0
     samples_per_interval: int = 4
-    max_iter: int = 60
+    max_iter: int = 30
     tol: float = 1e-8
     mu_init: float = 1e-9
     degree: int = 3
@@ -93,6 +96,7 @@ class ReplanSettings:
     compile: str = "auto"
     warm_duals: bool = True
     soft_weight: float = 1e6
+    soft_max_iter: int = 30
 
     def __post_init__(self) -> None:
         if not (math.isfinite(self.rate_hz) and self.rate_hz > 0):
@@ -236,6 +240,10 @@ def horizon_mesh(tick: int, end_tick: int, settings: ReplanSettings) -> np.ndarr
     return np.diff(np.concatenate([[tick], inner, [end_tick]])).astype(int)
 
 
+FEASIBLE = 1e-7
+"""Largest constraint violation (scaled rows and bounds) of a best-effort plan that is still used."""
+
+
 def min_horizon_ticks(n_joints: int, settings: ReplanSettings) -> int:
     """The shortest horizon (ticks) a re-plan can have: enough intervals that the controls (``N j``)
     outnumber the end conditions (``2 j`` joint values at rest and 3 attitude rows)."""
@@ -265,10 +273,10 @@ def _lagrange(points: tuple[float, ...], ticks: int) -> np.ndarray:
 class _ClassSolver:
     """The IPOPT solver of re-plans on ``N`` intervals, their lengths a parameter.
 
-    ``soft``: the best-effort variant, with the terminal attitude a penalty (weight
-    :attr:`ReplanSettings.soft_weight`) instead of three equations, for when the target cannot be
-    reached any more; CasADi's AD of the expanded NLP (it is only solved near the end, on short
-    horizons).
+    ``soft``: the best-effort variant, for when the target cannot be reached any more: the three
+    terminal attitude rows are kept but left free, and their squares weighted by
+    :attr:`ReplanSettings.soft_weight` join the objective. The rows are linear in the final
+    quaternion, so that penalty's Hessian is a constant block, added to the assembled one.
     """
 
     def __init__(self, problem: ReorientationProblem, n: int, settings: ReplanSettings, soft: bool = False) -> None:
@@ -289,41 +297,62 @@ class _ClassSolver:
         dfc, xend, e_k, a_k, j_k, rows = interval.map(n, "serial")(states[:, :n], stages, controls, h.T)
         continuity = (states[:, 1:] - xend) / ca.DM(np.tile(sx[:, None], (1, n)))
         terminal = terminal_attitude(states[0:4, n], problem.target_quaternion)
-        g = ca.vertcat(ca.vec(dfc), ca.vec(continuity), *([] if soft else [terminal]), ca.vec(rows))
-        n_eq = dfc.numel() + continuity.numel() + (0 if soft else 3)
+        g = ca.vertcat(ca.vec(dfc), ca.vec(continuity), terminal, ca.vec(rows))
+        n_eq = dfc.numel() + continuity.numel()
         weights = fixed_time_weights(problem)
         terms = {"energy": ca.sum2(e_k), "acceleration": ca.sum2(a_k), "jerk": ca.sum2(j_k)}
         cost = sum(weights.get(name, 0.0) * expr for name, expr in terms.items())
+        self.lbg = np.zeros(g.numel())
+        self.ubg = np.concatenate([np.zeros(n_eq), np.zeros(3), np.full(g.numel() - n_eq - 3, np.inf)])
         if soft:
             cost = cost + settings.soft_weight * ca.sumsqr(terminal)
-        self.lbg = np.zeros(g.numel())
-        self.ubg = np.concatenate([np.zeros(n_eq), np.full(g.numel() - n_eq, np.inf)])
+            self.lbg[n_eq:n_eq + 3], self.ubg[n_eq:n_eq + 3] = -np.inf, np.inf
         opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                                "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
-                                "ipopt.mu_init": settings.mu_init, "ipopt.linear_solver": "mumps"}
+                                "ipopt.max_iter": settings.soft_max_iter if soft else settings.max_iter,
+                                "ipopt.tol": settings.tol, "ipopt.mu_init": 1e-2 if soft else settings.mu_init,
+                                "ipopt.linear_solver": "mumps"}
         if settings.warm_duals and not soft:
             opts.update({f"ipopt.{key}": 1e-9 for key in (
                 "warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
                 "warm_start_slack_bound_frac", "warm_start_mult_bound_push")})
             opts["ipopt.warm_start_init_point"] = "yes"
         nlp = {"x": w, "p": h, "f": cost, "g": g}
-        if soft:
-            opts["ipopt.mu_init"] = 1e-2
-        if settings.derivatives == "assembled" and not soft:
+        if settings.derivatives == "assembled":
             fixed = problem.replace(duration=1.0, objective=weights)   # the weights the assembly uses
             view = NLP(problem=fixed, transcription=self.transcription, layout=self.layout, nlp=nlp,
                        lbx=np.zeros(0), ubx=np.zeros(0), lbg=self.lbg, ubg=self.ubg, terms=ca.Function(),
                        dynamics=f, wrap_turns=np.zeros(problem.n_joints, int), build_time_s=0.0, interval=interval)
             derivs = cached_interval_derivatives(interval, settings.compile)
-            opts.update(assembled_options(view, interval, derivs, step_parameter=h))
+            assembled = assembled_options(view, interval, derivs, step_parameter=h)
+            if soft:
+                assembled["hess_lag"] = _with_penalty(assembled["hess_lag"], self.layout, problem.target_quaternion,
+                                                      settings.soft_weight)
+            opts.update(assembled)
             self.derivatives = derivs.note
         else:
             opts["expand"] = True
             self.derivatives = "CasADi AD of the expanded NLP"
-        self.solver = ca.nlpsol(f"replan{n}", "ipopt", nlp, opts)
+        self.solver = ca.nlpsol(f"replan{n}{'soft' if soft else ''}", "ipopt", nlp, opts)
         self.n_rows = (dfc.numel() // n, continuity.numel() // n, rows.numel() // n)
         self.dynamics = f
         self.build_time_s = time.perf_counter() - started
+
+
+def _with_penalty(hess_lag: ca.Function, layout: Layout, target: np.ndarray, weight: float) -> ca.Function:
+    """``hess_lag`` plus ``lam_f`` times the Hessian of ``weight |T q_N|^2`` (``T`` the terminal rows,
+    linear in the final quaternion ``q_N``, scale 1): the constant block ``2 weight T' T``."""
+    tw, tv = float(target[0]), np.asarray(target[1:], float)
+    cross = np.array([[0.0, -tv[2], tv[1]], [tv[2], 0.0, -tv[0]], [-tv[1], tv[0], 0.0]])
+    rows = np.column_stack([-tv, tw * np.eye(3) - cross])                      # (3, 4)
+    block = 2.0 * weight * rows.T @ rows
+    at = layout.n_intervals * layout.nx + np.arange(4)   # q_N in w (fixed time: no T first)
+    r, c = np.triu_indices(4)
+    constant = ca.DM.triplet(at[r].tolist(), at[c].tolist(), ca.DM(block[r, c]), layout.size, layout.size)
+    w, p = ca.MX.sym("x", layout.size), ca.MX.sym("p", hess_lag.size1_in(1), hess_lag.size2_in(1))
+    lam_f, lam_g = ca.MX.sym("lam_f"), ca.MX.sym("lam_g", hess_lag.size1_in(3))
+    out = hess_lag(w, p, lam_f, lam_g) + lam_f * constant
+    return ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(out)], ["x", "p", "lam_f", "lam_g"],
+                       ["triu_hess_gamma_x_x"])
 
 
 class ShrinkingHorizon:
@@ -414,7 +443,13 @@ class ShrinkingHorizon:
             stats = soft.solver.stats()
             status = f"best effort ({status}): {stats.get('return_status', 'unknown')}"
             iterations += int(stats.get("iter_count", 0))
-            ok = str(stats.get("return_status")) in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            # any motion that keeps the dynamics and limits will do: it only needs to come closer
+            g = np.asarray(sol["g"]).ravel()
+            x = np.asarray(sol["x"]).ravel()
+            violation = max(float(np.max(np.maximum(soft.lbg - g, g - soft.ubg), initial=0.0)),
+                            float(np.max(np.maximum(lbx - x, x - ubx), initial=0.0)))
+            ok = str(stats.get("return_status")) in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or \
+                violation <= FEASIBLE
         solve_time = time.perf_counter() - solve_started
         rows = self._rows(cls, np.asarray(sol["x"]).ravel(), tick, per) if ok else None
         return Replan(rows, ok, status, iterations, n, ticks, solve_time, time.perf_counter() - started, build,

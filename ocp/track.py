@@ -44,10 +44,24 @@ Plants:
 
 The same plant (same robot, same noise draws) is also run open loop, following the original plan
 without re-plans, so that every run reports what the re-plans bought.
+
+What re-plans can and cannot do. A re-plan lands the *model's* prediction on the target; the
+plant then drifts from it by the model error times the body's turn until the next re-plan, and
+after the last one the drift stays. A time-optimal flip turns most at its end (planar3-flip: 21 deg
+in its last 0.1 s), where the joints run home at their limits and a re-plan has no room left
+(measured: 0.01 deg cannot be corrected 0.4 s before the end), so the error at the plan's end
+time stays a few tenths of a degree with 5 % model errors. ``corrections`` (off by default, the
+end time is kept) then plans a correction manoeuvre from the measured attitude at rest
+(:func:`ocp.solve.solve`, a minimum-time plan, exported like any other) and plays it; again while
+the error is above ``correct_above_deg``. A correction swings the body far more than it turns it,
+and re-planning on those swings with the wrong model makes it worse (measured: a 0.6 deg correction
+played open loop ends 0.025 deg off, re-planned 0.3 deg), so corrections are played open loop:
+their error is the model error times their small net turn.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -57,7 +71,7 @@ from typing import Any, Callable
 
 import numpy as np
 
-from ocp.errors import InputError
+from ocp.errors import InputError, ReorientError
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
@@ -99,6 +113,10 @@ class TrackSettings:
         The ``mujoco`` plant's servo bandwidth, MuJoCo step and settling time after the end.
     replan : ReplanSettings or None
         How re-plans are solved (default: at the plan's rate and mesh).
+    corrections : int
+        Correction manoeuvres allowed after the plan's end (default 0: the plan's end time is kept).
+    correct_above_deg : float
+        A correction is made while the measured error is above this (deg).
     """
 
     plant: str = "nominal"
@@ -113,6 +131,8 @@ class TrackSettings:
     timestep_s: float = 1e-3
     settle_s: float = 0.25
     replan: ReplanSettings | None = None
+    corrections: int = 0
+    correct_above_deg: float = 0.01
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
@@ -126,7 +146,10 @@ class TrackSettings:
             if not (math.isfinite(value) and lo <= value < hi):
                 raise InputError(f"must be a finite number >= {lo:g}" + (f" and < {hi:g}" if math.isfinite(hi) else "")
                                  + f" (got {value})", field=name)
-        for name, value in (("bandwidth", self.bandwidth_hz), ("timestep", self.timestep_s)):
+        if isinstance(self.corrections, bool) or not isinstance(self.corrections, int) or self.corrections < 0:
+            raise InputError(f"must be an integer >= 0 (got {self.corrections!r})", field="corrections")
+        for name, value in (("bandwidth", self.bandwidth_hz), ("timestep", self.timestep_s),
+                            ("correct_above_deg", self.correct_above_deg)):
             if not (math.isfinite(value) and value > 0):
                 raise InputError(f"must be > 0 (got {value})", field=name)
 
@@ -157,7 +180,8 @@ class TrackResult:
     replans : list of dict
         Per re-plan: ``tick``, ``switch_tick``, ``time_s``, ``intervals``, ``iterations``,
         ``solve_s``, ``replan_s`` (the whole re-plan), ``status``, ``success``, ``landed`` (False
-        for a best-effort plan that does not reach the target).
+        for a best-effort plan that does not reach the target), ``drift_deg`` (how far the measured
+        attitude is from the plan being followed: what the re-plan corrects).
     final_error_deg, open_loop_error_deg : float
         Final attitude error to the target, closed and open loop (after settling, ``mujoco``).
     end_error_deg : float
@@ -168,6 +192,9 @@ class TrackResult:
     prepare_s : float
         Building the re-plans' solvers before the run.
     elapsed_s : float
+    corrections : list of dict
+        The correction manoeuvres after the plan's end (:attr:`TrackSettings.corrections`): each one's
+        start and duration (s), planning time, error before and after (deg).
     """
 
     settings: TrackSettings
@@ -190,6 +217,12 @@ class TrackResult:
     target_quaternion: np.ndarray | None = None
     prepare_s: float = 0.0
     elapsed_s: float = 0.0
+    corrections: list = field(default_factory=list)
+
+    @property
+    def overrun_s(self) -> float:
+        """Time spent correcting after the plan's end (s)."""
+        return float(sum(c.get("duration_s", 0.0) for c in self.corrections))
 
     def replan_stats(self) -> dict[str, Any]:
         """Counts, failures, iterations and times (median, max) of the re-plans."""
@@ -468,6 +501,7 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     for i, (measured, switch) in enumerate(schedule):
         plant.run(current, tick, measured)
         q_meas = normalize_quat(quat_multiply(plant.q, quat_from_rotvec(noise[i])))
+        drift = float(attitude_error_deg(q_meas, current.attitude_at(np.array([measured / rate]))[0]))
         q_pred, th_pred, dth_pred = _predict(problem.robot, current, measured, switch, q_meas, plant.theta,
                                              plant.dtheta)
         plant.run(current, measured, switch)
@@ -478,23 +512,66 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
         replans.append({"tick": measured, "switch_tick": switch, "time_s": measured / rate,
                         "intervals": rep.intervals, "iterations": rep.iterations, "solve_s": rep.solve_time_s,
                         "replan_s": rep.wall_time_s, "status": rep.status, "success": rep.success,
-                        "landed": rep.landed})
+                        "landed": rep.landed, "drift_deg": drift})
         say(f"track: re-plan {i + 1}/{len(schedule)} at t = {measured / rate:.3f} s: {rep.status}, "
             f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)")
     if schedule:
         plant.run(current, tick, end)
     end_error = float(attitude_error_deg(plant.executed(end)[0][-1], problem.target_quaternion))
-    shape = float(np.max(np.abs(plant.executed(end)[1][-1] - problem.joint_start)))
     if schedule:
         plant.settle(settings.settle_s)
-    q, th, dth, ddth, tau = plant.executed(end)
-    return TrackResult(settings=settings, robot=robot, factors=factors, t=np.arange(end + 1) / rate, quaternion=q,
+    corrections, last = _corrections(problem, plant, current, end, settings, rng, say)
+    q, th, dth, ddth, tau = plant.executed(last)
+    shape = float(np.max(np.abs(th[-1] - problem.joint_start)))
+    return TrackResult(settings=settings, robot=robot, factors=factors, t=np.arange(last + 1) / rate, quaternion=q,
                        theta=th, dtheta=dth, ddtheta=ddth, torque=tau, open_loop_quaternion=open_q, planned=plan,
                        executed_plan=current, replans=replans,
                        final_error_deg=float(attitude_error_deg(plant.q, problem.target_quaternion)),
                        open_loop_error_deg=open_error, end_error_deg=end_error, final_shape_error=shape,
                        target_quaternion=problem.target_quaternion, prepare_s=prepare_s,
-                       elapsed_s=time.perf_counter() - started)
+                       elapsed_s=time.perf_counter() - started, corrections=corrections)
+
+
+def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int, settings: TrackSettings,
+                 rng: np.random.Generator, say: Progress) -> tuple[list[dict], int]:
+    """Correction manoeuvres after the plan's end (:attr:`TrackSettings.corrections`); returns their
+    records and the last tick."""
+    from ocp.solve import SolverSettings, solve
+
+    out: list[dict] = []
+    tick = end
+    for k in range(settings.corrections):
+        q_meas = normalize_quat(quat_multiply(plant.q, quat_from_rotvec(
+            np.radians(settings.noise_deg) * rng.standard_normal(3))))
+        before = float(attitude_error_deg(q_meas, problem.target_quaternion))
+        if before <= settings.correct_above_deg:
+            break
+        started = time.perf_counter()
+        try:
+            plan = solve(problem.replace(initial_quaternion=q_meas),
+                         SolverSettings(rate_hz=rows.rate_hz, tolerance_deg=settings.correct_above_deg))
+        except ReorientError as exc:
+            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": str(exc),
+                        "error_before_deg": before, "compute_s": time.perf_counter() - started})
+            break
+        compute = time.perf_counter() - started
+        if not plan.converged:
+            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": plan.message,
+                        "error_before_deg": before, "compute_s": compute})
+            break
+        new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
+        new = dataclasses.replace(new, start=tick)
+        if settings.plant == "mujoco":
+            new = _with_torque(new, problem.robot)
+        plant.run(new, tick, new.end)
+        plant.settle(settings.settle_s)
+        after = float(attitude_error_deg(plant.q, problem.target_quaternion))
+        out.append({"start_s": tick / rows.rate_hz, "success": True, "duration_s": plan.duration,
+                    "compute_s": compute, "error_before_deg": before, "error_after_deg": after})
+        say(f"track: correction {k + 1}: {before:.3g} deg -> {after:.3g} deg in {plan.duration:.3f} s "
+            f"(planned in {compute:.1f} s)")
+        tick = new.end
+    return out, tick
 
 
 # --------------------------------------------------------------------------------------------
@@ -573,9 +650,11 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     out = Path(out)
     stats = run.replan_stats()
     settings = run.settings
-    success = bool(run.final_error_deg <= tolerance_deg and stats["failed"] == 0)
+    success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= 1e-6)
     message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target (open loop {run.open_loop_error_deg:.4g} "
-               f"deg)" + (f"; {stats['failed']} re-plans failed" if stats["failed"] else ""))
+               f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
+                          "at the plan's end)" if run.corrections else "")
+               + (f"; {stats['failed']} re-plans kept the plan" if stats["failed"] else ""))
     executed = Result(method="track", robot=run.robot, t=run.t, theta=run.theta, dtheta=run.dtheta,
                       ddtheta=run.ddtheta, quaternion=run.quaternion, initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=success,
@@ -589,6 +668,7 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
         "final_attitude_error_deg": run.final_error_deg, "open_loop_attitude_error_deg": run.open_loop_error_deg,
         "end_attitude_error_deg": run.end_error_deg, "final_shape_error_rad": run.final_shape_error,
         "replans": stats, "prepare_s": run.prepare_s, "elapsed_s": run.elapsed_s,
+        "corrections": run.corrections, "overrun_s": run.overrun_s,
         "model_errors": None if run.factors is None else {
             "mass_factor": run.factors[:, 0], "inertia_factor": run.factors[:, 1], "cm_offset_m": run.factors[:, 2:]},
         "tolerance_deg": tolerance_deg}
@@ -599,8 +679,8 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     files = [out / "trajectory.csv", out / "summary.json"] + ([out / "robot.toml"] if summary.get("robot_file") else [])
     replans_path = out / "replans.csv"
     with replans_path.open("w", newline="", encoding="utf-8") as fh:
-        keys = ["tick", "switch_tick", "time_s", "intervals", "iterations", "solve_s", "replan_s", "status", "success",
-                "landed"]
+        keys = ["tick", "switch_tick", "time_s", "drift_deg", "intervals", "iterations", "solve_s", "replan_s", "status",
+                "success", "landed"]
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
         for row in run.replans:

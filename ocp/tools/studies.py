@@ -555,7 +555,7 @@ class Robustness:
     scenario : str
     errors : dict of str to ndarray, shape (S,)
         Final attitude error (deg) of each sample robot: ``"open loop"`` and, when run,
-        ``"closed loop"``.
+        ``"closed loop"`` (at the plan's end time) and ``"closed loop + corrections"``.
     replan_median_s, replan_max_s : ndarray, shape (S,)
         Each closed-loop run's median and longest re-plan time (NaN open loop only).
     replans, failed, best_effort : ndarray of int, shape (S,)
@@ -568,6 +568,8 @@ class Robustness:
         What the runs were made with (relative and CM errors, delay, noise, re-plan rate, seed).
     plan : dict
         The nominal plan: duration (s), its verification error (deg), its time margin.
+    overrun_s : ndarray, shape (S,)
+        Time the corrections took after the plan's end (0 without).
     elapsed_s : float
     """
 
@@ -582,6 +584,7 @@ class Robustness:
     factors: np.ndarray
     settings: dict
     plan: dict
+    overrun_s: np.ndarray = field(default_factory=lambda: np.zeros(0))
     elapsed_s: float = 0.0
 
     def percentile(self, loop: str, q: float) -> float:
@@ -595,15 +598,17 @@ def _robust_task(args: tuple) -> dict:
     problem, rows, per, robot, settings = args
     run = track(problem, rows, settings, samples_per_interval=per, plant_robot=robot)
     times = [r["replan_s"] for r in run.replans]
-    return {"open": run.open_loop_error_deg, "closed": run.final_error_deg, "times": times,
+    return {"open": run.open_loop_error_deg, "closed": run.end_error_deg, "corrected": run.final_error_deg,
+            "overrun": run.overrun_s, "times": times,
             "failed": sum(not r["success"] for r in run.replans),
             "best_effort": sum(r["success"] and not r["landed"] for r in run.replans)}
 
 
 def robustness_study(problem: ReorientationProblem, plan: Result, relative_error: float = 0.05,
                      cm_error: float | None = None, samples: int = 50, seed: int = 0, closed_loop: bool = True,
-                     delay_s: float = 0.0, noise_deg: float = 0.0, replan_hz: float = 10.0,
-                     progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> Robustness:
+                     delay_s: float = 0.0, noise_deg: float = 0.0, replan_hz: float = 10.0, corrections: int = 0,
+                     correct_above_deg: float = 0.01, progress: Progress | None = None, jobs: int = 1,
+                     scheduler: str | None = None) -> Robustness:
     """Monte-Carlo: the plan on robots with wrong masses, inertias and CMs, open and closed loop.
 
     Sample ``k`` draws one perturbed robot (:func:`ocp.model.perturb.perturbed_robot`, factors in
@@ -628,6 +633,9 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
         Also run the closed loop (else open loop only).
     delay_s, noise_deg, replan_hz : float
         See :class:`ocp.track.TrackSettings`.
+    corrections, correct_above_deg
+        Correction manoeuvres after the plan's end (:class:`ocp.track.TrackSettings`); with any,
+        ``errors`` also has ``"closed loop + corrections"``.
     progress : callable, optional
         One line per sample.
     jobs, scheduler
@@ -649,7 +657,8 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
         robot, factors[k] = model_perturbed_robot(problem.robot, rng, relative_error, cm_error=cm_error)
         robots.append(robot)
     settings = [TrackSettings(plant="perturbed", perturb=relative_error, cm_error=cm_error, delay_s=delay_s,
-                              noise_deg=noise_deg, replan_hz=replan_hz if closed_loop else 0.0, seed=seed + k)
+                              noise_deg=noise_deg, replan_hz=replan_hz if closed_loop else 0.0, seed=seed + k,
+                              corrections=corrections if closed_loop else 0, correct_above_deg=correct_above_deg)
                 for k in range(samples)]
     tasks = [(problem, rows, per, robot, s) for robot, s in zip(robots, settings)]
     values = _sweep(_robust_task, tasks, jobs, scheduler,
@@ -658,6 +667,8 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     errors = {"open loop": np.array([v["open"] for v in values], float)}
     if closed_loop:
         errors["closed loop"] = np.array([v["closed"] for v in values], float)
+    if closed_loop and corrections:
+        errors["closed loop + corrections"] = np.array([v["corrected"] for v in values], float)
     med = np.array([np.median(v["times"]) if v["times"] else np.nan for v in values], float)
     top = np.array([np.max(v["times"]) if v["times"] else np.nan for v in values], float)
     ver = plan.verification
@@ -666,9 +677,10 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
                       failed=np.array([v["failed"] for v in values], int),
                       best_effort=np.array([v["best_effort"] for v in values], int),
                       replan_times_s=np.array([t for v in values for t in v["times"]], float), factors=factors,
+                      overrun_s=np.array([v["overrun"] for v in values], float),
                       settings={"relative_error": relative_error, "cm_error": cm_error, "delay_s": delay_s,
                                 "noise_deg": noise_deg, "replan_hz": replan_hz if closed_loop else 0.0,
-                                "seed": seed, "samples": samples},
+                                "corrections": corrections if closed_loop else 0, "seed": seed, "samples": samples},
                       plan={"duration_s": plan.duration,
                             "attitude_error_deg": None if ver is None else ver.attitude_error_deg,
                             "controller_exact": plan.params.get("controller_exact")},
@@ -737,23 +749,24 @@ def write_robustness(study: Robustness, out: str | Path, stem: str | None = None
     loops = list(study.errors)
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["sample", *(f"{loop.replace(' ', '_')}_error_deg" for loop in loops), "replans", "failed",
-                         "best_effort", "replan_median_s", "replan_max_s"])
+        writer.writerow(["sample", *(f"{loop.replace(' + ', '_').replace(' ', '_')}_error_deg" for loop in loops),
+                         "replans", "failed", "best_effort", "replan_median_s", "replan_max_s", "overrun_s"])
         for k in range(len(study.factors)):
             writer.writerow([k, *(_fmt(study.errors[loop][k]) for loop in loops), study.replans[k], study.failed[k],
-                             study.best_effort[k], _fmt(study.replan_median_s[k]), _fmt(study.replan_max_s[k])])
+                             study.best_effort[k], _fmt(study.replan_median_s[k]), _fmt(study.replan_max_s[k]),
+                             _fmt(study.overrun_s[k])])
     times = study.replan_times_s
     with summary_path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(["loop", "median_error_deg", "p90_error_deg", "max_error_deg", "samples", "relative_error",
                          "cm_error", "delay_s", "noise_deg", "replan_hz", "replan_median_s", "replan_max_s", "seed"])
         for loop in loops:
-            closed = loop == "closed loop" and times.size
+            closed = loop != "open loop" and times.size
             writer.writerow([loop, _fmt(study.percentile(loop, 50)), _fmt(study.percentile(loop, 90)),
                              _fmt(float(np.max(study.errors[loop]))), len(study.errors[loop]),
                              _fmt(study.settings["relative_error"]), _fmt(study.settings["cm_error"]),
                              _fmt(study.settings["delay_s"]), _fmt(study.settings["noise_deg"]),
-                             _fmt(study.settings["replan_hz"] if loop == "closed loop" else 0.0),
+                             _fmt(study.settings["replan_hz"] if loop != "open loop" else 0.0),
                              _fmt(float(np.median(times))) if closed else "", _fmt(float(np.max(times))) if closed else "",
                              study.settings["seed"]])
     plot_robustness(study, png_path)
