@@ -903,14 +903,14 @@ def _run_robustness(args: argparse.Namespace) -> int:
     if args.samples < 1:
         raise InputError(f"--samples must be >= 1 (got {args.samples})")
     settings = _track_settings(args, "perturbed")   # checks the plant options, names them on failure
+    if args.corrections and not args.closed_loop:
+        raise InputError("--corrections goes with --closed-loop")
     _check_out(args.out, [])
     problem = load_scenario(args.scenario)
     print(f"reorient study robustness: {problem.name} on {problem.robot.name}, {args.samples} samples", file=sys.stderr)
     plan = solve(problem, SolverSettings(time_margin=args.time_margin / 100.0), progress=_progress)
     if not plan.success:
         raise ReorientError(f"the nominal plan did not verify ({plan.message})")
-    if args.corrections and not args.closed_loop:
-        raise InputError("--corrections goes with --closed-loop")
     study = studies.robustness_study(problem, plan, settings.perturb, settings.cm_error, args.samples, args.seed,
                                      closed_loop=args.closed_loop, delay_s=settings.delay_s,
                                      noise_deg=settings.noise_deg, replan_hz=settings.replan_hz,

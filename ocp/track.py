@@ -85,6 +85,9 @@ __all__ = ["PLANTS", "TrackSettings", "TrackResult", "track", "track_plan", "pla
            "write_track", "replan_schedule", "shared_horizon"]
 
 PLANTS = ("nominal", "perturbed", "mujoco")
+CORRECTION_MAX_ITER = 300
+"""IPOPT iterations a correction plan may take: tiny turns about weakly controllable axes (a nearly
+planar robot's tilt) can take thousands; the correction is then given up."""
 Progress = Callable[[str], None]
 
 
@@ -146,6 +149,9 @@ class TrackSettings:
             if not (math.isfinite(value) and lo <= value < hi):
                 raise InputError(f"must be a finite number >= {lo:g}" + (f" and < {hi:g}" if math.isfinite(hi) else "")
                                  + f" (got {value})", field=name)
+        if self.replan_hz > 0 and self.delay_s >= 1.0 / self.replan_hz:
+            raise InputError(f"a delay of {self.delay_s:g} s must be shorter than the re-plan period "
+                             f"({1.0 / self.replan_hz:g} s at {self.replan_hz:g} Hz)", field="delay")
         if isinstance(self.corrections, bool) or not isinstance(self.corrections, int) or self.corrections < 0:
             raise InputError(f"must be an integer >= 0 (got {self.corrections!r})", field="corrections")
         for name, value in (("bandwidth", self.bandwidth_hz), ("timestep", self.timestep_s),
@@ -248,8 +254,8 @@ def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: 
     h = np.diff(t)
     rate = 1.0 / float(np.median(h))
     if len(t) < 3 or np.max(np.abs(h * rate - 1.0)) > 1e-6 or abs(t[0]) > 1e-12:
-        raise InputError("its rows are not on one grid of equal ticks from t = 0 (a controller-exact export is)",
-                         source=source, field="t")
+        raise InputError("its rows are not on one grid of equal ticks from t = 0, as a controller-exact export is; "
+                         "re-solve it with --interpolation linear (the default)", source=source, field="interpolation")
     theta, dtheta, ddtheta = (np.asarray(a, float) for a in (theta, dtheta, ddtheta))
     angle = np.max(np.abs(theta[1:] - theta[:-1] - 0.5 * h[:, None] * (dtheta[1:] + dtheta[:-1])))
     if angle > 1e-8 * max(1.0, float(np.max(np.abs(theta)))):
@@ -549,7 +555,8 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
         started = time.perf_counter()
         try:
             plan = solve(problem.replace(initial_quaternion=q_meas),
-                         SolverSettings(rate_hz=rows.rate_hz, tolerance_deg=settings.correct_above_deg))
+                         SolverSettings(rate_hz=rows.rate_hz, tolerance_deg=settings.correct_above_deg,
+                                        max_iter=CORRECTION_MAX_ITER))
         except ReorientError as exc:
             out.append({"start_s": tick / rows.rate_hz, "success": False, "message": str(exc),
                         "error_before_deg": before, "compute_s": time.perf_counter() - started})

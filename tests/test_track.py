@@ -1,0 +1,246 @@
+"""Closed-loop execution: re-plans that change nothing on an exact model, help on a wrong one.
+
+The references here do not share the tracker's loop: the open-loop replay of the same rows by the
+independent simulator (its other integrator, DOP853), CasADi's own AD of the re-plan NLP, and the
+rows' linear-rate algebra.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import casadi as ca
+import numpy as np
+import pytest
+
+import ocp
+from ocp.cli import main
+from ocp.model.perturb import link_size, perturbed_robot
+from ocp.model.rotations import attitude_error_deg
+from ocp.replan import PlanRows, ReplanSettings, ShrinkingHorizon, _ClassSolver, horizon_mesh
+from ocp.scenario import load_scenario
+from ocp.simulate import JointMotion, simulate
+from ocp.solve import SolverSettings, solve
+from ocp.track import TrackSettings, plan_rows, read_plan, replan_schedule, track
+
+TURN60 = 'robot = "planar3"\ninitial_attitude = [0, 0, 0]\ntarget_attitude = [0, 0, 60]\njoint_start = [0, 0]\n'
+
+
+@pytest.fixture(scope="module")
+def flip_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("flip")
+    assert main(["solve", "planar3-flip", "--no-plots", "--out", str(out)]) == 0
+    return out
+
+
+@pytest.fixture(scope="module")
+def turn_dir(tmp_path_factory):
+    root = tmp_path_factory.mktemp("turn60")
+    (root / "turn60.toml").write_text(TURN60, encoding="utf-8")
+    assert main(["solve", str(root / "turn60.toml"), "--no-plots", "--out", str(root / "plan")]) == 0
+    return root / "plan"
+
+
+def _rows_of(run) -> tuple[np.ndarray, ...]:
+    return run.t, run.theta, run.dtheta
+
+
+def test_nominal_plant_without_delay_reproduces_the_open_loop_result(flip_dir):
+    problem, rows, per = read_plan(flip_dir)
+    run = track(problem, rows, TrackSettings(plant="nominal"), samples_per_interval=per)
+    assert len(run.replans) >= 25 and all(r["success"] and r["landed"] for r in run.replans)
+    # every re-plan lands the (exact) model on the target: the end attitude moves by < 1e-4 deg
+    assert float(attitude_error_deg(run.quaternion[-1], run.open_loop_quaternion[-1])) < 1e-4
+    assert abs(run.final_error_deg - run.open_loop_error_deg) < 1e-4
+    assert run.final_error_deg < 1e-3 and run.final_shape_error < 1e-6
+    # the re-plans keep to the plan (Bellman: the tail of the plan is the re-plan's optimum)
+    assert np.max(np.abs(run.theta - rows.theta)) < 1e-3
+    # the executed rows are what a velocity-controlled motor does, and their attitude is what the
+    # independent simulator's other integrator makes of them on the plant
+    t, theta, dtheta = _rows_of(run)
+    h = np.diff(t)[:, None]
+    assert np.max(np.abs(theta[1:] - theta[:-1] - 0.5 * h * (dtheta[1:] + dtheta[:-1]))) < 1e-10
+    again = simulate(run.robot, JointMotion.from_linear_rates(t, dtheta, theta[0]), problem.initial_quaternion,
+                     t_eval=t[[0, -1]], method="dop853")
+    assert float(attitude_error_deg(again.final_quaternion, run.quaternion[-1])) < 1e-6
+    stats = run.replan_stats()
+    assert stats["median_iterations"] <= 5     # warm-started from the plan being followed
+
+
+def test_perturbed_plant_closes_the_loop_better_than_open_loop(turn_dir):
+    problem, rows, per = read_plan(turn_dir)
+    settings = TrackSettings(plant="perturbed", perturb=0.05, cm_error=0.0, delay_s=0.008, seed=0)
+    run = track(problem, rows, settings, samples_per_interval=per)
+    assert run.open_loop_error_deg > 1.0              # seeded: +-5 % mass and inertia errors, 2.5 deg open loop
+    assert run.end_error_deg < 0.25 * run.open_loop_error_deg
+    # the plant really is another robot, and the open loop is the plain replay of the rows on it
+    assert run.robot != problem.robot
+    replay = simulate(run.robot, JointMotion.from_linear_rates(rows.t, rows.dtheta, rows.theta[0]),
+                      problem.initial_quaternion, t_eval=rows.t[[0, -1]], method="dop853")
+    assert abs(float(attitude_error_deg(replay.final_quaternion, problem.target_quaternion))
+               - run.open_loop_error_deg) < 1e-6
+    # the delay: every switch one tick after its measurement
+    assert all(r["switch_tick"] == r["tick"] + 1 for r in run.replans)
+
+
+def test_corrections_after_the_end_bring_the_error_under_the_tolerance(turn_dir):
+    problem, rows, per = read_plan(turn_dir)
+    settings = TrackSettings(plant="perturbed", perturb=0.05, cm_error=0.0, seed=0, corrections=2,
+                             correct_above_deg=0.02)
+    run = track(problem, rows, settings, samples_per_interval=per)
+    assert len(run.corrections) == 1 and run.corrections[0]["success"]
+    assert run.corrections[0]["error_before_deg"] == pytest.approx(run.end_error_deg, abs=1e-9)
+    # played open loop on the same wrong model: its error is that model error on a small turn
+    assert run.final_error_deg < 0.02 < 0.1 < run.end_error_deg
+    assert run.overrun_s == pytest.approx(sum(c["duration_s"] for c in run.corrections))
+    assert len(run.t) == rows.end + 1 + round(run.overrun_s * rows.rate_hz)
+
+
+def test_mujoco_plant_nominal_closed_loop(turn_dir):
+    pytest.importorskip("mujoco")
+    problem, rows, per = read_plan(turn_dir)
+    run = track(problem, rows, TrackSettings(plant="mujoco", bandwidth_hz=20.0), samples_per_interval=per)
+    assert run.final_error_deg <= 0.05 and run.open_loop_error_deg <= 0.05
+    # the servos follow: the executed joints stay near the plan, and end at rest in the start shape
+    assert np.max(np.abs(run.theta - run.executed_plan.theta[:len(run.theta)])) < 0.05
+    assert run.final_shape_error < 1e-3
+
+
+def test_replan_derivatives_equal_casadi_ad():
+    """The assembled re-plan NLP (interval lengths as its parameter), hard and best effort, against CasADi's
+    AD of the same NLP, at a random point."""
+    problem = load_scenario("planar3-flip")
+    rng = np.random.default_rng(7)
+    for soft in (False, True):
+        ours = _ClassSolver(problem, 5, ReplanSettings(compile="never"), soft=soft)
+        ref = _ClassSolver(problem, 5, ReplanSettings(derivatives="casadi"), soft=soft)
+        w = rng.uniform(-0.8, 0.8, ours.layout.size)
+        h = np.array([0.008, 0.032, 0.032, 0.024, 0.032])
+        lam = rng.normal(size=ours.lbg.size)
+        j_ours = np.asarray(ca.DM(ours.solver.get_function("nlp_jac_g")(w, h)[1]))
+        j_ref = np.asarray(ca.DM(ref.solver.get_function("nlp_jac_g")(w, h)[1]))
+        h_ours = np.triu(np.asarray(ca.DM(ours.solver.get_function("nlp_hess_l")(w, h, 0.7, lam))))
+        h_ref = np.triu(np.asarray(ca.DM(ref.solver.get_function("nlp_hess_l")(w, h, 0.7, lam))))
+        np.testing.assert_allclose(j_ours, j_ref, rtol=0, atol=1e-12 * np.abs(j_ref).max())
+        np.testing.assert_allclose(h_ours, h_ref, rtol=0, atol=1e-12 * np.abs(h_ref).max())
+
+
+def test_replan_mesh_and_schedule():
+    settings = ReplanSettings(samples_per_interval=4)
+    mesh = horizon_mesh(13, 42, settings)
+    assert mesh.sum() == 29 and mesh[0] == 3 and np.all(mesh[1:-1] == 4) and mesh[-1] == 2   # boundaries at 16, 20, ..
+    # counted back from the end: the last switch leaves 12 ticks, every 12 ticks before it
+    schedule = replan_schedule(100, 12, 1, 12)
+    assert schedule[-1] == (87, 88) and all(b - a == 12 for (a, _), (b, _) in zip(schedule, schedule[1:]))
+    assert schedule[0][0] >= 12
+
+
+def test_plan_rows_refuse_a_plan_not_made_for_linear_rates(tmp_path):
+    problem = load_scenario("planar3-flip")
+    plain = solve(problem, SolverSettings(nodes=40, controller_exact=False, interpolation="cubic"))
+    with pytest.raises(ocp.InputError, match="interpolation"):
+        plan_rows(plain.t, plain.quaternion, plain.theta, plain.dtheta, plain.ddtheta)
+
+
+def test_cm_errors_move_the_cm_not_the_joints():
+    robot = ocp.load_robot("planar3")
+    rng_a, rng_b = np.random.default_rng(3), np.random.default_rng(3)
+    plain, f0 = perturbed_robot(robot, rng_a, 0.05)
+    moved, f1 = perturbed_robot(robot, rng_b, 0.05, cm_error=0.05)
+    np.testing.assert_array_equal(f0[:, :2], f1[:, :2])        # same mass and inertia draws
+    assert np.all(f0[:, 2:] == 0) and np.all(np.abs(f1[:, 2:]) <= 0.05 * np.array(
+        [link_size(robot, i) for i in range(robot.n_links)])[:, None] + 1e-15)
+    for k, (a, b) in enumerate(zip(robot.joints, moved.joints)):
+        np.testing.assert_allclose(b.at_parent, a.at_parent - f1[a.parent, 2:], atol=1e-15)
+        np.testing.assert_allclose(b.at_child, a.at_child - f1[a.child, 2:], atol=1e-15)
+    # the joints stay where they are on each body: the vector between a link's two joints is unchanged
+    mid = 1
+    before = robot.joints[1].at_parent - robot.joints[0].at_child
+    after = moved.joints[1].at_parent - moved.joints[0].at_child
+    assert robot.joints[0].child == mid == robot.joints[1].parent
+    np.testing.assert_allclose(after, before, atol=1e-15)
+
+
+def test_track_cli_writes_the_run(turn_dir, tmp_path, capsys):
+    out = tmp_path / "run"
+    code = main(["track", str(turn_dir), "--plant", "perturbed", "--perturb", "5%", "--cm-error", "0", "--delay",
+                 "0.008", "--replan-hz", "10", "--out", str(out)])
+    summary = json.loads((out / "summary.json").read_text())
+    assert code == 1 and summary["success"] is False       # 0.39 deg at the plan's end
+    info = summary["track"]
+    assert info["plant"] == "perturbed" and info["replans"]["count"] == 12
+    assert info["final_attitude_error_deg"] < 0.25 * info["open_loop_attitude_error_deg"]
+    assert info["model_errors"]["mass_factor"] and (out / "tracking.png").stat().st_size > 10_000
+    header = (out / "replans.csv").read_text().splitlines()[0]
+    assert header.startswith("tick,switch_tick,time_s,drift_deg")
+    text = capsys.readouterr().out
+    assert "re-plans: 12 at 10 Hz" in text and "open loop" in text
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--delay", "-1"], "--delay"),
+    (["--delay", "0.2"], "--delay: a delay of 0.2 s must be shorter than the re-plan period"),
+    (["--plant", "rigid"], "invalid choice"),
+    (["--perturb", "120"], "--perturb"),
+    (["--replan-hz", "-3"], "--replan-hz"),
+])
+def test_track_bad_input_exits_2(turn_dir, args, needle, tmp_path, capsys):
+    code = main(["track", str(turn_dir), *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
+
+
+def test_track_refuses_what_it_cannot_follow(turn_dir, tmp_path, capsys):
+    assert main(["track", str(tmp_path / "nothing"), "--out", str(tmp_path / "o")]) == 2
+    assert "no such plan directory" in capsys.readouterr().err
+    assert main(["track", str(turn_dir), "--out", str(turn_dir)]) == 2
+    assert "own directory" in capsys.readouterr().err
+    unaligned = tmp_path / "unaligned"
+    assert main(["solve", str(turn_dir.parent / "turn60.toml"), "--no-controller-exact", "--interpolation", "cubic",
+                 "--no-plots", "--out", str(unaligned)]) == 0
+    capsys.readouterr()
+    assert main(["track", str(unaligned), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "interpolation" in err[0] and "--interpolation linear" in err[0]
+
+
+def test_robustness_study_open_and_closed_loop(turn_dir, tmp_path):
+    from ocp.tools import studies
+    from ocp.io import read_trajectory
+
+    problem, rows, per = read_plan(turn_dir)
+    traj = read_trajectory(turn_dir / "trajectory.csv")
+    summary = json.loads((turn_dir / "summary.json").read_text())
+    plan = ocp.Result(method="ocp", robot=problem.robot, t=traj.t, theta=traj.theta, dtheta=traj.dtheta,
+                      ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
+                      target_quaternion=problem.target_quaternion, converged=True, status="file", message="",
+                      limits=problem.limits, params=summary["params"])
+    study = studies.robustness_study(problem, plan, 0.05, 0.0, samples=2, seed=0, closed_loop=True, delay_s=0.008)
+    assert set(study.errors) == {"open loop", "closed loop"} and study.factors.shape == (2, 3, 5)
+    # sample k plays on the k-th robot drawn from the seed, as perturbed_robot draws them
+    rng = np.random.default_rng(0)
+    for k in range(2):
+        robot, f = perturbed_robot(problem.robot, rng, 0.05, cm_error=0.0)
+        np.testing.assert_array_equal(f, study.factors[k])
+        replay = simulate(robot, JointMotion.from_linear_rates(rows.t, rows.dtheta, rows.theta[0]),
+                          problem.initial_quaternion, t_eval=rows.t[[0, -1]])
+        assert study.errors["open loop"][k] == pytest.approx(
+            float(attitude_error_deg(replay.final_quaternion, problem.target_quaternion)), abs=1e-9)
+    assert np.all(study.errors["closed loop"] < study.errors["open loop"])
+    assert study.replan_times_s.size == int(study.replans.sum()) > 0
+    files = studies.write_robustness(study, tmp_path)
+    lines = files[1].read_text().splitlines()
+    assert lines[0].startswith("loop,median_error_deg,p90_error_deg") and len(lines) == 3
+    assert files[2].stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--samples", "0"], "--samples"),
+    (["--corrections", "2"], "--corrections goes with --closed-loop"),
+    (["--delay", "0.5", "--closed-loop"], "--delay"),
+])
+def test_robustness_study_bad_input_exits_2(args, needle, tmp_path, capsys):
+    code = main(["study", "robustness", *args, "--out", str(tmp_path / "o")])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and needle in err[0], err
