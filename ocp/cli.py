@@ -919,7 +919,7 @@ def _run_robustness(args: argparse.Namespace) -> int:
     files = studies.write_robustness(study, args.out)
     table = [[loop, f"{study.percentile(loop, 50):.4g}", f"{study.percentile(loop, 90):.4g}",
               f"{float(np.max(study.errors[loop])):.4g}"] for loop in study.errors]
-    files += (_study_page(args.out / f"robustness_{problem.name}.html",
+    files += (_study_page(args.out / f"{studies.robustness_stem(study)}.html",
                           f"{problem.name}: +-{args.perturb:g} % mass/inertia, CM {100 * settings.cm_error:g} %, "
                           f"{args.samples} samples", {"ocp": plan}, figure=files[2],
                           table=(("loop", "median deg", "90th percentile deg", "max deg"), table)),)

@@ -7,20 +7,27 @@ fixed, so the re-plan minimises the problem's non-time objective terms (by defau
 on the squared accelerations, the objective of the controller-exact plan itself).
 
 The mesh. The new plan must be exact under the controller's linear rate interpolation, so every
-mesh interval is a whole number of ticks: the ``M`` remaining ticks are split into ``N``
-intervals of ``floor(M / N)`` or ``ceil(M / N)`` ticks, with ``N`` the smallest of the horizon
-length classes (:attr:`ReplanSettings.classes`) that keeps intervals at most
-``samples_per_interval`` ticks long (and ``N = M``, one tick each, near the end). The interval
-lengths are a parameter of the NLP, so one IPOPT solver per class serves every re-plan of that
-class (and every run in the process on the same robot and target): the NLP is built once per
-class, not once per re-plan.
+mesh interval is a whole number of ticks. The re-plans use the plan's own mesh: a boundary every
+``samples_per_interval`` ticks from tick 0, cut where the re-plan starts (its first interval is
+shorter). On an exact model the plan being followed is then a feasible start, and by Bellman's
+principle its tail is the re-plan's optimum: a re-plan takes 1-2 IPOPT iterations. The interval
+lengths are a parameter of the NLP, so one IPOPT solver per interval count ``N`` serves every
+re-plan with that many intervals, whatever its first one's length, and every run in the process
+on the same robot, target and end time (:meth:`ShrinkingHorizon.prepare` builds them ahead of a
+run: about 20 ms each with the derivatives compiled).
 
-The NLP is the rest-to-rest one of :mod:`ocp.nlp` (same per-interval function, scaling, limits and
-terminal rows, same layout, :func:`ocp.nlp.variable_bounds` with the measured start state) with
-the interval lengths as parameters; CasADi expands it to SX and differentiates it (exact Hessian).
-IPOPT starts from the current plan shifted onto the new mesh (the joint offset to the measured
-state blended out over the horizon, the attitude rotated onto the measured one: the zero-momentum
-attitude rate is left-invariant) with a small barrier parameter.
+The NLP is the rest-to-rest one of :mod:`ocp.nlp`: the same per-interval function, scaling,
+limits and terminal rows, the same layout and :func:`ocp.nlp.variable_bounds` with the measured
+start state, with its Jacobian and Hessian assembled from the per-interval blocks
+(:func:`ocp.derivatives.assembled_options` with the interval lengths as the parameter; compiled
+and cached like the planner's). IPOPT starts from the current plan shifted onto the new mesh (the
+joint offset to the measured state blended out over the horizon, the attitude rotated onto the
+measured one: the zero-momentum attitude rate is left-invariant) and from the last re-plan's
+multipliers, with the barrier parameter and the warm-start pushes at 1e-9.
+
+When the target cannot be reached any more (IPOPT fails: near the end, after a large model
+error), a best-effort variant with the terminal attitude as a penalty gives the plan that comes
+closest (:attr:`ReplanSettings.soft_weight`).
 
 Symbols: ``j`` joints, ``N`` intervals, ``M`` ticks of ``1 / rate_hz`` s.
 """
@@ -203,16 +210,16 @@ class Replan:
         IPOPT's return status.
     iterations : int
     intervals : int
-        Mesh intervals (the horizon length class).
+        Mesh intervals.
     ticks : int
         Remaining ticks ``M``.
     solve_time_s : float
         The IPOPT call.
     wall_time_s : float
         The whole re-plan: bounds, warm start, IPOPT, sampling the rows (and building the
-        class's solver, when this re-plan was its first).
+        solver, when this re-plan was the first with its interval count).
     build_time_s : float
-        Building the class's solver (0 when it was built before).
+        Building that solver (0 when it was built before).
     landed : bool
         Whether the new plan reaches the target exactly (the terminal equations hold); a
         best-effort plan (:attr:`ReplanSettings.soft_weight`) only comes as close as it can.
@@ -379,7 +386,8 @@ class ShrinkingHorizon:
         self._last: tuple | None = None   # (interval centres (N,), w, lam_g, lam_x, class solver) of the last re-plan
 
     def solver(self, n: int, soft: bool = False) -> tuple[_ClassSolver, float]:
-        """The solver of ``n`` intervals and the time spent building it now (0 when cached)."""
+        """The solver of ``n`` intervals (``soft``: its best-effort variant) and the time spent building it
+        now (0 when it was built before)."""
         if (n, soft) in self._solvers:
             return self._solvers[n, soft], 0.0
         built = _ClassSolver(self.problem, n, self.settings, soft)
@@ -473,8 +481,7 @@ class ShrinkingHorizon:
         parts.append(lam_g[i:i + 3])
         i += 3
         parts.append(move(lam_g[i:i + nr * n_old].reshape(n_old, nr).T).T.ravel())
-        lay_o, lay = old.layout, cls.layout
-        nx, nu, ns = lay.nx, lay.nu, lay.n_stage
+        nx, nu, ns = cls.layout.nx, cls.layout.nu, cls.layout.n_stage
         j0 = 0
         mesh = lam_x[j0:j0 + nx * (n_old + 1)].reshape(n_old + 1, nx)
         j0 += nx * (n_old + 1)
@@ -484,7 +491,6 @@ class ShrinkingHorizon:
         # mesh points: the start of each new interval takes the old start's; the end the old end's
         mesh_new = np.vstack([move(mesh[:-1].T).T, mesh[-1:]])
         x_parts = [mesh_new.ravel(), move(stages.T).T.ravel(), move(controls.T).T.ravel()]
-        del lay_o
         return np.concatenate(parts), np.concatenate(x_parts)
 
     def _warm_start(self, cls: _ClassSolver, tick: int, h: np.ndarray, q0: np.ndarray, theta: np.ndarray,

@@ -324,22 +324,11 @@ class _MujocoPlant:
         self.steps = max(1, int(round(1.0 / (rate * settings.timestep_s))))
         self.plant = MujocoPlant(robot, timestep=1.0 / (rate * self.steps))
         state = self.plant.reset(q0, theta0)
-        inertia = np.diag(self._joint_inertia())
+        inertia = np.diag(self.plant.joint_inertia())
         w = 2 * math.pi * settings.bandwidth_hz
         self.kp, self.kd = inertia * w * w, inertia * 2 * w
         self.trace: dict[int, tuple] = {0: (state.quaternion, state.theta, state.dtheta, np.zeros(robot.n_joints))}
         self.state = state
-
-    def _joint_inertia(self) -> np.ndarray:
-        """Base-free joint-space inertia (j, j) at the current state: ``M_jj - M_jb M_bb^-1 M_bj``."""
-        mass = self.plant._full_mass().copy()
-        free = 6
-        jj, jb, bb = mass[free:, free:], mass[free:, :free], mass[:free, :free]
-        reduced = jj - jb @ np.linalg.solve(bb, jb.T)
-        order = self.plant._joints   # MuJoCo dof k -> our joint
-        out = np.empty_like(reduced)
-        out[np.ix_(order, order)] = reduced
-        return out
 
     def _hold(self, rows: PlanRows, k: int, references: tuple[np.ndarray, np.ndarray], tau_ff: np.ndarray) -> np.ndarray:
         th_ref, dth_ref = references

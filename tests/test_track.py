@@ -99,7 +99,16 @@ def test_corrections_after_the_end_bring_the_error_under_the_tolerance(turn_dir)
 
 def test_mujoco_plant_nominal_closed_loop(turn_dir):
     pytest.importorskip("mujoco")
+    from ocp.model.inverse_dynamics import inverse_dynamics
+    from ocp.model.mjcf import MujocoPlant
+
     problem, rows, per = read_plan(turn_dir)
+    # the servo gains come from MuJoCo's base-free joint inertia, which is our model's
+    plant = MujocoPlant(problem.robot)
+    theta = np.array([0.7, -1.2])
+    plant.reset([1.0, 0, 0, 0], theta)
+    ours = np.asarray(inverse_dynamics(problem.robot).mass_matrix(theta))
+    np.testing.assert_allclose(plant.joint_inertia(), ours, rtol=1e-10, atol=0)
     run = track(problem, rows, TrackSettings(plant="mujoco", bandwidth_hz=20.0), samples_per_interval=per)
     assert run.final_error_deg <= 0.05 and run.open_loop_error_deg <= 0.05
     # the servos follow: the executed joints stay near the plan, and end at rest in the start shape

@@ -265,6 +265,17 @@ class MujocoPlant:
         _full_mass(self._mj, self.model, self.data, self._mass)
         return self._mass
 
+    def joint_inertia(self) -> np.ndarray:
+        """Joint-space inertia with the base free (j, j), our joint order: ``M_jj - M_jb M_bb^-1 M_bj``
+        of MuJoCo's mass matrix at the current state (what a joint torque accelerates)."""
+        self._mj.mj_forward(self.model, self.data)
+        mass = self._full_mass()
+        jj, jb, bb = mass[_FREE:, _FREE:], mass[_FREE:, :_FREE], mass[:_FREE, :_FREE]
+        reduced = jj - jb @ np.linalg.solve(bb, jb.T)
+        out = np.empty_like(reduced)
+        out[np.ix_(self._joints, self._joints)] = reduced
+        return out
+
     def inverse_dynamics(self, ddtheta) -> np.ndarray:
         """Joint torques (j,) that give joint accelerations ``ddtheta`` (j,) now, the base free.
 

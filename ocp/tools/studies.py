@@ -51,7 +51,7 @@ from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
 from ocp.simulate import JointMotion, eta_series, simulate
 
-__all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "delay_study", "delayed_final_attitude", "initial_offset_study",
+__all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "robustness_stem", "delay_study", "delayed_final_attitude", "initial_offset_study",
            "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "nominal_plans", "write_sweep",
            "write_monte_carlo"]
 
@@ -737,14 +737,19 @@ def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters")
     return csv_path, summary_path, png_path
 
 
+def robustness_stem(study: Robustness) -> str:
+    """``robustness_SCENARIO``, with ``_corrections`` when the closed loop corrected after the end."""
+    return f"robustness_{study.scenario}" + ("_corrections" if study.settings.get("corrections") else "")
+
+
 def write_robustness(study: Robustness, out: str | Path, stem: str | None = None) -> tuple[Path, Path, Path]:
     """Write ``STEM.csv`` (one row per sample), ``STEM_summary.csv`` (per loop: median, 90th percentile,
-    max; re-plan times) and ``STEM.png``; ``STEM`` defaults to ``robustness_SCENARIO``."""
+    max; re-plan times) and ``STEM.png``; ``STEM`` defaults to :func:`robustness_stem`."""
     from ocp.plots import plot_robustness  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    stem = stem or f"robustness_{study.scenario}"
+    stem = stem or robustness_stem(study)
     csv_path, summary_path, png_path = out / f"{stem}.csv", out / f"{stem}_summary.csv", out / f"{stem}.png"
     loops = list(study.errors)
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
