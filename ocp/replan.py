@@ -403,7 +403,7 @@ class ShrinkingHorizon:
         return spent
 
     def solve(self, tick: int, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray,
-              current: PlanRows) -> Replan:
+              current: PlanRows, exact: bool = True) -> Replan:
         """Re-plan from the state ``(quaternion, theta, dtheta)`` at ``tick`` to the end tick.
 
         Parameters
@@ -416,6 +416,9 @@ class ShrinkingHorizon:
             angles outside the ranges are clipped into them.
         current : PlanRows
             The plan being followed: the warm start.
+        exact : bool
+            Try to land on the target first (default); False goes to the best-effort re-plan
+            directly (once the target has been out of reach, it stays so as the horizon shrinks).
         """
         started = time.perf_counter()
         ticks = self.end_tick - int(tick)
@@ -436,11 +439,13 @@ class ShrinkingHorizon:
         if self.settings.warm_duals and self._last is not None:
             args["lam_g0"], args["lam_x0"] = self._duals(cls, centres)
         solve_started = time.perf_counter()
-        sol = cls.solver(**args)
-        stats = cls.solver.stats()
-        status = str(stats.get("return_status", "unknown"))
-        iterations = int(stats.get("iter_count", 0))
-        ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+        status, iterations, ok = "not tried", 0, False
+        if exact:
+            sol = cls.solver(**args)
+            stats = cls.solver.stats()
+            status = str(stats.get("return_status", "unknown"))
+            iterations = int(stats.get("iter_count", 0))
+            ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
         landed = ok
         if ok:
             self._last = (centres, np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel(), cls)

@@ -136,6 +136,7 @@ class TrackSettings:
     replan: ReplanSettings | None = None
     corrections: int = 0
     correct_above_deg: float = 0.01
+    sticky: bool = True
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
@@ -493,6 +494,7 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
 
     plant = open_plant if not schedule else _make_plant(settings.plant, robot, q0, theta0, rate, settings)
     current, tick, replans = plan, 0, []
+    reachable = True    # once a re-plan could not land, later (shorter) ones go for the closest plan directly
     for i, (measured, switch) in enumerate(schedule):
         plant.run(current, tick, measured)
         q_meas = normalize_quat(quat_multiply(plant.q, quat_from_rotvec(noise[i])))
@@ -501,7 +503,8 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
                                              plant.dtheta)
         plant.run(current, measured, switch)
         tick = switch
-        rep = horizon.solve(switch, q_pred, th_pred, dth_pred, current)
+        rep = horizon.solve(switch, q_pred, th_pred, dth_pred, current, exact=reachable or not settings.sticky)
+        reachable = reachable and rep.landed
         if rep.success:
             current = current.joined(_with_torque(rep.rows, problem.robot) if settings.plant == "mujoco" else rep.rows)
         replans.append({"tick": measured, "switch_tick": switch, "time_s": measured / rate,
