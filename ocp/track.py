@@ -331,7 +331,8 @@ class _MujocoPlant:
         self.trace: dict[int, tuple] = {0: (state.quaternion, state.theta, state.dtheta, np.zeros(robot.n_joints))}
         self.state = state
 
-    def _hold(self, rows: PlanRows, k: int, references: tuple[np.ndarray, np.ndarray], tau_ff: np.ndarray) -> np.ndarray:
+    def _hold(self, references: tuple[np.ndarray, np.ndarray], tau_ff: np.ndarray) -> np.ndarray:
+        """One tick: a PD step around each reference row (steps, j) plus ``tau_ff``; the mean torque."""
         th_ref, dth_ref = references
         applied = np.zeros_like(tau_ff)
         for i in range(self.steps):
@@ -345,7 +346,7 @@ class _MujocoPlant:
         for k in range(a, b):
             times = (k + np.arange(self.steps) / self.steps) / self.rate
             tau_ff = rows.torque[rows.row(k)] if rows.torque is not None else np.zeros(self.robot.n_joints)
-            applied = self._hold(rows, k, rows.joints_at(times), tau_ff)
+            applied = self._hold(rows.joints_at(times), tau_ff)
             s = self.state
             self.trace[k + 1] = (s.quaternion, s.theta, s.dtheta, applied)
         self._last_rows = rows
@@ -355,9 +356,10 @@ class _MujocoPlant:
         rows = self._last_rows
         final = (np.tile(rows.theta[-1], (self.steps, 1)), np.zeros((self.steps, self.robot.n_joints)))
         for _ in range(int(math.ceil(seconds * self.rate))):
-            self._hold(rows, rows.end, final, np.zeros(self.robot.n_joints))
+            self._hold(final, np.zeros(self.robot.n_joints))
 
     def executed(self, end: int) -> tuple[np.ndarray, ...]:
+        """Attitude, angles and rates at the ticks; accelerations by differences; the mean torque of each tick."""
         q = np.array([self.trace[k][0] for k in range(end + 1)])
         th = np.array([self.trace[k][1] for k in range(end + 1)])
         dth = np.array([self.trace[k][2] for k in range(end + 1)])
