@@ -56,6 +56,17 @@ def _positive(text: str) -> float:
     return value
 
 
+def _percent(text: str) -> float:
+    """A percentage ``P`` or ``P%`` in [0, 100), returned as given (percent)."""
+    try:
+        value = float(text.strip().removesuffix("%"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a percentage such as 5 or 5%, got {text!r}") from None
+    if not (math.isfinite(value) and 0 <= value < 100):
+        raise argparse.ArgumentTypeError(f"must be a percentage in [0, 100), got {text!r}")
+    return value
+
+
 def _progress(line: str) -> None:
     print(f"  {line}", file=sys.stderr, flush=True)
 
@@ -71,6 +82,37 @@ def _add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True,
                             help=f"parallel local processes for {what} (default 1{note})")
     parser.add_argument("--scheduler", metavar="ADDRESS", help=_SCHEDULER_HELP.format(what=what))
 
+
+INTERPOLATION_CHOICES = ("linear", "cubic", "quintic")
+def _add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> None:
+    """The plant, its model errors, delay, noise and re-planning of ``track`` and ``study robustness``."""
+    if plants:
+        parser.add_argument("--plant", choices=("nominal", "perturbed", "mujoco"), default="nominal",
+                            help="nominal: our model; perturbed: our model with seeded mass, inertia and CM errors; "
+                                 "mujoco: MuJoCo with PD servos and the plan's torques as feed-forward (needs "
+                                 "reorient[mujoco]) (default nominal)")
+    parser.add_argument("--perturb", type=_percent, default=5.0, metavar="PCT",
+                        help="model errors of the perturbed plant: masses and inertias scaled by factors in "
+                             "[1 - PCT, 1 + PCT], CMs moved by up to PCT of each link's size (default 5%%)")
+    parser.add_argument("--cm-error", type=_percent, metavar="PCT",
+                        help="CM offsets in %% of each link's size (default: --perturb; 0: masses and inertias only)")
+    parser.add_argument("--delay", type=float, default=0.0, metavar="S",
+                        help="measurement-to-actuation delay of a re-plan, s (rounded up to whole ticks; default 0)")
+    parser.add_argument("--noise", type=float, default=0.0, metavar="DEG",
+                        help="standard deviation of each component of the attitude measurement error, deg (default 0)")
+    parser.add_argument("--replan-hz", type=float, default=10.0, metavar="H",
+                        help="re-plans per second, counted back from the end (0: open loop; default 10)")
+    parser.add_argument("--corrections", type=int, default=0, metavar="K",
+                        help="after the plan's end, up to K correction manoeuvres from the measured attitude while it "
+                             "is off by more than --tolerance (default 0: the plan's end time is kept)")
+    parser.add_argument("--bandwidth", type=_positive, default=20.0, metavar="HZ",
+                        help="the mujoco plant's PD servo bandwidth (default 20 Hz)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the model errors and the noise (default 0)")
+
+
+_INTERPOLATION_HELP = ("what the robot's controller does between samples: linear (rates linear, a velocity-controlled "
+                       "motor), cubic (C1 through angles and rates) or quintic (C2 through angles, rates and "
+                       "accelerations); the export is made exact under it and verified with it")
 
 _EXPORT_HELP = ("also write the plan for robot software, repeatable: ros (trajectory_msgs/JointTrajectory-shaped "
                 "joint_trajectory.yaml) or npz (trajectory.npz, arrays with units); both at the export rate")
@@ -178,8 +220,14 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|gradient|adaptive|FILE.csv",
                      help="initial guess (default auto: elliptic joint loops, both ways round)")
     sol.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
-    sol.add_argument("--controller-exact", action="store_true",
-                     help="align the mesh with the export grid so that linear rate interpolation is exact")
+    sol.add_argument("--interpolation", choices=INTERPOLATION_CHOICES,
+                     help=_INTERPOLATION_HELP + " (default linear; quintic with --control jerk)")
+    sol.add_argument("--controller-exact", action=argparse.BooleanOptionalAction, default=True,
+                     help="re-solve on a mesh aligned with the export grid so that the export is exact under "
+                          "--interpolation (default; --no-controller-exact keeps the plan as solved)")
+    sol.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
+                     help="extra duration over the optimum of the controller-exact plan, %% (default 0.2); more "
+                          "leaves a closed-loop controller room to correct model errors (reorient track)")
     sol.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
     sol.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit (default 3000)")
@@ -212,6 +260,9 @@ def build_parser() -> argparse.ArgumentParser:
     smo.add_argument("--jerk-limit", type=_positive, metavar="RAD_S3",
                      help="|jerk| bound (default 20 x the largest acceleration limit)")
     smo.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    smo.add_argument("--interpolation", choices=("cubic", "quintic"), default="quintic",
+                     help=_INTERPOLATION_HELP.replace("linear (rates linear, a velocity-controlled motor), ", "")
+                     + " (default quintic; a smoothed plan is C2, which linear rates cannot follow exactly)")
     smo.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
     smo.add_argument("--max-iter", type=int, default=3000, help="IPOPT iteration limit per solve (default 3000)")
@@ -261,6 +312,32 @@ def build_parser() -> argparse.ArgumentParser:
                         help="output directory (default results/studies)")
         _add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
         st.set_defaults(handler=_run_study)
+    rb = studies.add_parser("robustness", help="Monte-Carlo over mass, inertia and CM errors: the plan's final error "
+                                               "open loop, and closed loop (re-plans) with --closed-loop")
+    rb.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
+                                                               "(default planar3-flip)")
+    rb.add_argument("--closed-loop", action="store_true", help="also execute every sample in closed loop (reorient "
+                                                               "track's perturbed plant)")
+    rb.add_argument("--samples", type=int, default=50, help="perturbed robots (default 50)")
+    rb.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                    help="with --corrections: correct while the attitude is off by more (default 0.01)")
+    rb.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
+                    help="the nominal plan's time margin, as reorient solve --time-margin (default 0.2)")
+    _add_plant_options(rb, plants=False)
+    rb.add_argument("--out", type=Path, default=Path("results/studies"), help="output directory (default results/studies)")
+    _add_executor(rb, "the samples")
+    rb.set_defaults(handler=_run_robustness)
+
+    trk = sub.add_parser("track", help="execute a plan in closed loop on a simulated plant, re-planning from "
+                                       "measurements (shrinking horizon)")
+    trk.add_argument("plan", type=Path, help="plan directory written by reorient solve (trajectory.csv, summary.json, "
+                                             "robot.toml), exported for linear rate interpolation")
+    _add_plant_options(trk)
+    trk.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
+                     help="final attitude error counted as success (default 0.01)")
+    trk.add_argument("--no-plots", action="store_true", help="skip tracking.png")
+    trk.add_argument("--out", required=True, type=Path, help="output directory")
+    trk.set_defaults(handler=_run_track)
 
     rob = sub.add_parser("robot", help="robot files: import a URDF as an editable robot TOML")
     robot_cmds = rob.add_subparsers(dest="robot_command", required=True, parser_class=_Parser)
@@ -409,7 +486,7 @@ def _problem_from_args(args: argparse.Namespace):
 
 def _run_solve(args: argparse.Namespace) -> int:
     from ocp.io import write_result
-    from ocp.solve import SolverSettings, solve
+    from ocp.solve import SolverSettings, check_controller_exact, solve
     from ocp.warmstart import family_names
 
     started = time.perf_counter()
@@ -419,11 +496,14 @@ def _run_solve(args: argparse.Namespace) -> int:
     if warm not in strategies and not Path(warm).is_file():
         raise InputError(f"--warm-start must be {', '.join(strategies)} or an existing trajectory.csv "
                          f"(got {warm!r})")
+    interpolation = args.interpolation or ("quintic" if problem.control == "jerk" else "linear")
     settings = SolverSettings(transcription=args.transcription, degree=args.degree, nodes=args.nodes,
-                              tolerance_deg=args.tolerance, rate_hz=args.rate, controller_exact=args.controller_exact,
+                              tolerance_deg=args.tolerance, rate_hz=args.rate, interpolation=interpolation,
+                              controller_exact=args.controller_exact, time_margin=args.time_margin / 100.0,
                               max_iter=args.max_iter, ipopt=_ipopt_options(args.ipopt), verbose=args.verbose,
                               seed=args.seed, compile=args.compile, derivatives=args.derivatives,
                               linear_solver=args.linear_solver)
+    check_controller_exact(problem, settings)
     out = args.out or Path("out") / problem.name
     _check_out(out, [Path(warm)] if warm not in strategies else [])
     print(f"reorient solve: {problem.name} on {problem.robot.name}, turn {math.degrees(problem.turn_angle):.4g} deg, "
@@ -444,6 +524,65 @@ def _run_solve(args: argparse.Namespace) -> int:
     _print_summary(result, summary, out, figures)
     _write_exports(out, args.export)
     return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _track_settings(args: argparse.Namespace, plant: str):
+    from ocp.track import TrackSettings
+
+    if not (math.isfinite(args.delay) and args.delay >= 0):
+        raise InputError(f"--delay must be a number of seconds >= 0 (got {args.delay:g})")
+    if not (math.isfinite(args.noise) and args.noise >= 0):
+        raise InputError(f"--noise must be a standard deviation >= 0 deg (got {args.noise:g})")
+    if not (math.isfinite(args.replan_hz) and args.replan_hz >= 0):
+        raise InputError(f"--replan-hz must be >= 0 (got {args.replan_hz:g}; 0 runs open loop)")
+    cm = args.perturb if args.cm_error is None else args.cm_error
+    try:
+        return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=cm / 100.0, delay_s=args.delay,
+                             noise_deg=args.noise, replan_hz=args.replan_hz, seed=args.seed,
+                             bandwidth_hz=args.bandwidth, corrections=args.corrections,
+                             correct_above_deg=args.tolerance)
+    except InputError as exc:   # name the option, not the dataclass field
+        raise InputError(exc.detail, field=f"--{(exc.field or 'track').replace('_', '-')}") from None
+
+
+def _run_track(args: argparse.Namespace) -> int:
+    from ocp.track import read_plan, track, write_track
+
+    settings = _track_settings(args, args.plant)
+    problem, rows, per = read_plan(args.plan)
+    _check_out(args.out, [])
+    if args.out.resolve() == args.plan.resolve():
+        raise InputError(f"--out {args.out} is the plan's own directory; choose another --out")
+    if settings.plant == "mujoco":
+        from ocp.model.mjcf import mujoco_model
+        mujoco_model(problem.robot)   # fails early, in one line, without MuJoCo
+    print(f"reorient track: {args.plan} ({problem.name}, {rows.end / rows.rate_hz:.3f} s at {rows.rate_hz:g} Hz) "
+          f"on the {settings.plant} plant, re-planning at {settings.replan_hz:g} Hz", file=sys.stderr)
+    run = track(problem, rows, settings, samples_per_interval=per, progress=_progress)
+    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, plots=not args.no_plots,
+                                 tolerance_deg=args.tolerance)
+    stats = run.replan_stats()
+    lines = [f"  plant: {settings.plant}" + (f", model errors +-{100 * settings.perturb:g} % (CM {100 * settings.cm_error:g} "
+                                             f"% of link size), seed {settings.seed}" if settings.plant == "perturbed" else "")
+             + (f", PD servos at {settings.bandwidth_hz:g} Hz with torque feed-forward" if settings.plant == "mujoco" else "")
+             + f"; delay {settings.delay_s:g} s, attitude noise {settings.noise_deg:g} deg"]
+    if stats["count"]:
+        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['failed']} kept the plan, "
+                     f"{sum(1 for r in run.replans if r['success'] and not r['landed'])} best effort); time median "
+                     f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
+                     f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
+                     f"{run.prepare_s:.2f} s before the run")
+    lines.append(f"  final attitude error: closed loop {run.end_error_deg:.4g} deg at the plan's end, open loop "
+                 f"{run.open_loop_error_deg:.4g} deg; final shape error {run.final_shape_error:.2g} rad")
+    if run.corrections:
+        lines.append(f"  corrections: {len(run.corrections)} in {run.overrun_s:.3f} s after the end (planned in "
+                     f"{sum(c['compute_s'] for c in run.corrections):.1f} s): "
+                     + " -> ".join([f"{run.corrections[0]['error_before_deg']:.3g}"]
+                                   + [f"{c['error_after_deg']:.3g}" for c in run.corrections if c["success"]]) + " deg")
+    lines.append(f"  {'SUCCESS' if summary['success'] else 'FAILED: ' + summary['message']}")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({run.elapsed_s:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK if summary["success"] else EXIT_FAILED
 
 
 def _run_robot_import(args: argparse.Namespace) -> int:
@@ -630,7 +769,8 @@ def _run_smooth(args: argparse.Namespace) -> int:
     _check_out(out, [path])
     if out.exists() and out.resolve() == path.resolve().parent:
         raise InputError(f"--out {out} is the input's own directory; choose another --out")
-    settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, max_iter=args.max_iter)
+    settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, max_iter=args.max_iter,
+                              interpolation=args.interpolation)
     source = f"scenario {problem.name}" if problem is not None else "the file (smoothing keeps the input's own end attitude)"
     print(f"reorient smooth: {path} on {robot.name}, {len(traj.t)} samples, {traj.t[-1]:.4g} s; target from {source}",
           file=sys.stderr)
@@ -918,6 +1058,53 @@ def _run_study(args: argparse.Namespace) -> int:
     return EXIT_OK
 
 
+def _run_robustness(args: argparse.Namespace) -> int:
+    from ocp.scenario import load_scenario
+    from ocp.solve import SolverSettings, solve
+    from ocp.tools import studies
+
+    started = time.perf_counter()
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1 (got {args.jobs})")
+    if args.samples < 1:
+        raise InputError(f"--samples must be >= 1 (got {args.samples})")
+    settings = _track_settings(args, "perturbed")   # checks the plant options, names them on failure
+    if args.corrections and not args.closed_loop:
+        raise InputError("--corrections goes with --closed-loop")
+    _check_out(args.out, [])
+    problem = load_scenario(args.scenario)
+    print(f"reorient study robustness: {problem.name} on {problem.robot.name}, {args.samples} samples", file=sys.stderr)
+    plan = solve(problem, SolverSettings(time_margin=args.time_margin / 100.0), progress=_progress)
+    if not plan.success:
+        raise ReorientError(f"the nominal plan did not verify ({plan.message})")
+    study = studies.robustness_study(problem, plan, settings.perturb, settings.cm_error, args.samples, args.seed,
+                                     closed_loop=args.closed_loop, delay_s=settings.delay_s,
+                                     noise_deg=settings.noise_deg, replan_hz=settings.replan_hz,
+                                     corrections=settings.corrections, correct_above_deg=settings.correct_above_deg,
+                                     progress=_progress, jobs=args.jobs, scheduler=args.scheduler)
+    files = studies.write_robustness(study, args.out)
+    table = [[loop, f"{study.percentile(loop, 50):.4g}", f"{study.percentile(loop, 90):.4g}",
+              f"{float(np.max(study.errors[loop])):.4g}"] for loop in study.errors]
+    files += (_study_page(args.out / f"{studies.robustness_stem(study)}.html",
+                          f"{problem.name}: +-{args.perturb:g} % mass/inertia, CM {100 * settings.cm_error:g} %, "
+                          f"{args.samples} samples", {"ocp": plan}, figure=files[2],
+                          table=(("loop", "median deg", "90th percentile deg", "max deg"), table)),)
+    lines = [f"  nominal plan: {plan.duration:.4f} s, verified {plan.verification.attitude_error_deg:.2g} deg"]
+    for loop in study.errors:
+        lines.append(f"  {loop}: final attitude error median {study.percentile(loop, 50):.4g} deg, 90th percentile "
+                     f"{study.percentile(loop, 90):.4g} deg, max {float(np.max(study.errors[loop])):.4g} deg")
+    times = study.replan_times_s
+    if study.overrun_s.size and np.any(study.overrun_s > 0):
+        lines.append(f"  corrections: overrun median {np.median(study.overrun_s):.3f} s, max {np.max(study.overrun_s):.3f} s")
+    if times.size:
+        lines.append(f"  re-plans: {times.size} in all, time median {1000 * np.median(times):.0f} ms, max "
+                     f"{1000 * np.max(times):.0f} ms; {int(study.failed.sum())} kept the plan, "
+                     f"{int(study.best_effort.sum())} best effort")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({time.perf_counter() - started:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK
+
+
 def _study_page(path: Path, title: str, plans: dict, sweep=None, figure: Path | None = None,
                 table: tuple | None = None) -> Path:
     """A study's page: its figure and table, and the nominal plans it replays, animated side by side."""
@@ -1101,11 +1288,21 @@ def _print_summary(result, summary: dict, out: Path, figures: list) -> None:
         lines.append(f"  verified by re-simulation: attitude error {ver.attitude_error_deg:.4f} deg{split}, "
                      f"shape error {ver.shape_error:.2g} rad{eta}, momentum drift {ver.momentum_drift:.1e}, "
                      f"limit excess {ver.max_limit_excess:.2g}")
-        if "linear_rate_error_deg" in ver.extra:
-            lines.append(f"  a controller interpolating the {p.get('rate_hz', 125):g} Hz rates linearly would end "
-                         f"{ver.extra['linear_rate_error_deg']:.4f} deg off (shape {ver.extra['linear_rate_shape_error']:.2g} rad)"
-                         + ("; --controller-exact removes that" if result.method == "ocp" and not p.get("controller_exact")
-                            else ""))
+        interpolation = ver.extra.get("interpolation")
+        errors = ver.extra.get("replay_error_deg") or {}
+        if interpolation is not None and errors:
+            others = ", ".join(f"{name} {value:.4f}" for name, value in errors.items() if name != interpolation)
+            lines.append(f"  replayed as the controller moves the joints ({interpolation} interpolation at "
+                         f"{p.get('rate_hz', 125):g} Hz); other controllers would end off by: {others} deg")
+        exact = p.get("controller_exact")
+        if isinstance(exact, dict):
+            before = exact.get("replay_error_before_deg") or {}
+            gain = (f"; before it, {exact['interpolation']} replay {before[exact['interpolation']]:.4f} deg off"
+                    if exact.get("interpolation") in before else "")
+            lines.append(f"  controller-exact: {exact['mesh']}; duration {exact['duration_before_s']:.4f} -> "
+                         f"{exact['duration_after_s']:.4f} s ({100 * exact['duration_increase']:+.2f} %), "
+                         f"{exact['extra_solve_s']:.2f} s and {exact['extra_iterations']} iterations more{gain}"
+                         + ("" if exact.get("applied") else "; NOT applied (the aligned re-solve failed)"))
     verdict = "SUCCESS" if result.success else "FAILED: " + summary["message"]
     lines.append(f"  {verdict}")
     names = ["trajectory.csv", "summary.json"] + (["robot.toml"] if summary.get("robot_file") else []) + \

@@ -677,3 +677,97 @@ def plot_optimality(rows: list[dict], path: str | Path) -> Path:
     ax.legend(fontsize=8, loc="upper left")
     _title(ax, "Plans against lower bounds (seconds on the bars)")
     return _save(fig, path)
+
+
+def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
+    """Planned against executed motion of a closed-loop run (:class:`ocp.track.TrackResult`), three panels.
+
+    Top: joint angles, the original plan dashed, the executed motion solid. Middle: how far the
+    executed attitude is from the planned one, open loop (the same plant on the original plan)
+    and closed loop (against the plan being followed, re-plans included); the legend gives each
+    final error to the target. Bottom: each re-plan's time against the re-plan period.
+    """
+    from ocp.model.rotations import attitude_error_deg
+
+    png_path = Path(path)
+    fig = Figure(figsize=(8, 8.5), layout="constrained")
+    axes = fig.subplots(3, 1, sharex=True)
+    t = run.t
+    colours = _colours(run.theta.shape[1])
+    planned = run.planned
+    for k, colour in enumerate(colours):
+        axes[0].plot(planned.t, planned.theta[:, k], "--", color=colour, linewidth=1.0)
+        axes[0].plot(t, run.theta[:, k], "-", color=colour, linewidth=1.2, label=f"joint {k + 1}")
+    axes[0].plot([], [], "k--", linewidth=1.0, label="planned")
+    _finish(axes[0], "", "angle (rad)")
+    # executed against planned attitude: open loop against the original plan, closed loop against
+    # the plan it was following at the time (the original spliced with every re-plan)
+    followed = run.executed_plan
+    t_plan = t[:len(run.open_loop_quaternion)]
+    series = ((t_plan, run.open_loop_quaternion, planned.attitude_at(t_plan),
+               f"open loop, off the plan (ends {run.open_loop_error_deg:.3g} deg from the target)", "C3"),
+              (t, run.quaternion, followed.attitude_at(t),
+               f"closed loop, off the plan followed (ends {run.final_error_deg:.3g} deg from the target)", "C0"))
+    for times, quats, reference, label, colour in series:
+        gap = np.maximum(attitude_error_deg(quats, reference), 1e-9)
+        axes[1].plot(times, gap, "-", color=colour, label=label)
+    for k, corr in enumerate(getattr(run, "corrections", [])):
+        for ax in axes:
+            ax.axvline(corr["start_s"], color="0.6", linestyle=":", linewidth=1.0,
+                       label="correction" if k == 0 and ax is axes[1] else None)
+    axes[1].set_yscale("log")
+    _finish(axes[1], "", "attitude off the plan (deg)")
+    if run.replans:
+        times = np.array([r["time_s"] for r in run.replans])
+        ms = np.array([1000 * r["replan_s"] for r in run.replans])
+        ok = np.array([r["success"] for r in run.replans], bool)
+        axes[2].plot(times[ok], ms[ok], "o", color="C0", label="re-plan time")
+        if np.any(~ok):
+            axes[2].plot(times[~ok], ms[~ok], "x", color="C3", markersize=8, label="failed (plan kept)")
+        if run.settings.replan_hz > 0:
+            axes[2].axhline(1000 / run.settings.replan_hz, color="0.5", linestyle="--", linewidth=1.0,
+                            label=f"re-plan period ({run.settings.replan_hz:g} Hz)")
+        _finish(axes[2], "time (s)", "re-plan time (ms)")
+    else:
+        axes[2].text(0.5, 0.5, "open loop: no re-plans", ha="center", va="center", transform=axes[2].transAxes)
+        _finish(axes[2], "time (s)", "re-plan time (ms)", legend=False)
+    _title(fig, title)
+    return _save(fig, png_path)
+
+
+def plot_robustness(study, path: str | Path) -> Path:
+    """Final attitude errors open against closed loop (:class:`ocp.tools.studies.Robustness`): box and strip
+    plot on a log scale, and the closed loop's re-plan times."""
+    png_path = Path(path)
+    loops = list(study.errors)
+    fig = Figure(figsize=(9, 4.5), layout="constrained")
+    ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    data = [np.maximum(study.errors[loop], 1e-6) for loop in loops]
+    ax.boxplot(data, positions=range(1, len(loops) + 1), widths=0.5, showfliers=False)
+    jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
+    for k, values in enumerate(data, start=1):
+        ax.plot(k + jitter.uniform(-0.12, 0.12, len(values)), values, "o", color=f"C{k - 1}", alpha=0.6, markersize=4)
+        ax.annotate(f"median {np.median(values):.3g}\np90 {np.percentile(values, 90):.3g}", (k + 0.28, np.median(values)),
+                    fontsize=8, va="center")
+    ax.set_xticks(range(1, len(loops) + 1), loops)
+    ax.set_yscale("log")
+    ax.set_ylabel("final attitude error (deg)")
+    st = study.settings
+    ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM {100 * st['cm_error']:g} % "
+                 f"of link size; delay {1000 * st['delay_s']:g} ms, noise {st['noise_deg']:g} deg; "
+                 f"{st['samples']} samples", fontsize=9)
+    ax.grid(True, alpha=0.3, axis="y")
+    times = study.replan_times_s
+    if times.size:
+        bx.hist(1000 * times, bins=30, color="C1", alpha=0.8)
+        bx.axvline(1000 * np.median(times), color="k", linewidth=1.0, label=f"median {1000 * np.median(times):.0f} ms")
+        if st["replan_hz"] > 0:
+            bx.axvline(1000 / st["replan_hz"], color="0.5", linestyle="--", linewidth=1.0,
+                       label=f"period ({st['replan_hz']:g} Hz)")
+        bx.set_xlabel("re-plan time (ms)")
+        bx.set_ylabel("re-plans")
+        bx.legend(fontsize=8)
+    else:
+        bx.text(0.5, 0.5, "open loop only", ha="center", va="center", transform=bx.transAxes)
+        bx.set_axis_off()
+    return _save(fig, png_path)

@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = ["quat_from_euler_xyz", "euler_xyz_from_quat", "quat_to_matrix", "quat_from_matrix",
-           "attitude_error_deg", "axis_angle", "normalize_quat", "quat_multiply", "quat_conjugate"]
+           "attitude_error_deg", "axis_angle", "normalize_quat", "quat_multiply", "quat_conjugate", "quat_from_rotvec"]
 
 
 def normalize_quat(q) -> np.ndarray:
@@ -131,3 +131,16 @@ def axis_angle(q) -> np.ndarray:
     with np.errstate(invalid="ignore", divide="ignore"):
         factor = np.where(s > 1e-12, angle / np.where(s > 0, s, 1.0), 2.0 / np.maximum(q[:, 0], 1e-300))
     return q[:, 1:] * factor[:, None]
+
+
+def quat_from_rotvec(v) -> np.ndarray:
+    """Unit quaternions of rotation vectors (axis * angle, rad): (3,) -> (4,), (N, 3) -> (N, 4)."""
+    v = np.asarray(v, float)
+    w = np.atleast_2d(v)
+    angle = np.linalg.norm(w, axis=1)
+    half = 0.5 * angle
+    with np.errstate(invalid="ignore", divide="ignore"):
+        # sin(angle/2)/angle, with its series near zero
+        k = np.where(angle > 1e-8, np.sin(half) / np.where(angle > 0, angle, 1.0), 0.5 - angle ** 2 / 48.0)
+    q = np.hstack([np.cos(half)[:, None], w * k[:, None]])
+    return q[0] if v.ndim == 1 else q
