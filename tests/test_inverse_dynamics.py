@@ -117,6 +117,21 @@ def test_torques_match_pinocchio_rnea(spec):
         assert np.max(np.abs(wrench)) <= BASE_WRENCH_TOL * scale, f"{spec} config {k}: base wrench {wrench}"
 
 
+@pytest.mark.parametrize("spec", ["tree4", "solo12", "astronaut", "random:8:1:spatial"])
+def test_newton_euler_torques_equal_the_lagrangian_route(spec):
+    """``tau`` (Newton-Euler) against ``M(theta) ddtheta + bias`` (AD of the kinetic energy): two
+    derivations that share only the link kinematics, on trees and a long chain."""
+    robot = _robot(spec)
+    idyn = inverse_dynamics(robot)
+    j = robot.n_joints
+    rng = np.random.default_rng([11, j])
+    for _ in range(10):
+        th, dth, ddth = rng.uniform(-np.pi, np.pi, j), rng.normal(scale=3.0, size=j), rng.normal(scale=100.0, size=j)
+        ne = np.asarray(idyn.tau(th, dth, ddth)).ravel()
+        lagrange = np.asarray(idyn.mass_matrix(th)) @ ddth + np.asarray(idyn.bias(th, dth)).ravel()
+        assert np.max(np.abs(ne - lagrange)) <= 1e-12 * np.max(np.abs(lagrange))
+
+
 def test_tree_is_not_a_chain():
     # the tree's momentum map differs from the chain read off the same links (a meaningful case)
     tree = _tree_robot()

@@ -31,7 +31,7 @@ import numpy as np
 from ocp.model.robot import Robot
 
 __all__ = ["MomentumModel", "momentum_model", "base_angular_velocity", "quat_to_matrix_sx",
-           "axis_rotation_sx"]
+           "axis_rotation_sx", "solve_spd3"]
 
 
 def _skew(v) -> ca.SX:
@@ -109,7 +109,7 @@ class MomentumModel:
         return self.robot.n_joints
 
 
-def _solve_spd3(a, b) -> ca.SX:
+def solve_spd3(a, b) -> ca.SX:
     """``a^-1 b`` for a symmetric 3x3 ``a`` by its adjugate: a few dozen operations, where a
     symbolic QR (``ca.solve``) gives expressions (and their derivatives) several times larger."""
     a00, a01, a02, a11, a12, a22 = a[0, 0], a[0, 1], a[0, 2], a[1, 1], a[1, 2], a[2, 2]
@@ -162,7 +162,7 @@ def _build(robot: Robot) -> MomentumModel:
     a_mat = sum(inertia[i] + masses[i] * (ca.dot(rho[i], rho[i]) * eye - rho[i] @ rho[i].T)
                 for i in range(n))
     b_mat = -sum(inertia[i] @ jw[i] + masses[i] * _skew(rho[i]) @ jv[i] for i in range(n))
-    omega = _solve_spd3(a_mat, b_mat @ dtheta)
+    omega = solve_spd3(a_mat, b_mat @ dtheta)
 
     # Independent route for the checks: differentiate positions with CasADi, sum momenta.
     rho_all = ca.horzcat(*rho)
