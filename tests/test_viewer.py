@@ -30,7 +30,8 @@ needs_browser = pytest.mark.skipif((CHROMIUM is None or DRIVER is None) and not 
 @pytest.fixture(scope="module")
 def plans(tmp_path_factory):
     base = tmp_path_factory.mktemp("viewer")
-    return write_plan(base / "planar", "planar3", 1.23), write_plan(base / "spatial", "spatial4", 0.9)
+    return (write_plan(base / "planar", "planar3", 1.23), write_plan(base / "spatial", "spatial4", 0.9),
+            write_plan(base / "tree", "solo12", 0.8))
 
 
 @pytest.fixture(scope="module")
@@ -96,9 +97,10 @@ def _assert_clean(driver) -> None:
 
 
 @needs_browser
-@pytest.mark.parametrize("which, capsules", [("planar", False), ("spatial", False), ("spatial", True)])
+@pytest.mark.parametrize("which, capsules", [("planar", False), ("spatial", False), ("spatial", True), ("tree", False)])
 def test_viewer_draws_the_robot_and_it_moves(browser, plans, tmp_path, which, capsules):
-    directory = plans[0] if which == "planar" else plans[1]
+    """Chains with and without capsules, and a tree (solo12: 13 links, its own capsules)."""
+    directory = plans[("planar", "spatial", "tree").index(which)]
     plan = load_plan(directory)
     if capsules:
         plan = load_plan(directory, robot=with_capsules(plan.robot))
