@@ -844,7 +844,8 @@ def _run_gradient(args: argparse.Namespace) -> int:
     else:
         result = gradient.run_gradient(problem, params, initial_quaternion=q0, rate_hz=args.rate)
     result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start,
-                    tolerance_deg=args.tolerance, turn_axis=problem.turn_axis_world)
+                    tolerance_deg=args.tolerance, turn_axis=problem.turn_axis_world,
+                    clearance_margin=problem.collision_margin)
     extra = {"scenario": problem.name, "parameters_from": source, "wall_time_s": time.perf_counter() - started,
              "eta_final": result.verification.eta_final}
     if search is not None:

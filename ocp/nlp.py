@@ -11,19 +11,27 @@ Decision vector layout (written down once; :class:`Layout` is the only code comp
 k (first stage first). Physical values are ``x = sx * z`` and ``u = su * zu`` with per-row scale
 factors ``sx`` (nx,) and ``su`` (nu,).
 
-State ``x = [q (4), theta (j), dtheta (j)]``, plus ``ddtheta (j)`` with jerk control; control
-``u`` = ``ddtheta`` (acceleration control) or the jerk (jerk control), constant per interval.
-Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states per interval (the
-transcription's), ``j`` joints, ``nx = 4 + 2 j`` (``4 + 3 j`` with jerk control), ``nu = j``.
+State ``x = [q (4), theta (j), dtheta (j)]``, plus ``ddtheta (j)`` with jerk control. Control
+``u = [joint control (j), planes (np)]``, constant per interval: the joint control is
+``ddtheta`` (acceleration control) or the jerk (jerk control); the planes are the separating
+planes of the checked capsule pairs at the interval's ``ns + 1`` collocation points,
+``np = 4 P (ns + 1)`` for ``P`` pairs (order in :mod:`ocp.separation`; ``su = 1`` on them), and
+``np = 0`` for robots without capsules. Only the joint control enters the dynamics and the
+objective. Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states per interval
+(the transcription's), ``j`` joints, ``nx = 4 + 2 j`` (``4 + 3 j`` with jerk control),
+``nu = j + np``.
 
 Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), continuity
 ``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, and the terminal attitude as **3**
-equations, the vector part of ``conj(q_target) (x) q(T)``; then, for joints with a finite
-range, rows >= 0 that keep each interval's position polynomial inside the range between the
-points too (see ``_range_rows``), and for joints with a torque limit, rows >= 0 that keep the
-torque within it at every collocation point (``_torque_rows``). Start and end states (attitude, shape, rest) and every other limit are
-bounds on ``w`` at every mesh and stage point (rates are linear and accelerations constant per
-interval with acceleration control, so their bounds hold everywhere).
+equations, the vector part of ``conj(q_target) (x) q(T)``; then, per interval, rows >= 0: for
+joints with a finite range, rows that keep each interval's position polynomial inside the range
+between the points too (see ``_range_rows``), for joints with a torque limit, rows that keep the
+torque within it at every collocation point (``_torque_rows``), and for robots with capsules,
+the separating-plane rows of every checked pair at every collocation point
+(:class:`ocp.separation.Separation`). Start and end states (attitude, shape, rest) and every
+other limit are bounds on ``w`` at every mesh and stage point (rates are linear and
+accelerations constant per interval with acceleration control, so their bounds hold
+everywhere).
 """
 
 from __future__ import annotations
@@ -35,13 +43,15 @@ from dataclasses import dataclass
 import casadi as ca
 import numpy as np
 
+from ocp.model.collision import CapsulePairs
 from ocp.model.dynamics import momentum_model
 from ocp.model.inverse_dynamics import inverse_dynamics
 from ocp.problem import ReorientationProblem
+from ocp.separation import Separation, checked_pairs, separation_of
 from ocp.transcription import Transcription
 
 __all__ = ["Layout", "NLP", "build_nlp", "dynamics_function", "interval_function", "state_box", "scales",
-           "terminal_attitude", "sample_mesh", "Q_BOUND", "RANGE_MARGIN"]
+           "terminal_attitude", "sample_mesh", "separation", "point_angles", "Q_BOUND", "RANGE_MARGIN"]
 
 Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
 # Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
@@ -59,7 +69,11 @@ def _nlp_ranges(problem: ReorientationProblem) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Layout:
-    """Sizes and scales of the decision vector, with the one pack/unpack pair."""
+    """Sizes and scales of the decision vector, with the one pack/unpack pair.
+
+    ``nu`` and ``su`` cover the whole control ``[joint control, planes]``; ``separation`` is
+    the problem's :class:`~ocp.separation.Separation` (None without capsule pairs).
+    """
 
     n_intervals: int
     n_stage: int
@@ -68,6 +82,17 @@ class Layout:
     free_time: bool
     sx: np.ndarray
     su: np.ndarray
+    separation: Separation | None = None
+
+    @property
+    def n_planes(self) -> int:
+        """Plane variables per interval (``np``)."""
+        return 0 if self.separation is None else self.separation.size
+
+    @property
+    def n_joint_controls(self) -> int:
+        """Joint controls per interval (``j``)."""
+        return self.nu - self.n_planes
 
     @property
     def size(self) -> int:
@@ -75,7 +100,7 @@ class Layout:
         return int(self.free_time) + self.nx * (n + 1) + self.nx * ns * n + self.nu * n
 
     def split(self, w):
-        """Symbolic or numeric views ``(T or None, Zs, Zc, Zu)`` of a decision vector."""
+        """Symbolic or numeric views ``(T or None, Zs, Zc, Zu)`` of a decision vector (``Zu`` whole, (nu, N))."""
         n, ns, nx, nu = self.n_intervals, self.n_stage, self.nx, self.nu
         i = int(self.free_time)
         t = w[0] if self.free_time else None
@@ -86,7 +111,8 @@ class Layout:
         zu = ca.reshape(w[i:i + nu * n], nu, n)
         return t, zs, zc, zu
 
-    def pack(self, duration: float, states: np.ndarray, stages: np.ndarray, controls: np.ndarray) -> np.ndarray:
+    def pack(self, duration: float, states: np.ndarray, stages: np.ndarray, controls: np.ndarray,
+             planes: np.ndarray | None = None) -> np.ndarray:
         """Physical values -> scaled ``w``.
 
         Parameters
@@ -94,8 +120,16 @@ class Layout:
         duration : float
         states : (nx, N + 1)
         stages : (nx, ns, N)  stage states per interval
-        controls : (nu, N)
+        controls : (j, N) joint controls, or (nu, N) the whole control (planes included)
+        planes : (np, N), optional
+            With joint controls only: the planes; by default those of the configurations at the
+            collocation points (:meth:`ocp.separation.Separation.initial`).
         """
+        controls = np.asarray(controls, float)
+        if self.n_planes and controls.shape[0] != self.nu:
+            if planes is None:
+                planes = self.separation.initial(point_angles(states, stages, self.n_joint_controls))
+            controls = np.vstack([controls, planes])
         zs = states / self.sx[:, None]
         zc = (stages / self.sx[:, None, None]).reshape(self.nx * self.n_stage, self.n_intervals, order="F")
         zu = controls / self.su[:, None]
@@ -104,13 +138,27 @@ class Layout:
         return np.concatenate(parts)
 
     def unpack(self, w: np.ndarray, fixed_duration: float | None = None):
-        """Scaled ``w`` -> ``(T, states (nx, N+1), stages (nx, ns, N), controls (nu, N))``."""
+        """Scaled ``w`` -> ``(T, states (nx, N+1), stages (nx, ns, N), controls (j, N))``: the joint
+        controls only (:meth:`planes` has the rest)."""
         t, zs, zc, zu = self.split(ca.DM(w))
         duration = float(t) if self.free_time else float(fixed_duration)
         states = np.asarray(zs) * self.sx[:, None]
         stages = np.asarray(zc).reshape(self.nx, self.n_stage, self.n_intervals, order="F") * self.sx[:, None, None]
         controls = np.asarray(zu) * self.su[:, None]
-        return duration, states, stages, controls
+        return duration, states, stages, controls[:self.n_joint_controls]
+
+    def planes(self, w: np.ndarray) -> np.ndarray:
+        """The plane variables (np, N) of scaled ``w`` (physical values; order in :mod:`ocp.separation`)."""
+        zu = np.asarray(self.split(ca.DM(w))[3])
+        return zu[self.n_joint_controls:] * self.su[self.n_joint_controls:, None]
+
+
+def point_angles(states: np.ndarray, stages: np.ndarray, j: int) -> np.ndarray:
+    """Joint angles (ns + 2, N, j) of every interval at its collocation points (mesh point, then
+    stages) and at its end (the next mesh point)."""
+    n = stages.shape[2]
+    pts = np.concatenate([states[:, None, :n], stages, states[:, None, 1:n + 1]], axis=1)   # (nx, ns + 2, N)
+    return pts[4:4 + j].transpose(1, 2, 0)
 
 
 @dataclass
@@ -130,6 +178,10 @@ class NLP:
     wrap_turns: np.ndarray      # final shape = start + 2 pi * wrap_turns
     build_time_s: float
     interval: ca.Function       # (x0, vec(xc), u, h) -> (defects, x_end, energy, acc, jerk, range rows), SX
+
+    @property
+    def separation(self) -> Separation | None:
+        return self.layout.separation
 
     @property
     def n_intervals(self) -> int:
@@ -180,25 +232,42 @@ def terminal_attitude(q, q_target: np.ndarray):
     return tw * q[1:4] - q[0] * tv - ca.cross(tv, q[1:4])
 
 
+def separation(problem: ReorientationProblem, transcription: Transcription,
+               pairs: CapsulePairs | None = None) -> Separation | None:
+    """The separating planes of ``problem`` on ``transcription``'s intervals for ``pairs`` (default:
+    every pair its joint ranges can bring within the margin, :func:`ocp.separation.checked_pairs`);
+    None without any."""
+    if pairs is None:
+        pairs = checked_pairs(problem.robot, problem.limits.position, problem.collision_margin)
+    return separation_of(problem.robot, problem.collision_margin, transcription.n_stage + 1, pairs,
+                         end_is_point=bool(transcription.tau[-1] == 1.0))
+
+
 def interval_function(problem: ReorientationProblem, transcription: Transcription,
-                      f: ca.Function | None = None) -> ca.Function:
+                      f: ca.Function | None = None, pairs: CapsulePairs | None = None) -> ca.Function:
     """One mesh interval as an SX function (mapped over the intervals by every NLP builder).
 
     ``(x0 (nx,), vec(xc) (nx ns,), u (nu,), h) -> (defects / sx (nx ns,), x_end (nx,), energy,
     acceleration, jerk, range rows (nr,))``: the transcription's defects scaled by the state
-    scales, the interval's end state, its three quadrature terms, and the rows >= 0 that keep
-    range-limited joints inside their range between the points (:func:`_range_rows`).
+    scales, the interval's end state, its three quadrature terms, and the rows >= 0: those that
+    keep range-limited joints inside their range between the points (:func:`_range_rows`), the
+    torque rows (:func:`_torque_rows`) and the separating-plane rows (:mod:`ocp.separation`).
+    ``u = [joint control (j), planes (np)]``; the dynamics and the objective use the joint
+    control only. ``pairs``: the capsule pairs with planes (default: :func:`separation`'s).
     """
     f = f or dynamics_function(problem)
     j = problem.n_joints
-    nx, nu = f.size1_in(0), f.size1_in(1)
+    nx, nj = f.size1_in(0), f.size1_in(1)
     ns = transcription.n_stage
     sx, _ = scales(problem)
+    planes = separation(problem, transcription, pairs)
+    n_planes = 0 if planes is None else planes.size
     x0 = ca.SX.sym("x0", nx)
     xc = ca.SX.sym("xc", nx, ns)
-    u = ca.SX.sym("u", nu)
+    u = ca.SX.sym("u", nj + n_planes)
+    uj = u[:nj]
     h = ca.SX.sym("h")
-    defects = transcription.defects(f, x0, xc, u, h) / ca.DM(sx)
+    defects = transcription.defects(f, x0, xc, uj, h) / ca.DM(sx)
     x_end = transcription.end_state(x0, xc)
     pts = ca.horzcat(x0, xc)
     wq = ca.DM(transcription.quadrature)
@@ -206,17 +275,19 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     energy = h * ca.sum2(ca.sum1(dth ** 2) * wq.T)
     if problem.control == "jerk":
         acc_sq = h * ca.sum2(ca.sum1(pts[4 + 2 * j:4 + 3 * j, :] ** 2) * wq.T)
-        jerk_sq = h * ca.sumsqr(u)
+        jerk_sq = h * ca.sumsqr(uj)
     else:
-        acc_sq = h * ca.sumsqr(u)
+        acc_sq = h * ca.sumsqr(uj)
         jerk_sq = ca.SX(0)
-    range_rows = ca.vertcat(_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, u))
+    rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj)]
+    if planes is not None:
+        rows.append(planes.rows([pts[4:4 + j, p] for p in range(ns + 1)] + [x_end[4:4 + j]], u[nj:]))
     return ca.Function("interval", [x0, ca.vec(xc), u, h],
-                       [ca.vec(defects), x_end, energy, acc_sq, jerk_sq, range_rows])
+                       [ca.vec(defects), x_end, energy, acc_sq, jerk_sq, ca.vertcat(*rows)])
 
 
 def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_intervals: int,
-              wrap_turns: np.ndarray | None = None) -> NLP:
+              wrap_turns: np.ndarray | None = None, pairs: CapsulePairs | None = None) -> NLP:
     """Transcribe ``problem`` on ``n_intervals`` equal intervals.
 
     Parameters
@@ -224,16 +295,23 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     wrap_turns : ndarray of int, shape (j,), optional
         For ``wrap`` joints: the final angle is ``start + 2 pi * wrap_turns`` (chosen from the
         initial guess); zero elsewhere.
+    pairs : CapsulePairs, optional
+        The capsule pairs kept apart by separating planes (default: every pair the joint ranges
+        can bring within the margin; the planner passes its working set,
+        :class:`ocp.separation.WorkingPairs`).
     """
     started = time.perf_counter()
     j = problem.n_joints
     n = int(n_intervals)
     f = dynamics_function(problem)
-    nx, nu = f.size1_in(0), f.size1_in(1)
+    nx = f.size1_in(0)
     ns = transcription.n_stage
     sx, su = scales(problem)
-    layout = Layout(n, ns, nx, nu, not problem.is_fixed_duration, sx, su)
-    interval = interval_function(problem, transcription, f)
+    planes = separation(problem, transcription, pairs)
+    if planes is not None:
+        su = np.concatenate([su, np.ones(planes.size)])
+    layout = Layout(n, ns, nx, su.size, not problem.is_fixed_duration, sx, su, planes)
+    interval = interval_function(problem, transcription, f, pairs)
     mapped = interval.map(n, "serial")
 
     w = ca.MX.sym("w", layout.size)
@@ -324,12 +402,15 @@ def _torque_rows(problem: ReorientationProblem, pts, u) -> ca.SX:
     return ca.vertcat(*rows)
 
 
-def state_box(problem: ReorientationProblem) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def state_box(problem: ReorientationProblem, planes: Separation | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Physical bounds of every state and control as the NLP enforces them.
 
     Returns ``lo, hi`` (nx,) for the state ``[q, theta, dtheta (, ddtheta)]`` (the quaternion
     in the loose box +-:data:`Q_BOUND`, joint ranges tightened by :data:`RANGE_MARGIN`) and
-    ``ulim`` (nu,), the control's bound (acceleration or jerk limit; ``inf`` when free).
+    ``ulim``, the control's symmetric bound: (j,), the acceleration or jerk limit (``inf`` when
+    free); with ``planes`` the whole control's (nu,), the planes' bounds
+    (:meth:`ocp.separation.Separation.bound`) appended.
     """
     lim = problem.limits
     jerk = problem.control == "jerk"
@@ -340,14 +421,17 @@ def state_box(problem: ReorientationProblem) -> tuple[np.ndarray, np.ndarray, np
         ulim = problem.jerk_limit if problem.jerk_limit is not None else np.full(problem.n_joints, np.inf)
     else:
         ulim = lim.acceleration
-    return lo, hi, np.asarray(ulim, float)
+    ulim = np.asarray(ulim, float)
+    if planes is not None:
+        ulim = np.concatenate([ulim, planes.bound()])
+    return lo, hi, ulim
 
 
 def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Physical bounds on every state, stage and control, packed and scaled like ``w``."""
     j, n, ns = problem.n_joints, layout.n_intervals, layout.n_stage
     jerk = problem.control == "jerk"
-    lo, hi, ulim = state_box(problem)
+    lo, hi, ulim = state_box(problem, layout.separation)
     s_lo = np.tile(lo[:, None], (1, n + 1))
     s_hi = np.tile(hi[:, None], (1, n + 1))
     start = np.concatenate([problem.initial_quaternion, problem.joint_start, np.zeros(j)] + ([np.zeros(j)] if jerk else []))

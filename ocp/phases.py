@@ -13,6 +13,9 @@ Layout of one phase (written down once; :class:`Phase` is the only code computin
 
     [ T (1,), vec(Zs) (nx, n + 1), vec(Zc) (nx ns, n), vec(Zu) (nu, n) ]     scaled like ocp.nlp
 
+with the control ``u = [joint control (j), planes (np)]`` of :mod:`ocp.nlp` (the separating
+planes of robots with capsules, ``np = 0`` without).
+
 and the decision vector is the phases' blocks in the order they were added, then any extra
 variables (:meth:`MultiPhaseNLP.add_variable`). Every phase's attitude state starts from the
 identity (bounds), so it integrates the body-frame rotation of that phase alone: the attitude
@@ -29,8 +32,9 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
-from ocp.nlp import dynamics_function, interval_function, sample_mesh, scales, state_box
+from ocp.nlp import dynamics_function, interval_function, point_angles, sample_mesh, scales, separation, state_box
 from ocp.problem import ReorientationProblem
+from ocp.separation import Separation
 from ocp.transcription import Transcription
 
 __all__ = ["Phase", "MultiPhaseNLP", "PhaseSolution", "PhaseSolver", "IDENTITY"]
@@ -53,8 +57,11 @@ class Phase:
     states : casadi.MX, shape (nx, n + 1)
     stages : casadi.MX, shape (nx ns, n)
     controls : casadi.MX, shape (nu, n)
+        The whole control, planes included.
     energy, acceleration, jerk : casadi.MX
         The phase's objective terms (quadrature sums).
+    separation : Separation or None
+        The separating planes (their variables are the controls' last rows).
     """
 
     name: str
@@ -70,6 +77,11 @@ class Phase:
     energy: Any = field(repr=False)
     acceleration: Any = field(repr=False)
     jerk: Any = field(repr=False)
+    separation: Separation | None = field(default=None, repr=False)
+
+    @property
+    def n_joint_controls(self) -> int:
+        return self.nu - (0 if self.separation is None else self.separation.size)
 
     @property
     def size(self) -> int:
@@ -81,7 +93,8 @@ class Phase:
         return self.offset + 1 + column * self.nx + np.arange(self.nx)
 
     def split(self, w: np.ndarray, sx: np.ndarray, su: np.ndarray) -> tuple[float, np.ndarray, np.ndarray, np.ndarray]:
-        """Physical ``(T, states (nx, n+1), stages (nx, ns, n), controls (nu, n))`` of this phase in ``w``."""
+        """Physical ``(T, states (nx, n+1), stages (nx, ns, n), controls (j, n))`` of this phase in ``w``:
+        the joint controls only."""
         nx, ns, nu, n = self.nx, self.ns, self.nu, self.n
         block = np.asarray(w, float)[self.offset:self.offset + self.size]
         duration = float(block[0])
@@ -91,11 +104,19 @@ class Phase:
         stages = block[i:i + nx * ns * n].reshape(nx * ns, n, order="F").reshape(nx, ns, n, order="F") * sx[:, None, None]
         i += nx * ns * n
         controls = block[i:i + nu * n].reshape(nu, n, order="F") * su[:, None]
-        return duration, states, stages, controls
+        return duration, states, stages, controls[:self.n_joint_controls]
 
     def pack(self, duration: float, states: np.ndarray, stages: np.ndarray, controls: np.ndarray,
              sx: np.ndarray, su: np.ndarray) -> np.ndarray:
-        """Physical values -> this phase's scaled block (size,)."""
+        """Physical values -> this phase's scaled block (size,).
+
+        ``controls`` is the whole control (nu, n), or the joint controls (j, n): the planes are
+        then those of the configurations at the collocation points (as in :meth:`ocp.nlp.Layout.pack`).
+        """
+        controls = np.asarray(controls, float)
+        if self.separation is not None and controls.shape[0] != self.nu:
+            planes = self.separation.initial(point_angles(states, stages, self.n_joint_controls))
+            controls = np.vstack([controls, planes])
         zs = states / sx[:, None]
         zc = (stages / sx[:, None, None]).reshape(self.nx * self.ns, self.n, order="F")
         zu = controls / su[:, None]
@@ -165,10 +186,15 @@ class MultiPhaseNLP:
         self.problem = problem
         self.transcription = transcription
         self.f = dynamics_function(problem)
-        self.interval = interval_function(problem, transcription, self.f)
+        self.separation = separation(problem, transcription)
+        self.interval = interval_function(problem, transcription, self.f, None if self.separation is None
+                                          else self.separation.pairs)
         self.sx, self.su = scales(problem)
-        self.lo, self.hi, self.ulim = state_box(problem)
-        self.nx, self.nu, self.ns = self.f.size1_in(0), self.f.size1_in(1), transcription.n_stage
+        self.lo, self.hi, self.ulim = state_box(problem, self.separation)
+        if self.separation is not None:
+            self.su = np.concatenate([self.su, np.ones(self.separation.size)])
+        # nu: the whole control (joint control and planes), as the interval function takes it
+        self.nx, self.nu, self.ns = self.f.size1_in(0), self.interval.size1_in(2), transcription.n_stage
         self.phases: list[Phase] = []
         self.blocks: list[tuple[str, Any, int]] = []   # g in order: ("phase", Phase, rows) or ("extra", expr, rows)
         self._symbols: list = []                        # every decision symbol, in w order
@@ -200,7 +226,7 @@ class MultiPhaseNLP:
         controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
         dfc, xend, e_k, a_k, j_k, rows = self.interval.map(n, "serial")(states[:, :n], stages, controls, t / n)
         phase = Phase(name, n, self.size, nx, ns, nu, t, states, stages, controls,
-                      ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k))
+                      ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k), self.separation)
         s_lo = np.tile(self.lo[:, None], (1, n + 1))
         s_hi = np.tile(self.hi[:, None], (1, n + 1))
         s_lo[0:4, 0] = s_hi[0:4, 0] = IDENTITY

@@ -16,8 +16,9 @@ from typing import Literal, Mapping
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.result import Limits
+from ocp.model.collision import DEFAULT_MARGIN
 from ocp.model.robot import Robot
+from ocp.result import Limits
 from ocp.simulate import Pointing
 
 __all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder"]
@@ -55,6 +56,9 @@ class ReorientationProblem:
     pointing : Pointing or None
         The thesis's eta vectors, for reports and baselines.
     name : str
+    collision_margin : float
+        Smallest distance (m) kept between checked capsules (robots with capsules only), in the
+        NLP and in verification; 0 allows touching.
     """
 
     robot: Robot
@@ -69,6 +73,7 @@ class ReorientationProblem:
     wrap: np.ndarray | None = None
     pointing: Pointing | None = None
     name: str = "problem"
+    collision_margin: float = DEFAULT_MARGIN
 
     def __post_init__(self) -> None:
         j = self.robot.n_joints
@@ -133,6 +138,11 @@ class ReorientationProblem:
             k = int(np.argmax(wrap & finite)) + 1
             raise InputError(f"joint {k} has position limits, so it cannot wrap by 2 pi", field="wrap")
         set_(self, "wrap", wrap)
+        margin = self.collision_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
+                             field="collision_margin")
+        set_(self, "collision_margin", float(margin))
 
     @property
     def n_joints(self) -> int:

@@ -20,6 +20,7 @@ Format (every key but ``robot`` and one target attitude is optional)::
     control = "acceleration"        # or "jerk"
     jerk_limit = 5000.0             # a number or one per joint, rad/s^3 (control = "jerk")
     wrap = false                    # a bool or one per joint: continuous joints may end 2 pi off
+    collision_margin = 0.005        # m kept between checked capsules (robots with capsules), >= 0
 
     [pointing]                      # the thesis's eta vectors (eq. 2.4), one 3-vector per link
     body = [[0, 1, 0], [0, 1, 0], [0, 1, 0]]       # s_ir, each in its link's frame
@@ -50,6 +51,7 @@ from typing import Any
 import numpy as np
 
 from ocp.errors import InputError, RobotFileError
+from ocp.model.collision import DEFAULT_MARGIN
 from ocp.problem import OBJECTIVE_TERMS, ReorientationProblem
 from ocp.result import Limits
 from ocp.model.robot import Robot, builtin_names, builtin_robots, load_robot, lock_joints, read_named_toml
@@ -60,7 +62,7 @@ __all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "default_poin
 
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
-             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked"}
+             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin"}
 _POINTING_KEYS = {"body", "target"}
 _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
@@ -146,6 +148,8 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     if "jerk_limit" in data:
         jerk_limit = _per_joint(data["jerk_limit"], j, "jerk_limit", fail, "rad/s^3")
     wrap = _wrap(data.get("wrap", False), j, fail)
+    margin = _number(data["collision_margin"], "collision_margin", fail) if "collision_margin" in data \
+        else DEFAULT_MARGIN
 
     if "pointing" in data:
         pointing = _pointing(data["pointing"], n, fail)
@@ -156,7 +160,7 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
         return ReorientationProblem(robot=robot, initial_quaternion=q0, target_quaternion=q1,
                                     joint_start=start, limits=limits, duration=duration,
                                     objective=objective, control=control, jerk_limit=jerk_limit,
-                                    wrap=wrap, pointing=pointing, name=name)
+                                    wrap=wrap, pointing=pointing, name=name, collision_margin=margin)
     except RobotFileError:
         raise
     except InputError as exc:

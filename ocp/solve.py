@@ -27,6 +27,7 @@ from ocp.nlp import NLP, build_nlp, sample_mesh
 from ocp.problem import ReorientationProblem
 from ocp.reachability import check_reachable
 from ocp.result import Result
+from ocp.separation import WorkingPairs
 from ocp.transcription import make_transcription
 from ocp.verify import DEFAULT_TOLERANCE_DEG, verify
 from ocp.warmstart import make_guesses
@@ -348,6 +349,9 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     transcription = make_transcription(settings.transcription, settings.degree)
     started = time.perf_counter()
     guesses = make_guesses(problem, guess, settings.seed, progress)
+    working = WorkingPairs(problem)     # capsule pairs with separating planes (ocp/separation.py)
+    for candidate in guesses:
+        working.extend(candidate.theta)
     guess_time = time.perf_counter() - started
 
     build_time, solve_time, iterations = 0.0, 0.0, 0
@@ -359,7 +363,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
             turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
-        nlp = build_nlp(prob, transcription, n, turns)
+        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs)
         build_time += nlp.build_time_s
         w0 = guess_to_w(nlp, start, duration)
         run_settings = settings
@@ -375,6 +379,12 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
                         "setup_time_s": sol.setup_time_s, "duration": sol.duration, "label": label})
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
             f"T = {sol.duration:.4g} s ({sol.solve_time_s:.2f} s)")
+        added = working.extend(sol.sample(np.linspace(0.0, sol.duration, 2000))[1]) if len(working.checked) else 0
+        if added and sol.success:
+            # from the same start: this solution may already pass a link through one of the new pairs
+            say(f"{label}: {added} more capsule pairs come within {1000 * working.threshold:.0f} mm; "
+                f"solving again with {len(working)} of {len(working.checked)}")
+            return run(n, start, duration, f"{label} (+{added} pairs)", fixed, turns)
         return sol
 
     sol, start_guess = None, guesses[0]
@@ -531,4 +541,5 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
                     solve_time_s=solve_time_s, objective=objective, interpolant=interpolant,
                     torque=joint_torques(problem.robot, th, dth, ddth))
     return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world)
+                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
+                  clearance_margin=problem.collision_margin)

@@ -96,6 +96,11 @@ class CapsulePairs:
     def __len__(self) -> int:
         return len(self.radii)
 
+    def select(self, keep) -> "CapsulePairs":
+        """The pairs where ``keep`` (a boolean mask or indices) says so, in order."""
+        return CapsulePairs(*(np.asarray(getattr(self, f))[keep] for f in
+                              ("links", "a0", "a1", "b0", "b1", "radii", "radius_a", "radius_b")))
+
 
 def capsule_pairs(robot: Robot) -> CapsulePairs:
     """The capsule pairs of :func:`collision_pairs` (every capsule of one link against every

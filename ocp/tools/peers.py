@@ -53,6 +53,7 @@ from typing import Any, Callable
 import casadi as ca
 import numpy as np
 
+from ocp.model.collision import capsule_pairs
 from ocp.model.dynamics import momentum_model
 from ocp.errors import InputError
 from ocp.guess import Guess, guess_to_w
@@ -123,6 +124,9 @@ def _check_supported(problem: ReorientationProblem) -> None:
         raise InputError("the rockit comparison covers acceleration control only", field="control")
     if np.any(problem.wrap):
         raise InputError("the rockit comparison does not cover wrapping joints", field="wrap")
+    if len(capsule_pairs(problem.robot)):
+        raise InputError("the rockit comparison does not cover self-collision constraints (a robot with capsules)",
+                         field="robot")
 
 
 def start_point(problem: ReorientationProblem, guess: Guess, n_intervals: int) -> StartPoint:
@@ -180,7 +184,7 @@ def rockit_ocp(problem: ReorientationProblem, start: StartPoint, settings: Solve
     _check_supported(problem)
     settings = settings or SolverSettings()
     j, n = problem.n_joints, start.n_intervals
-    sx, su = start.nlp.layout.sx, start.nlp.layout.su
+    sx, su = start.nlp.layout.sx, start.nlp.layout.su[:j]
     lim = problem.limits
 
     free = not problem.is_fixed_duration

@@ -18,6 +18,7 @@ from ocp.errors import InputError, ReorientError
 from ocp.gait import cached_gait
 from ocp.gaitplan import GaitPlanSettings, plan_gait
 from ocp.guess import Guess
+from ocp.separation import checked_pairs
 from ocp.warmstart.registry import Request, register
 
 __all__ = ["gait_guess", "gait_cycles", "prefers_gait", "AUTO_GAIT_CYCLES"]
@@ -34,8 +35,18 @@ def gait_cycles(problem) -> float:
 
 
 def prefers_gait(problem) -> bool:
-    """Whether ``auto`` should use the gait family: acceleration control, and a turn of many cycles."""
+    """Whether ``auto`` should use the gait family: acceleration control, and a turn of many cycles.
+
+    Not for robots with capsule pairs to keep apart: deciding needs the fastest-gait search
+    (six starts of a periodic NLP), whose separating planes cover every checked pair (the
+    rest-to-rest planner keeps only the pairs that come near, :class:`ocp.separation.WorkingPairs`).
+    Measured on solo12's first run: about 10 minutes without any planes, and unfinished after 19
+    minutes with planes on its 120 capsule pairs. The loops family (whose loops keep the capsules
+    apart) is ``auto`` there; ``--warm-start gait`` still works.
+    """
     if problem.control != "acceleration":
+        return False
+    if len(checked_pairs(problem.robot, problem.limits.position, problem.collision_margin)):
         return False
     try:
         return gait_cycles(problem) >= AUTO_GAIT_CYCLES

@@ -14,6 +14,12 @@ repetitions; IPOPT removes it (penalising the tilt in the search was tried: on p
 tied to the turn, and the search only got slower). The loop is then repeated, scaled to land on the target angle,
 and given rest-to-rest ramps. Big loops where the robot's connection is strong are what
 time-optimal solutions look like, so this start lands IPOPT near good optima.
+
+For robots with collision capsules the loop must also keep its capsules apart: rows
+``min over the checked pairs of the clearance >= margin`` at :data:`CLEARANCE_SAMPLES` points of
+the loop (the repeated loop is the same path, shrunk toward the start shape). A start that
+passes one link through another would have to be repaired by IPOPT, which cannot move a link
+around another one continuously; it may only push it through.
 """
 
 from __future__ import annotations
@@ -29,6 +35,8 @@ from scipy.optimize import brentq, minimize
 from ocp.compiled import maybe_compiled
 from ocp.errors import ReorientError
 from ocp.guess import Guess, guess_from_arrays
+from ocp.model.collision import CapsulePairs, capsule_pairs, capsule_points, segment_distance
+from ocp.model.dynamics import momentum_model
 from ocp.model.robot import Robot
 from ocp.model.rotations import quat_multiply, quat_to_matrix
 from ocp.periodic import cycle_integrator, cycle_rk4, twist_angle, twist_angle_sx
@@ -38,6 +46,7 @@ from ocp.warmstart.registry import Request, register
 __all__ = ["FourierLoop", "search_loop", "plan_loops", "loops_guess"]
 
 COEF_BOUND = math.pi   # |a_h,i|, |b_h,i| <= pi: loops wider than a turn repeat the connection
+CLEARANCE_SAMPLES = 128  # points of one loop where its capsules must clear the margin
 
 
 @dataclass(frozen=True)
@@ -150,9 +159,12 @@ def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int =
 
 
 class _LoopSearch:
-    """SLSQP pieces over ``x = [vec(a), vec(b), w]``: the loop's turn and the limit rows."""
+    """SLSQP pieces over ``x = [vec(a), vec(b), w]``: the loop's turn and the limit rows (and the
+    clearance rows when ``margin`` is given and the robot has capsule pairs)."""
 
-    def __init__(self, robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, harmonics: int):
+    def __init__(self, robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, harmonics: int,
+                 margin: float | None = None):
+        self.robot = robot
         self.j, self.harmonics = robot.n_joints, harmonics
         self.limits, self.theta0 = limits, theta0
         self.axis = np.asarray(axis_body, float) / np.linalg.norm(axis_body)
@@ -167,6 +179,61 @@ class _LoopSearch:
         self._cache: tuple[bytes, tuple[float, np.ndarray]] | None = None
         self.bounds = [(-COEF_BOUND, COEF_BOUND)] * self.n + [(1e-3, 1e3)]
         self.rows = self._limit_rows()
+        self.pairs: CapsulePairs | None = None
+        self.margin = margin
+        if margin is not None and len(capsule_pairs(robot)):
+            self._clearance_setup(robot)
+            self.rows.append({"type": "ineq", "fun": lambda x: self.clearance(x)[0] - margin,
+                              "jac": lambda x: self.clearance(x)[1]})
+
+    def _clearance_setup(self, robot: Robot) -> None:
+        self.pairs = capsule_pairs(robot)
+        k = CLEARANCE_SAMPLES
+        model = momentum_model(robot)
+        self._poses = (model.rotations.map(k), model.positions.map(k))
+        self._moves = np.array([robot.subtree(i) for i in range(self.j)]).reshape(self.j, robot.n_links)
+        phase = np.linspace(0.0, 2 * math.pi, k, endpoint=False)
+        h = np.arange(1, self.harmonics + 1)[None, :]
+        self._basis = (1 - np.cos(h * phase[:, None]), np.sin(h * phase[:, None]))       # (K, H) each
+        self._clear_cache: tuple[bytes, tuple[np.ndarray, np.ndarray]] | None = None
+
+    def clearance(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Smallest capsule clearance (m) at each of :data:`CLEARANCE_SAMPLES` points of the loop ``x``
+        (K,), and its Jacobian (K, len(x)): that of the closest pair at each point, whose distance
+        changes with joint ``i`` as the closest points move about its axis (the closest-point
+        parameters stay put to first order)."""
+        key = x[:self.n].tobytes()
+        if self._clear_cache is not None and self._clear_cache[0] == key:
+            return self._clear_cache[1]
+        a, b = _unpack(x[:self.n], self.harmonics, self.j)
+        cos_b, sin_b = self._basis
+        theta = self.theta0 + cos_b @ a + sin_b @ b                                         # (K, j)
+        k, n_links = len(theta), self.robot.n_links
+        rot = np.asarray(self._poses[0](theta.T), float).reshape(3, k, n_links, 3).transpose(1, 2, 0, 3)
+        pos = np.asarray(self._poses[1](theta.T), float).reshape(3, k, n_links).transpose(1, 2, 0)
+        a0, a1, b0, b1 = capsule_points(self.pairs, rot, pos)
+        dist, s, t = segment_distance(a0, a1, b0, b1)
+        values = dist - self.pairs.radii                                                    # (K, P)
+        rows = np.arange(k)
+        worst = np.argmin(values, axis=1)
+        pa = a0[rows, worst] + s[rows, worst, None] * (a1[rows, worst] - a0[rows, worst])   # (K, 3)
+        pb = b0[rows, worst] + t[rows, worst, None] * (b1[rows, worst] - b0[rows, worst])
+        d = dist[rows, worst]
+        u = (pa - pb) / np.where(d > 1e-12, d, np.inf)[:, None]
+        la, lb = self.pairs.links[worst, 0], self.pairs.links[worst, 1]
+        grad = np.zeros((k, self.j))
+        for i, jt in enumerate(self.robot.joints):
+            axis = rot[:, jt.parent] @ jt.axis                                              # (K, 3), body frame
+            pivot = pos[:, jt.parent] + rot[:, jt.parent] @ jt.at_parent
+            grad[:, i] = (np.einsum("ki,ki->k", u, np.cross(axis, pa - pivot)) * self._moves[i, la]
+                          - np.einsum("ki,ki->k", u, np.cross(axis, pb - pivot)) * self._moves[i, lb])
+        # theta_i = theta0_i + sum_h a_hi (1 - cos h phi) + b_hi sin h phi
+        jac = np.zeros((k, len(x)))
+        jac[:, :self.n] = np.concatenate([(cos_b[:, :, None] * grad[:, None, :]).reshape(k, -1),
+                                          (sin_b[:, :, None] * grad[:, None, :]).reshape(k, -1)], axis=1)
+        out = (values[rows, worst], jac)
+        self._clear_cache = (key, out)
+        return out
 
     def turn(self, x: np.ndarray) -> tuple[float, np.ndarray]:
         """Turn of one loop about the axis (rad) and its gradient w.r.t. ``[vec(a), vec(b)]``."""
@@ -201,14 +268,16 @@ class _LoopSearch:
 
 
 def search_loop(robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.ndarray, direction: float,
-                harmonics: int = 1, starts: int = 4, seed: int = 0) -> FourierLoop:
+                harmonics: int = 1, starts: int = 4, seed: int = 0, margin: float | None = None) -> FourierLoop:
     """Best single loop (``loops = 1``) for turning toward ``direction`` about ``axis_body``.
 
-    Maximises the turn rate ``w * turn`` within the limits.
+    Maximises the turn rate ``w * turn`` within the limits; with ``margin`` (m), on a robot with
+    capsules, among the loops whose capsules stay that far apart (module docstring), when any
+    start finds one.
     """
     j = robot.n_joints
     rng = np.random.default_rng(seed)
-    ls = _LoopSearch(robot, limits, theta0, axis_body, harmonics)
+    ls = _LoopSearch(robot, limits, theta0, axis_body, harmonics, margin)
 
     def objective(x):
         twist, d_twist = ls.turn(x)
@@ -233,7 +302,8 @@ def search_loop(robot: Robot, limits: Limits, theta0: np.ndarray, axis_body: np.
         a, b = _unpack(sol.x, harmonics, j)
         w = _fastest(a, b, limits)
         twist = ls.turn(sol.x)[0] * direction
-        score = w * twist
+        # clear loops first (a colliding one only when no start found a clear one), then the rate
+        score = (ls.pairs is None or bool(np.min(ls.clearance(sol.x)[0]) >= ls.margin - 1e-6), w * twist)
         if _inside(theta0, a, b, limits) and twist > 1e-9 and (best is None or score > best[0]):
             best = (score, a, b, w, twist)
     if best is None:
@@ -317,12 +387,13 @@ def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axi
 
 
 @lru_cache(maxsize=16)
-def _cached_search(robot: Robot, limits_key: bytes, theta0: tuple, axis_body: tuple, seed: int) -> FourierLoop:
+def _cached_search(robot: Robot, limits_key: bytes, theta0: tuple, axis_body: tuple, seed: int,
+                   margin: float | None = None) -> FourierLoop:
     """:func:`search_loop` toward positive turns, memoised: the other way round reuses it reversed."""
     j = robot.n_joints
     lim = np.frombuffer(limits_key)
     limits = Limits(lim[:2 * j].reshape(j, 2).copy(), lim[2 * j:3 * j].copy(), lim[3 * j:].copy())
-    return search_loop(robot, limits, np.array(theta0), np.array(axis_body), 1.0, seed=seed)
+    return search_loop(robot, limits, np.array(theta0), np.array(axis_body), 1.0, seed=seed, margin=margin)
 
 
 @register("loops", "repeated elliptic joint loops with the fastest turn rate (ocp/warmstart/loops.py)")
@@ -336,7 +407,8 @@ def loops_guess(request: Request) -> Guess:
     lim = problem.limits
     key = np.concatenate([lim.position.ravel(), lim.velocity, lim.acceleration]).tobytes()
     axis_body = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
-    loop = _cached_search(problem.robot, key, tuple(problem.joint_start), tuple(axis_body), request.seed)
+    loop = _cached_search(problem.robot, key, tuple(problem.joint_start), tuple(axis_body), request.seed,
+                          problem.collision_margin)
     _, repeated, t, q, th, dth, ddth = plan_loops(problem.robot, lim, problem.initial_quaternion,
                                                   problem.turn_axis_world, turn, problem.joint_start,
                                                   seed=request.seed, loop=loop, extra_loops=request.variant)
