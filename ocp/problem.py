@@ -17,8 +17,9 @@ from typing import Literal, Mapping
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.result import Limits
+from ocp.model.collision import DEFAULT_MARGIN
 from ocp.model.robot import Robot
+from ocp.result import Limits
 from ocp.simulate import Pointing
 
 __all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder"]
@@ -60,6 +61,9 @@ class ReorientationProblem:
         The joint angles (rad) and rates (rad/s) the motion starts from, when it does not start
         at rest in ``joint_start`` (a re-plan from a measured state, :mod:`ocp.track`); it still
         ends at rest in ``joint_start``. None: ``joint_start`` and zero.
+    collision_margin : float
+        Smallest distance (m) kept between checked capsules (robots with capsules only), in the
+        NLP and in verification; 0 allows touching.
     """
 
     robot: Robot
@@ -76,6 +80,7 @@ class ReorientationProblem:
     name: str = "problem"
     initial_joints: np.ndarray | None = None
     initial_rates: np.ndarray | None = None
+    collision_margin: float = DEFAULT_MARGIN
 
     def __post_init__(self) -> None:
         j = self.robot.n_joints
@@ -168,6 +173,11 @@ class ReorientationProblem:
     def start_rates(self) -> np.ndarray:
         """Joint rates (j,) at the start: ``initial_rates``, else zero."""
         return np.zeros(self.n_joints) if self.initial_rates is None else self.initial_rates
+        margin = self.collision_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
+                             field="collision_margin")
+        set_(self, "collision_margin", float(margin))
 
     @property
     def n_joints(self) -> int:
