@@ -440,12 +440,8 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         candidate = guesses[k]
         if candidate.plan is not None:  # already solved by a structured transcription (ocp.gaitplan)
             trial = candidate.plan
-            build_time += trial.build_time_s
-            solve_time += trial.solution.solve_time_s
-            iterations += trial.solution.iterations
-            history.append({"nodes": trial.n_intervals, "status": trial.status, "iterations": trial.solution.iterations,
-                            "solve_time_s": trial.solution.solve_time_s, "setup_time_s": trial.build_time_s,
-                            "duration": trial.duration, "label": f"gait transcription: {trial.description}"})
+            b, s_, i = _record_plan(history, trial, "gait transcription")
+            build_time, solve_time, iterations = build_time + b, solve_time + s_, iterations + i
         else:
             n0 = settings.nodes or coarse_nodes(candidate, settings)
             label = f"mesh {n0}" + (f" (start {k + 1}/{len(guesses)}: {candidate.source})" if len(guesses) > 1 else "")
@@ -653,6 +649,14 @@ def _exact_report(before: Result, interpolation: str, duration_before: float, du
             "replay_error_before_deg": None if ver is None else ver.extra.get("replay_error_deg")}
 
 
+def _record_plan(history: list, plan, label: str) -> tuple[float, float, int]:
+    """Append a gait-transcription plan's mesh row to ``history``; its build time, solve time and iterations."""
+    history.append({"nodes": plan.n_intervals, "status": plan.status, "iterations": plan.solution.iterations,
+                    "solve_time_s": plan.solution.solve_time_s, "setup_time_s": plan.build_time_s,
+                    "duration": plan.duration, "label": f"{label}: {plan.description}"})
+    return plan.build_time_s, plan.solution.solve_time_s, plan.solution.iterations
+
+
 def _aligned_gait(problem, plan, result, settings, start_guess, history, totals, guess_time, say):
     """The gait plan ``plan`` (verified as ``result``) aligned with the export grid (:func:`ocp.gaitplan.align_gait_plan`)."""
     if not settings.controller_exact or not result.success:
@@ -662,12 +666,8 @@ def _aligned_gait(problem, plan, result, settings, start_guess, history, totals,
     started = time.perf_counter()
     build_time, solve_time, iterations = totals
     aligned = align_gait_plan(plan, settings.rate_hz, progress=say, compile=settings.compile)
-    build_time += aligned.build_time_s
-    solve_time += aligned.solution.solve_time_s
-    iterations += aligned.solution.iterations
-    history.append({"nodes": aligned.n_intervals, "status": aligned.status, "iterations": aligned.solution.iterations,
-                    "solve_time_s": aligned.solution.solve_time_s, "setup_time_s": aligned.build_time_s,
-                    "duration": aligned.duration, "label": f"controller-exact gait transcription: {aligned.description}"})
+    b, s_, i = _record_plan(history, aligned, "controller-exact gait transcription")
+    build_time, solve_time, iterations = build_time + b, solve_time + s_, iterations + i
     report = _exact_report(result, settings.interpolation, plan.duration, aligned.duration, time.perf_counter() - started,
                            aligned.solution.iterations, f"gait phases of whole samples ({aligned.n_intervals} "
                            "intervals of one sample)", aligned.success)

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp.derivatives import assembled_options, interval_derivatives, multiphase_options
+from ocp.derivatives import interval_derivatives, multiphase_options
 from ocp.model.collision import capsule_pairs, capsule_points, clearances, min_clearance, segment_distance
 from ocp.model.rotations import quat_from_euler_xyz
 from ocp.model.tree import Capsule, Link, Robot
@@ -29,6 +29,8 @@ from ocp.scenario import load_scenario
 from ocp.separation import ROWS_PER_PAIR, plane_rows, separation_of
 from ocp.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
+
+from adcheck import assert_assembled_equals_ad, dense  # noqa: E402
 
 
 def _poses(robot: Robot, theta: np.ndarray):
@@ -103,10 +105,6 @@ def _capsule_problem(control: str = "acceleration") -> ReorientationProblem:
                                 jerk_limit=np.full(3, 5e3) if control == "jerk" else None)
 
 
-def _dense(m) -> np.ndarray:
-    return np.asarray(ca.densify(ca.DM(m)))
-
-
 @pytest.mark.parametrize("control, scheme", [("acceleration", "radau"), ("jerk", "radau"), ("acceleration", "legendre")])
 def test_plane_rows_derivatives_equal_casadi_ad(control, scheme):
     problem = _capsule_problem(control)
@@ -118,19 +116,7 @@ def test_plane_rows_derivatives_equal_casadi_ad(control, scheme):
     # 9 rows per pair and gap, 4 intervals, beside the jerk speed rows
     speed_rows = 2 * 3 * 4 if control == "jerk" else 0
     assert nlp.lbg.size - int(np.sum(nlp.lbg == nlp.ubg)) == 9 * 2 * gaps * 4 + speed_rows
-    opts = assembled_options(nlp, nlp.interval, interval_derivatives(nlp.interval, "never"))
-    ref = ca.nlpsol("ref", "ipopt", nlp.nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
-    rng = np.random.default_rng(3)
-    w = rng.uniform(-0.8, 0.8, nlp.layout.size)
-    w[0] = 1.7
-    lam_g = rng.normal(size=nlp.lbg.size)
-    g_ref, jac_ref = ref.get_function("nlp_jac_g")(w, [])
-    g_asm, jac_asm = opts["jac_g"](w, [])
-    np.testing.assert_array_equal(np.asarray(g_asm), np.asarray(g_ref))
-    assert np.max(np.abs(_dense(jac_asm) - _dense(jac_ref))) <= 1e-12 * np.max(np.abs(_dense(jac_ref)))
-    h_ref = np.triu(_dense(ref.get_function("nlp_hess_l")(w, [], 1.0, lam_g)))
-    h_asm = _dense(opts["hess_lag"](w, [], 1.0, lam_g))
-    assert np.max(np.abs(h_asm - h_ref)) <= 1e-12 * np.max(np.abs(h_ref))
+    assert_assembled_equals_ad(nlp)
 
 
 def test_plane_rows_in_the_multiphase_nlp_equal_casadi_ad():
@@ -152,9 +138,9 @@ def test_plane_rows_in_the_multiphase_nlp_equal_casadi_ad():
     g_ref, jac_ref = ref.get_function("nlp_jac_g")(w, [])
     g_asm, jac_asm = opts["jac_g"](w, [])
     np.testing.assert_allclose(np.asarray(g_asm), np.asarray(g_ref), rtol=0, atol=1e-14)
-    assert np.max(np.abs(_dense(jac_asm) - _dense(jac_ref))) <= 1e-12 * np.max(np.abs(_dense(jac_ref)))
-    h_ref = np.triu(_dense(ref.get_function("nlp_hess_l")(w, [], 1.0, lam_g)))
-    h_asm = _dense(opts["hess_lag"](w, [], 1.0, lam_g))
+    assert np.max(np.abs(dense(jac_asm) - dense(jac_ref))) <= 1e-12 * np.max(np.abs(dense(jac_ref)))
+    h_ref = np.triu(dense(ref.get_function("nlp_hess_l")(w, [], 1.0, lam_g)))
+    h_asm = dense(opts["hess_lag"](w, [], 1.0, lam_g))
     assert np.max(np.abs(h_asm - h_ref)) <= 1e-12 * np.max(np.abs(h_ref))
     # a phase's block reads back its joint controls and fills the planes from the configurations
     t = np.linspace(0.0, 1.0, 50)

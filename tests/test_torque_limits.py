@@ -2,12 +2,10 @@
 
 from __future__ import annotations
 
-import casadi as ca
 import numpy as np
 import pytest
 
 import ocp
-from ocp.derivatives import assembled_options, interval_derivatives
 from ocp.model.rotations import quat_from_euler_xyz
 from ocp.nlp import build_nlp
 from ocp.problem import ReorientationProblem
@@ -15,6 +13,8 @@ from ocp.result import Limits
 from ocp.scenario import load_scenario
 from ocp.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
+
+from adcheck import assert_assembled_equals_ad  # noqa: E402
 
 # a 60 deg turn on a fixed 30-interval mesh, interpreted derivatives: seconds, no compile; the rows
 # themselves are under test, so the plan is not re-solved on the export grid (tests/test_interpolation.py)
@@ -51,18 +51,4 @@ def test_torque_rows_derivatives_equal_casadi_ad(control):
     # +-, 2 joints, 4 points (mesh point and 3 stages), 5 intervals; jerk control adds its speed rows
     speed_rows = 2 * 2 * 5 if control == "jerk" else 0
     assert nlp.lbg.size - int(np.sum(nlp.lbg == nlp.ubg)) == 2 * 2 * 4 * 5 + speed_rows
-    opts = assembled_options(nlp, nlp.interval, interval_derivatives(nlp.interval, "never"))
-    ref = ca.nlpsol("ref", "ipopt", nlp.nlp, {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes"})
-    rng = np.random.default_rng(3)
-    w = rng.uniform(-0.8, 0.8, nlp.layout.size)
-    w[0] = 1.7
-    lam_g = rng.normal(size=nlp.lbg.size)
-    g_ref, jac_ref = ref.get_function("nlp_jac_g")(w, [])
-    g_asm, jac_asm = opts["jac_g"](w, [])
-    np.testing.assert_array_equal(np.asarray(g_asm), np.asarray(g_ref))
-    dense = lambda m: np.asarray(ca.densify(ca.DM(m)))  # noqa: E731
-    assert np.max(np.abs(dense(jac_asm) - dense(jac_ref))) <= 1e-12 * np.max(np.abs(dense(jac_ref)))
-    h_ref = dense(ref.get_function("nlp_hess_l")(w, [], 1.0, lam_g))
-    h_asm = dense(opts["hess_lag"](w, [], 1.0, lam_g))
-    h_ref = np.triu(h_ref)
-    assert np.max(np.abs(h_asm - h_ref)) <= 1e-12 * np.max(np.abs(h_ref))
+    assert_assembled_equals_ad(nlp)
