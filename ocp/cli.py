@@ -225,8 +225,8 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--controller-exact", action=argparse.BooleanOptionalAction, default=True,
                      help="re-solve on a mesh aligned with the export grid so that the export is exact under "
                           "--interpolation (default; --no-controller-exact keeps the plan as solved)")
-    sol.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
-                     help="extra duration over the optimum of the controller-exact plan, %% (default 0.2); more "
+    sol.add_argument("--time-margin", type=_percent, default=0.0, metavar="PCT",
+                     help="extra duration over the optimum of the controller-exact plan, %% (default 0); more "
                           "leaves a closed-loop controller room to correct model errors (reorient track)")
     sol.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                      help="final attitude error counted as success (default 0.01)")
@@ -321,8 +321,8 @@ def build_parser() -> argparse.ArgumentParser:
     rb.add_argument("--samples", type=int, default=50, help="perturbed robots (default 50)")
     rb.add_argument("--tolerance", type=_positive, default=0.01, metavar="DEG",
                     help="with --corrections: correct while the attitude is off by more (default 0.01)")
-    rb.add_argument("--time-margin", type=_percent, default=0.2, metavar="PCT",
-                    help="the nominal plan's time margin, as reorient solve --time-margin (default 0.2)")
+    rb.add_argument("--time-margin", type=_percent, default=0.0, metavar="PCT",
+                    help="the nominal plan's time margin, as reorient solve --time-margin (default 0)")
     _add_plant_options(rb, plants=False)
     rb.add_argument("--out", type=Path, default=Path("results/studies"), help="output directory (default results/studies)")
     _add_executor(rb, "the samples")
@@ -381,8 +381,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.set_defaults(handler=_run_export)
 
     bench = sub.add_parser("bench", help="time the planner on the built-in scenarios")
-    bench.add_argument("--scenarios", nargs="+", help="scenario names (default: every built-in; the planar3 ones "
-                                                     "with --peers)")
+    bench.add_argument("--scenarios", nargs="+", help="scenario names (default: planar3-flip, planar3-flip-limited "
+                                                     "and spatial4-flip; the planar3 ones with --peers; the "
+                                                     "optimality set with --optimality)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
     bench.add_argument("--out", type=Path, help="markdown table (default results/bench.md; results/peers.md with "
                                                 "--peers, results/variants.md with --variants)")

@@ -148,6 +148,7 @@ class PhaseSolver:
     lbg: np.ndarray
     ubg: np.ndarray
     derivatives: str = ""
+    derivatives_source: str = "CasADi AD"
 
     def __call__(self, w0: np.ndarray, lam_g0: np.ndarray | None = None, lam_x0: np.ndarray | None = None,
                  parameter: float | np.ndarray | None = None) -> PhaseSolution:
@@ -166,6 +167,8 @@ class PhaseSolver:
         keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))
                 and k.startswith(("t_", "n_", "iter", "return", "success"))}
         keep["derivatives"] = self.derivatives
+        keep["derivatives_source"] = self.derivatives_source
+        keep["linear_solver"] = "mumps"    # IPOPT's default; the options set only its ordering
         return PhaseSolution(np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
                              np.asarray(sol["lam_x"]).ravel(), float(sol["f"]),
                              status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), status,
@@ -374,11 +377,11 @@ class MultiPhaseNLP:
         self._parameter = parameter
         opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
                                 "ipopt.tol": 1e-8, "ipopt.max_iter": 3000, "ipopt.mumps_pivot_order": 6}
-        note = "CasADi AD of the expanded NLP"
+        note, source = "CasADi AD of the expanded NLP", "CasADi AD"
         if derivatives == "assembled":
             derivs = cached_interval_derivatives(self.interval, compile)
             opts.update(multiphase_options(self, derivs, objective, weights))
-            note = f"assembled per interval, {derivs.note}"
+            note, source = f"assembled per interval, {derivs.note}", derivs.source
         else:
             opts["expand"] = True
         opts.update(options or {})
@@ -388,7 +391,7 @@ class MultiPhaseNLP:
             problem["p"] = parameter
         solver = ca.nlpsol("multiphase", "ipopt", problem, opts)
         lbw, ubw = self.bounds
-        return PhaseSolver(solver, lbw, ubw, np.concatenate(self._lbg), np.concatenate(self._ubg), note)
+        return PhaseSolver(solver, lbw, ubw, np.concatenate(self._lbg), np.concatenate(self._ubg), note, source)
 
     def solve(self, objective, w0: np.ndarray, options: dict[str, Any] | None = None) -> PhaseSolution:
         """IPOPT from ``w0`` (clipped into the bounds); ``options`` are nlpsol options (``ipopt.``-prefixed)."""

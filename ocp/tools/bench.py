@@ -20,7 +20,11 @@ from typing import Callable
 from ocp.errors import InputError, ReorientError
 from ocp.executor import TaskDone, raise_failure, run_tasks
 
-__all__ = ["run_bench", "bench_table", "machine_description"]
+__all__ = ["run_bench", "bench_table", "machine_description", "DEFAULT_SCENARIOS"]
+
+DEFAULT_SCENARIOS = ("planar3-flip", "planar3-flip-limited", "spatial4-flip")
+"""What ``reorient bench`` times without ``--scenarios``: the thesis's robots, seconds to a minute
+each. The trees (``solo12-righting``, ``astronaut-turn``) take minutes per run: name them."""
 
 COLUMNS = ("scenario", "N", "iterations", "warm start s", "build s", "solve s", "evaluations s", "derivatives",
            "in-process s", "wall s", "wall with figures s", "duration T s", "lower bound s", "gap", "attitude error deg",
@@ -79,7 +83,7 @@ def run_bench(scenarios: list[str] | None, repeat: int, out: Path, progress: Cal
     Parameters
     ----------
     scenarios : list of str, optional
-        Scenario names (default every built-in one).
+        Scenario names (default :data:`DEFAULT_SCENARIOS`).
     repeat : int
         Runs per scenario; the table has their medians.
     out : Path
@@ -92,8 +96,7 @@ def run_bench(scenarios: list[str] | None, repeat: int, out: Path, progress: Cal
     solve_args : tuple of str
         Extra ``reorient solve`` arguments for every run (e.g. ``("--starts", "4", "--jobs", "2")``).
     """
-    from ocp.scenario import builtin_scenarios
-    names = scenarios or builtin_scenarios()
+    names = scenarios or list(DEFAULT_SCENARIOS)
     repeat = max(1, repeat)
     tasks = [(name, tuple(solve_args)) for name in names for _ in range(repeat)]
 
