@@ -346,8 +346,8 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
     method : {"auto", "dop853", "cvodes"}
         ``dop853``: scipy's ``solve_ivp`` (restarted at every sample of a sampled motion);
         ``cvodes``: CasADi's CVODES (Adams), all pieces of a sampled motion chained in one
-        compiled call, about ten times faster; ``auto``: cvodes for sampled motions, dop853
-        for callables.
+        compiled call, about ten times faster; ``auto``: cvodes for sampled motions (dop853
+        when CVODES gives up on a piece), dop853 for callables.
 
     Returns
     -------
@@ -367,8 +367,17 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
     if method == "cvodes" and motion.coefficients is None:
         raise InputError("simulate: method 'cvodes' needs a sampled motion (JointMotion.from_samples)")
     use_cvodes = motion.coefficients is not None and method in ("auto", "cvodes")
-    integrate = _integrate_pieces_cvodes if use_cvodes else _integrate_dop853
-    q_out, nfev = integrate(robot, motion, q0, t0, t1, t_eval, rtol, atol)
+    if use_cvodes:
+        try:
+            q_out, nfev = _integrate_pieces_cvodes(robot, motion, q0, t0, t1, t_eval, rtol, atol)
+        except RuntimeError:
+            # CVODES gives up on a piece (its step budget, e.g. on a wild multi-start candidate):
+            # ``auto`` then takes the other integrator at the same tolerances
+            if method == "cvodes":
+                raise
+            use_cvodes = False
+    if not use_cvodes:
+        q_out, nfev = _integrate_dop853(robot, motion, q0, t0, t1, t_eval, rtol, atol)
     q_out = normalize_quat(q_out)
 
     if motion.coefficients is not None:  # splines evaluate whole arrays at once

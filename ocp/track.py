@@ -641,6 +641,9 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     """Write a run: ``trajectory.csv`` (the executed motion, schema 2), ``robot.toml`` (the plant's robot),
     ``replans.csv``, ``summary.json`` (``track`` holds the run's numbers) and ``tracking.png``.
 
+    ``success``: the final attitude within ``tolerance_deg`` of the target and every joint within
+    the same angle of the start shape (a PD servo settles to some 1e-5 rad, not to the last bit).
+
     Returns the summary and the files written.
     """
     import csv
@@ -651,7 +654,7 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     out = Path(out)
     stats = run.replan_stats()
     settings = run.settings
-    success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= 1e-6)
+    success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= math.radians(tolerance_deg))
     message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target (open loop {run.open_loop_error_deg:.4g} "
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")

@@ -122,3 +122,24 @@ def test_thesis_joint_sign_matches_ours_on_its_3d_example():
     q0 = problem.initial_quaternion[None]
     assert eta_series(problem.robot, q0, problem.joint_start[None], problem.pointing)[0] == pytest.approx(4.0, abs=1e-12)
     assert eta_series(problem.robot, q0, -problem.joint_start[None], problem.pointing)[0] == pytest.approx(2.0, abs=1e-9)
+
+
+def test_auto_takes_dop853_when_cvodes_gives_up(planar3, monkeypatch):
+    import sys
+
+    sim_module = sys.modules["ocp.simulate"]   # ``ocp.simulate`` the attribute is the function
+    motion, period = thesis_sinusoid(1.9971)
+    t = np.linspace(0.0, period, 200)
+    theta, dtheta = (np.array(v) for v in zip(*(motion(s) for s in t)))
+    sampled = JointMotion.from_samples(t, theta, dtheta)
+    reference = simulate(planar3, sampled, IDENTITY, t_eval=t, method="dop853")
+
+    def gives_up(*args, **kwargs):
+        raise RuntimeError('CVode returned "CV_TOO_MUCH_WORK"')
+
+    monkeypatch.setattr(sim_module, "_integrate_pieces_cvodes", gives_up)
+    fallback = simulate(planar3, sampled, IDENTITY, t_eval=t)
+    np.testing.assert_array_equal(fallback.quaternion, reference.quaternion)
+    assert fallback.nfev > 0    # the DOP853 path counts its evaluations; CVODES reports -1
+    with pytest.raises(RuntimeError, match="CV_TOO_MUCH_WORK"):
+        simulate(planar3, sampled, IDENTITY, t_eval=t, method="cvodes")
