@@ -31,7 +31,7 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-__all__ = ["IntervalDerivatives", "interval_derivatives", "cached_interval_derivatives", "assembled_options",
+__all__ = ["IntervalDerivatives", "interval_derivatives", "cached_interval_derivatives", "assembled_options", "COMPILE_MAX_INSTRUCTIONS",
            "multiphase_options"]
 
 
@@ -69,6 +69,15 @@ class IntervalDerivatives:
         return self.source != "interpreted"
 
 
+COMPILE_MAX_INSTRUCTIONS = 250_000
+"""``auto`` compiles an interval's derivatives only while its Hessian has at most this many
+instructions. Compiled code (``-O0``) beats CasADi's SX virtual machine on small functions and
+loses on large ones, where it also takes minutes to compile. Measured per Hessian evaluation,
+interpreted / compiled, and the compile time: spatial4 (39k instructions) 4.0x, 3 s; a random
+6-link chain (180k) 1.8x, 13 s; 8 links (367k) 0.8x, 25 s; 10 links (649k) 0.7x, 57 s; solo12
+with its torque rows and 19 capsule pairs (2.0M) about 1x (20 ms either way), 138 s."""
+
+
 def interval_derivatives(interval: ca.Function, compile: str = "never") -> IntervalDerivatives:
     """``J_k`` and ``H_k`` of the NLP's interval function (module docstring).
 
@@ -95,7 +104,8 @@ def interval_derivatives(interval: ca.Function, compile: str = "never") -> Inter
     jac_fn = ca.Function("interval_jac", [v], [ca.vertcat(*jac.nonzeros())])
     hess_fn = ca.Function("interval_hess", [v, mu], [ca.vertcat(*hess.nonzeros())])
     from ocp.compiled import compile_functions, find_compiler, should_compile
-    if should_compile(compile):
+    big = compile == "auto" and hess_fn.n_instructions() > COMPILE_MAX_INSTRUCTIONS
+    if should_compile(compile) and not big:
         lib = compile_functions([jac_fn, hess_fn])
         jac_fn, hess_fn = lib.functions
         source = "compiled, cached" if lib.cached else "compiled now"
@@ -103,8 +113,13 @@ def interval_derivatives(interval: ca.Function, compile: str = "never") -> Inter
                 else f"compiled now ({lib.seconds:.1f} s, cached for next time)")
     else:
         source = "interpreted"
-        note = ("interpreted (no C compiler found)" if compile == "auto" and find_compiler() is None
-                else "interpreted (CasADi SX)")
+        if big:
+            note = (f"interpreted (CasADi SX: a Hessian of {hess_fn.n_instructions()} instructions, above "
+                    f"{COMPILE_MAX_INSTRUCTIONS}, runs no faster compiled)")
+        elif compile == "auto" and find_compiler() is None:
+            note = "interpreted (no C compiler found)"
+        else:
+            note = "interpreted (CasADi SX)"
     return IntervalDerivatives(jac_fn, hess_fn, jac_rows, jac_cols, hess_rows, hess_cols, source, note)
 
 

@@ -45,14 +45,14 @@ import numpy as np
 
 from ocp.model.collision import CapsulePairs
 from ocp.model.dynamics import momentum_model
-from ocp.model.inverse_dynamics import inverse_dynamics
+from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques
 from ocp.problem import ReorientationProblem
 from ocp.separation import Separation, checked_pairs, separation_of
 from ocp.transcription import Transcription
 
 __all__ = ["Layout", "NLP", "build_nlp", "dynamics_function", "interval_function", "state_box", "scales",
-           "terminal_attitude", "sample_mesh", "variable_bounds", "separation", "point_angles", "Q_BOUND",
-           "RANGE_MARGIN"]
+           "terminal_attitude", "sample_mesh", "variable_bounds", "separation", "point_angles", "WorkingTorques",
+           "TORQUE_WORKING_FRACTION", "Q_BOUND", "RANGE_MARGIN"]
 
 Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
 # Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
@@ -245,7 +245,8 @@ def separation(problem: ReorientationProblem, transcription: Transcription,
 
 
 def interval_function(problem: ReorientationProblem, transcription: Transcription,
-                      f: ca.Function | None = None, pairs: CapsulePairs | None = None) -> ca.Function:
+                      f: ca.Function | None = None, pairs: CapsulePairs | None = None,
+                      torque_joints: np.ndarray | None = None) -> ca.Function:
     """One mesh interval as an SX function (mapped over the intervals by every NLP builder).
 
     ``(x0 (nx,), vec(xc) (nx ns,), u (nu,), h) -> (defects / sx (nx ns,), x_end (nx,), energy,
@@ -255,6 +256,7 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     torque rows (:func:`_torque_rows`) and the separating-plane rows (:mod:`ocp.separation`).
     ``u = [joint control (j), planes (np)]``; the dynamics and the objective use the joint
     control only. ``pairs``: the capsule pairs with planes (default: :func:`separation`'s).
+    ``torque_joints``: the joints with torque rows (default: every joint with a torque limit).
     """
     f = f or dynamics_function(problem)
     j = problem.n_joints
@@ -280,7 +282,7 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     else:
         acc_sq = h * ca.sumsqr(uj)
         jerk_sq = ca.SX(0)
-    rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj)]
+    rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj, torque_joints)]
     if planes is not None:
         rows.append(planes.rows([pts[4:4 + j, p] for p in range(ns + 1)] + [x_end[4:4 + j]], u[nj:]))
     return ca.Function("interval", [x0, ca.vec(xc), u, h],
@@ -288,7 +290,8 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
 
 
 def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_intervals: int,
-              wrap_turns: np.ndarray | None = None, pairs: CapsulePairs | None = None) -> NLP:
+              wrap_turns: np.ndarray | None = None, pairs: CapsulePairs | None = None,
+              torque_joints: np.ndarray | None = None) -> NLP:
     """Transcribe ``problem`` on ``n_intervals`` equal intervals.
 
     Parameters
@@ -300,6 +303,9 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
         The capsule pairs kept apart by separating planes (default: every pair the joint ranges
         can bring within the margin; the planner passes its working set,
         :class:`ocp.separation.WorkingPairs`).
+    torque_joints : ndarray of int, optional
+        The joints whose torque limits get rows (default: every joint with a limit; the planner
+        passes those that come near their limit, :class:`WorkingTorques`).
     """
     started = time.perf_counter()
     j = problem.n_joints
@@ -312,7 +318,7 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     if planes is not None:
         su = np.concatenate([su, np.ones(planes.size)])
     layout = Layout(n, ns, nx, su.size, not problem.is_fixed_duration, sx, su, planes)
-    interval = interval_function(problem, transcription, f, pairs)
+    interval = interval_function(problem, transcription, f, pairs, torque_joints)
     mapped = interval.map(n, "serial")
 
     w = ca.MX.sym("w", layout.size)
@@ -384,11 +390,13 @@ def _range_rows(problem: ReorientationProblem, x0, x_end, h) -> ca.SX:
     return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
 
-def _torque_rows(problem: ReorientationProblem, pts, u) -> ca.SX:
+def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | None = None) -> ca.SX:
     """Rows ``1 -+ tau_i / tau_max_i >= 0`` at every point of the interval (mesh point and stages)
-    for joints with a torque limit; ``tau`` is the zero-momentum inverse dynamics of the point's
-    angles, rates and acceleration (:mod:`ocp.model.inverse_dynamics`)."""
+    for ``joints`` (default: the joints with a torque limit); ``tau`` is the zero-momentum inverse
+    dynamics of the point's angles, rates and acceleration (:mod:`ocp.model.inverse_dynamics`)."""
     limited = np.flatnonzero(np.isfinite(problem.limits.torque))
+    if joints is not None:
+        limited = np.intersect1d(limited, np.asarray(joints, int))
     if limited.size == 0:
         return ca.SX(0, 1)
     j = problem.n_joints
@@ -401,6 +409,49 @@ def _torque_rows(problem: ReorientationProblem, pts, u) -> ca.SX:
         scaled = tau[limited.tolist()] / ca.DM(problem.limits.torque[limited])
         rows += [1 - scaled, 1 + scaled]
     return ca.vertcat(*rows)
+
+
+TORQUE_WORKING_FRACTION = 0.5
+"""A joint gets torque rows once its zero-momentum torque reaches this fraction of its limit along
+a warm start or a solution (:class:`WorkingTorques`)."""
+
+
+class WorkingTorques:
+    """The joints whose torque limits the planner writes as rows: those that come near them.
+
+    Torque rows are the most expensive part of an interval's derivatives on robots with many
+    joints (the Newton-Euler inverse dynamics at every collocation point: on solo12 they make the
+    interval Hessian 5.7 times longer, 2.6M instructions against 0.46M without them), and a row
+    far from its limit changes nothing. The working set starts with the joints whose torque
+    reaches :data:`TORQUE_WORKING_FRACTION` of the limit along the warm starts, and grows with
+    every solution that brings another joint there; the planner then solves again with the
+    larger set. Joints never leave it; verification checks every limit regardless.
+    """
+
+    def __init__(self, problem: ReorientationProblem) -> None:
+        self.robot = problem.robot
+        self.limit = np.asarray(problem.limits.torque, float)
+        self.active = np.zeros(problem.n_joints, bool)
+
+    @property
+    def limited(self) -> int:
+        """How many joints have a torque limit."""
+        return int(np.sum(np.isfinite(self.limit)))
+
+    @property
+    def joints(self) -> np.ndarray:
+        """The working set (joint indices, possibly empty)."""
+        return np.flatnonzero(self.active)
+
+    def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> int:
+        """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many."""
+        if not self.limited:
+            return 0
+        tau = joint_torques(self.robot, theta, dtheta, ddtheta)
+        near = np.isfinite(self.limit) & (np.max(np.abs(tau), axis=0) >= TORQUE_WORKING_FRACTION * self.limit)
+        added = near & ~self.active
+        self.active |= near
+        return int(added.sum())
 
 
 def state_box(problem: ReorientationProblem, planes: Separation | None = None

@@ -23,7 +23,7 @@ from ocp.derivatives import assembled_options, cached_interval_derivatives
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
 from ocp.model.inverse_dynamics import joint_torques
-from ocp.nlp import NLP, build_nlp, sample_mesh
+from ocp.nlp import NLP, TORQUE_WORKING_FRACTION, WorkingTorques, build_nlp, sample_mesh
 from ocp.problem import ReorientationProblem
 from ocp.reachability import check_reachable
 from ocp.result import Result
@@ -398,8 +398,10 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
     started = time.perf_counter()
     guesses = make_guesses(problem, guess, settings.seed, progress)
     working = WorkingPairs(problem)     # capsule pairs with separating planes (ocp/separation.py)
+    torques = WorkingTorques(problem)   # joints with torque rows (ocp/nlp.py)
     for candidate in guesses:
         working.extend(candidate.theta)
+        torques.extend(candidate.theta, candidate.dtheta, candidate.ddtheta)
     guess_time = time.perf_counter() - started
 
     build_time, solve_time, iterations = 0.0, 0.0, 0
@@ -411,7 +413,7 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
             turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
-        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs)
+        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs, torque_joints=torques.joints)
         build_time += nlp.build_time_s
         w0 = guess_to_w(nlp, start, duration)
         run_settings = settings
@@ -427,12 +429,20 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
                         "setup_time_s": sol.setup_time_s, "duration": sol.duration, "label": label})
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
             f"T = {sol.duration:.4g} s ({sol.solve_time_s:.2f} s)")
-        added = working.extend(sol.sample(np.linspace(0.0, sol.duration, 2000))[1]) if len(working.checked) else 0
+        added = added_torques = 0
+        if len(working.checked) or torques.limited:
+            _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
+            added = working.extend(th) if len(working.checked) else 0
+            added_torques = torques.extend(th, dth, ddth)
         if added and sol.success:
             # from the same start: this solution may already pass a link through one of the new pairs
             say(f"{label}: {added} more capsule pairs come within {1000 * working.threshold:.0f} mm; "
                 f"solving again with {len(working)} of {len(working.checked)}")
             return run(n, start, duration, f"{label} (+{added} pairs)", fixed, turns)
+        if added_torques and sol.success:
+            say(f"{label}: {added_torques} more joints reach {100 * TORQUE_WORKING_FRACTION:.0f} % of their torque "
+                f"limit; solving again with torque rows on {len(torques.joints)} of {torques.limited}")
+            return run(n, start, duration, f"{label} (+{added_torques} torque rows)", fixed, turns)
         return sol
 
     sol, start_guess = None, guesses[0]

@@ -243,6 +243,11 @@ class TrackResult:
                 "max_iterations": int(np.max(iters)) if iters.size else None}
 
 
+ROW_CONSISTENCY_RAD = 1e-6
+"""How far (rad, relative to the largest angle when above 1) exported angles may be from the integral
+of their linearly interpolated rates for :func:`plan_rows` to take them as a controller-exact export."""
+
+
 def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
               torque: np.ndarray | None = None, source: str = "the plan") -> PlanRows:
     """Exported rows as :class:`~ocp.replan.PlanRows`, checked: whole ticks from 0, consistent under linear rates.
@@ -259,7 +264,9 @@ def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: 
                          "re-solve it with --interpolation linear (the default)", source=source, field="interpolation")
     theta, dtheta, ddtheta = (np.asarray(a, float) for a in (theta, dtheta, ddtheta))
     angle = np.max(np.abs(theta[1:] - theta[:-1] - 0.5 * h[:, None] * (dtheta[1:] + dtheta[:-1])))
-    if angle > 1e-8 * max(1.0, float(np.max(np.abs(theta)))):
+    # an aligned plan's rows are its collocation polynomials, exact to IPOPT's tolerance (measured up
+    # to 2.3e-8 rad on a spatial4 correction manoeuvre); an unaligned one is off by more (planar3-flip: 2.4e-3 rad)
+    if angle > ROW_CONSISTENCY_RAD * max(1.0, float(np.max(np.abs(theta)))):
         raise InputError(f"its rows are not what a velocity-controlled motor makes of its rates (angles off by "
                          f"{angle:.2g} rad from the rates' integral); re-solve it with --interpolation linear",
                          source=source, field="interpolation")

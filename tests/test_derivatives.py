@@ -112,6 +112,23 @@ def test_compile_auto_uses_the_cache_and_always_compiles(tmp_path, monkeypatch):
     assert len(list(tmp_path.glob("reorient_*.so"))) == 1
 
 
+@needs_cc
+def test_auto_interprets_large_hessians_and_always_still_compiles(tmp_path, monkeypatch):
+    import sys
+
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path))
+    nlp = build_nlp(_problem("spatial4"), make_transcription("radau", 3), 5)
+    interpreted = interval_derivatives(nlp.interval, "never")
+    size = interpreted.hess.n_instructions()
+    monkeypatch.setattr(sys.modules["ocp.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size - 1)
+    auto = interval_derivatives(nlp.interval, "auto")
+    assert not auto.compiled and f"{size} instructions" in auto.note
+    assert not list(tmp_path.glob("reorient_*.so"))
+    assert interval_derivatives(nlp.interval, "always").compiled
+    monkeypatch.setattr(sys.modules["ocp.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size)
+    assert interval_derivatives(nlp.interval, "auto").compiled
+
+
 def test_no_compiler_auto_interprets_and_always_fails(monkeypatch):
     import ocp.compiled as compiled
     monkeypatch.setattr(compiled, "find_compiler", lambda: None)

@@ -37,6 +37,25 @@ def test_plan_keeps_torque_limits():
     assert np.all(used <= 1 + 1e-6) and np.max(used) > 0.98     # the limits bind
     assert limited.duration > free.duration                      # and cost time
     np.testing.assert_array_equal(limited.limits.torque, limit)
+    # the rows were added where the torques came near the limits (ocp.nlp.WorkingTorques), or from the start
+    labels = [h["label"] for h in limited.params["history"]]
+    assert any("torque rows" in label for label in labels) or len(labels) == len(free.params["history"])
+
+
+def test_working_torques_take_the_joints_near_their_limits():
+    from ocp.nlp import TORQUE_WORKING_FRACTION, WorkingTorques
+
+    problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]))
+    free = solve(problem, SETTINGS)
+    peak = np.max(np.abs(free.torque), axis=0)
+    # joint 1 limited at 1.5x its peak (its torque reaches 0.67 >= 0.5 of it), joint 2 at 3x (0.33 < 0.5)
+    robot = problem.robot.with_limits(torque=np.array([1.5, 3.0]) * peak)
+    limits = Limits(problem.limits.position, problem.limits.velocity, problem.limits.acceleration, robot.torque_limits)
+    working = WorkingTorques(problem.replace(robot=robot, limits=limits))
+    assert working.limited == 2 and working.joints.size == 0
+    assert working.extend(free.theta, free.dtheta, free.ddtheta) == 1 and working.joints.tolist() == [0]
+    assert working.extend(free.theta, free.dtheta, free.ddtheta) == 0    # joints never leave, none twice
+    assert 1 / 1.5 >= TORQUE_WORKING_FRACTION > 1 / 3.0
 
 
 @pytest.mark.parametrize("control", ["acceleration", "jerk"])
