@@ -39,22 +39,13 @@ DEFAULT_MARGIN = 0.005   # m
 
 def collision_pairs(robot: Robot) -> list[tuple[int, int]]:
     """Link index pairs ``(a, b)``, ``a < b``, whose capsules are checked (module docstring)."""
-    parents = robot.parents
     has = [bool(link.capsules) for link in robot.links]
     massless = [link.mass == 0.0 for link in robot.links]
 
     def path(a: int, b: int) -> list[int]:
         """Links strictly between a and b on the tree path."""
-        up_a, x = [], a
-        while x >= 0:
-            up_a.append(x)
-            x = parents[x]
-        up_b, x = [], b
-        while x not in up_a:
-            up_b.append(x)
-            x = parents[x]
-        meet = x
-        return [v for v in up_a[:up_a.index(meet) + 1] + up_b if v not in (a, b)]
+        up_a, up_b, meet = robot.tree_path(a, b)
+        return [v for v in up_a + [meet] + up_b if v not in (a, b)]
 
     allowed = set(robot.allowed_collisions)
     pairs = []

@@ -65,17 +65,8 @@ class PairReach:
 
 def _path(robot: Robot, a: int, b: int) -> tuple[list[int], list[int]]:
     """Joints from link ``a`` (and ``b``) up to their meeting link, nearest the link first."""
-    parents = robot.parents
-    up_a, x = [], a
-    while x >= 0:
-        up_a.append(x)
-        x = parents[x]
-    chain_b, x = [], b
-    while x not in up_a:
-        chain_b.append(x - 1)
-        x = parents[x]
-    chain_a = [v - 1 for v in up_a[:up_a.index(x)]]
-    return chain_a, chain_b
+    up_a, up_b, _ = robot.tree_path(a, b)
+    return [v - 1 for v in up_a], [v - 1 for v in up_b]
 
 
 def _lipschitz(robot: Robot, chain: list[int], points: np.ndarray) -> np.ndarray:

@@ -212,6 +212,21 @@ class Robot:
         """Parent link of every link, shape (n,); -1 for the root."""
         return np.array([-1] + [jt.parent for jt in self.joints])
 
+    def tree_path(self, a: int, b: int) -> tuple[list[int], list[int], int]:
+        """Links from ``a`` and from ``b`` up to (not including) their meeting link, nearest first,
+        and the meeting link (``a`` or ``b`` itself when one is the other's ancestor). Link ``v > 0``
+        hangs from joint ``v - 1``, so these lists are also the joints between the two links."""
+        parents = self.parents
+        up_a, x = [], a
+        while x >= 0:
+            up_a.append(x)
+            x = int(parents[x])
+        up_b, x = [], b
+        while x not in up_a:
+            up_b.append(x)
+            x = int(parents[x])
+        return up_a[:up_a.index(x)], up_b, x
+
     @property
     def is_chain(self) -> bool:
         """True when joint ``k`` joins links ``k`` and ``k + 1`` (a serial chain)."""
