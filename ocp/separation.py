@@ -266,10 +266,11 @@ class WorkingPairs:
     (solo12 has 72 checked pairs; its warm start brings 19 within 10 cm). The working set starts
     with the pairs that come within the margin plus :data:`WORKING_DISTANCE` anywhere along the
     warm starts, and grows with every solution that brings another pair that close: the planner
-    then solves again with the larger set, from the same start as that solution (which may have
-    passed a link through a pair it did not see, and IPOPT cannot pull a link back around
-    another), until no pair is added. Pairs never leave it. Verification checks every pair
-    regardless.
+    then solves again with the larger set, until no pair is added. It starts that solve from the
+    solution when the solution keeps every pair of the larger set the margin apart
+    (:meth:`clearance`), and otherwise from the same start as the solution (which passed a link
+    through a pair it did not see, and IPOPT cannot pull a link back around another). Pairs
+    never leave it. Verification checks every pair regardless.
 
     Parameters
     ----------
@@ -290,6 +291,15 @@ class WorkingPairs:
 
     def __len__(self) -> int:
         return int(self.active.sum())
+
+    def clearance(self, theta: np.ndarray) -> float:
+        """The smallest clearance (m) of the working set's pairs at the configurations ``theta`` (M, j)."""
+        if len(self) == 0:
+            return float("inf")
+        from ocp.model.collision import clearances
+        theta = np.atleast_2d(np.asarray(theta, float))
+        return float(min(clearances(self.robot, theta[lo:lo + 2000], self.pairs).min()
+                         for lo in range(0, len(theta), 2000)))
 
     def extend(self, theta: np.ndarray) -> int:
         """Add the pairs that come within the threshold at the configurations ``theta`` (M, j);

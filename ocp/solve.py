@@ -435,14 +435,20 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             added = working.extend(th) if len(working.checked) else 0
             added_torques = torques.extend(th, dth, ddth)
         if added and sol.success:
-            # from the same start: this solution may already pass a link through one of the new pairs
+            # from the solution when it keeps the new pairs apart too, else from the same start: a
+            # solution that passes a link through a pair cannot be pulled back around it
+            clear = working.clearance(th) >= problem.collision_margin
             say(f"{label}: {added} more capsule pairs come within {1000 * working.threshold:.0f} mm; "
-                f"solving again with {len(working)} of {len(working.checked)}")
+                f"solving again with {len(working)} of {len(working.checked)}, from "
+                + ("this solution (it keeps them apart)" if clear else "the same start (this solution passes through one)"))
+            if clear:
+                return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added} pairs)", fixed, turns)
             return run(n, start, duration, f"{label} (+{added} pairs)", fixed, turns)
         if added_torques and sol.success:
             say(f"{label}: {added_torques} more joints reach {100 * TORQUE_WORKING_FRACTION:.0f} % of their torque "
                 f"limit; solving again with torque rows on {len(torques.joints)} of {torques.limited}")
-            return run(n, start, duration, f"{label} (+{added_torques} torque rows)", fixed, turns)
+            # from the solution: a torque row it violates is repaired like any other
+            return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns)
         return sol
 
     sol, start_guess = None, guesses[0]

@@ -171,3 +171,18 @@ def test_a_plan_that_collides_without_the_constraint_keeps_the_margin_with_it():
     assert ver.extra["min_clearance_m"] >= problem.collision_margin - 1e-6
     assert ver.extra["clearance_margin_m"] == problem.collision_margin
     assert kept.duration > free.duration                       # avoiding the fold costs time
+
+
+def test_working_pairs_grow_near_and_measure_their_clearance():
+    from ocp.separation import WORKING_DISTANCE, WorkingPairs
+
+    problem = load_scenario("planar3-flip").replace(robot=_capsule_robot("planar3"))
+    working = WorkingPairs(problem)
+    assert len(working.checked) == 1 and len(working) == 0 and working.clearance(np.zeros((1, 2))) == np.inf
+    straight, folded = np.zeros((1, 2)), np.array([[2.6, 2.6]])
+    # straight, links 1 and 3 are far apart: nothing joins; folded over, the pair joins
+    far = clearances(working.robot, straight, working.checked).min()
+    assert far > problem.collision_margin + WORKING_DISTANCE and working.extend(straight) == 0
+    assert working.extend(np.vstack([straight, folded])) == 1 and len(working) == 1
+    near = clearances(working.robot, folded, working.checked).min()
+    assert working.clearance(np.vstack([straight, folded])) == pytest.approx(min(far, near), abs=1e-15)
