@@ -33,7 +33,7 @@ from scipy.optimize import brentq, minimize
 
 from ocp.model.dynamics import momentum_model
 from ocp.model.inverse_dynamics import joint_torques
-from ocp.errors import InputError
+from ocp.errors import InputError, ReorientError
 from ocp.periodic import cycle_integrator, twist_angle, twist_angle_sx
 from ocp.resample import export_rows
 from ocp.result import Limits, Result
@@ -132,8 +132,18 @@ class _CycleIntegrator:
         self.function = cycle_integrator(robot, motion, robot.n_joints, shape_cycle_period(1.0, ratios))
 
     def final(self, amplitudes: np.ndarray, cycles: int) -> np.ndarray:
-        """Body-frame attitude after ``cycles`` cycles, from identity: (4,)."""
-        return np.asarray(self.function(ca.DM(amplitudes), cycles)).ravel()
+        """Body-frame attitude after ``cycles`` cycles, from identity: (4,).
+
+        Raises :class:`ReorientError` when CVODES gives up (its step budget over many cycles, e.g.
+        a scaled-down sinusoid warm start on spatial4-flip), so that callers report it or try
+        another start instead of failing with CasADi's traceback.
+        """
+        try:
+            return np.asarray(self.function(ca.DM(amplitudes), cycles)).ravel()
+        except RuntimeError as exc:
+            reason = "CV_TOO_MUCH_WORK" if "CV_TOO_MUCH_WORK" in str(exc) else str(exc).splitlines()[-1][:120]
+            raise ReorientError(f"sinusoid: the attitude integration over {cycles} cycles gave up ({reason}); "
+                                "try other amplitudes or fewer cycles") from None
 
 
 def cycle_turn(robot: Robot, amplitudes, ratio: float = 2.0, axis=(0.0, 0.0, 1.0), theta0=None,

@@ -23,6 +23,13 @@ SINUSOID_SCALES = (1.0, 0.85, 0.7)
 31.3 s, 93 % 25.9 s, 85 % 24.0 s, 70 % 25.7 s."""
 
 
+SINUSOID_MAX_CYCLE_GROWTH = 5
+"""A scaled-down variant may take at most this many times the full amplitude's cycles, else it is no
+start (multi-start takes loops instead). Measured: planar3-flip 18 cycles at 100 %, 35 at 85 %, 71 at
+70 % (3.9x); planar3-flip-limited 45, 82 (its best multi-start plan) and 160 (3.6x); spatial4-flip
+12 at 100 % but 227 at 85 % (19x, a 2740 s start)."""
+
+
 @register("sinusoid", "the thesis's repeated sinusoids (section 2.2, baselines/sinusoid.py)")
 def sinusoid_guess(request: Request) -> Guess:
     """Sinusoids turning ``request.turn``; :class:`ReorientError` when none turns the robot that way."""
@@ -34,7 +41,8 @@ def sinusoid_guess(request: Request) -> Guess:
     res = plan_sinusoid(*args, theta0=problem.joint_start, starts=1, seed=request.seed, progress=request.progress)
     if res.status == "ok" and scale != 1.0:
         res = plan_sinusoid(*args, theta0=problem.joint_start, amplitudes=scale * np.ravel(res.params["amplitudes"]),
-                            ratio=float(np.ravel(res.params["ratios"])[-1]))
+                            ratio=float(np.ravel(res.params["ratios"])[-1]),
+                            max_cycles=SINUSOID_MAX_CYCLE_GROWTH * int(res.params["cycles"]))
     if res.status != "ok":
         raise ReorientError(res.message)
     return guess_from_arrays(res.t, res.quaternion, res.theta, res.dtheta, res.ddtheta,
