@@ -567,7 +567,12 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
             out.append({"start_s": tick / rows.rate_hz, "success": False, "message": plan.message,
                         "error_before_deg": before, "compute_s": compute})
             break
-        new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
+        try:
+            new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
+        except InputError as exc:   # its controller-exact alignment did not converge: the controller cannot follow it
+            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": str(exc),
+                        "error_before_deg": before, "compute_s": compute})
+            break
         new = dataclasses.replace(new, start=tick)
         if settings.plant == "mujoco":
             new = _with_torque(new, problem.robot)
