@@ -674,7 +674,7 @@ def plot_optimality(rows: list[dict], path: str | Path) -> Path:
     ax.set_ylabel("duration / best lower bound")
     ax.set_ylim(0.0, max(1.4, max(r["default T s"] / r["best bound s"] for r in rows) * 1.15))
     ax.grid(True, axis="y", alpha=0.3)
-    ax.legend(fontsize=8, loc="upper left")
+    ax.legend(fontsize=8, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=4)   # below: clear of the bars
     _title(ax, "Plans against lower bounds (seconds on the bars)")
     return _save(fig, path)
 
