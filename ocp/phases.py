@@ -149,6 +149,7 @@ class PhaseSolver:
     ubg: np.ndarray
     derivatives: str = ""
     derivatives_source: str = "CasADi AD"
+    linear_solver: str = "mumps"
 
     def __call__(self, w0: np.ndarray, lam_g0: np.ndarray | None = None, lam_x0: np.ndarray | None = None,
                  parameter: float | np.ndarray | None = None) -> PhaseSolution:
@@ -168,7 +169,7 @@ class PhaseSolver:
                 and k.startswith(("t_", "n_", "iter", "return", "success"))}
         keep["derivatives"] = self.derivatives
         keep["derivatives_source"] = self.derivatives_source
-        keep["linear_solver"] = "mumps"    # IPOPT's default; the options set only its ordering
+        keep["linear_solver"] = self.linear_solver
         return PhaseSolution(np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
                              np.asarray(sol["lam_x"]).ravel(), float(sol["f"]),
                              status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), status,
@@ -391,7 +392,8 @@ class MultiPhaseNLP:
             problem["p"] = parameter
         solver = ca.nlpsol("multiphase", "ipopt", problem, opts)
         lbw, ubw = self.bounds
-        return PhaseSolver(solver, lbw, ubw, np.concatenate(self._lbg), np.concatenate(self._ubg), note, source)
+        return PhaseSolver(solver, lbw, ubw, np.concatenate(self._lbg), np.concatenate(self._ubg), note, source,
+                           str(opts.get("ipopt.linear_solver", "mumps")))   # MUMPS, with its QAMD ordering set above
 
     def solve(self, objective, w0: np.ndarray, options: dict[str, Any] | None = None) -> PhaseSolution:
         """IPOPT from ``w0`` (clipped into the bounds); ``options`` are nlpsol options (``ipopt.``-prefixed)."""

@@ -268,7 +268,7 @@ class WorkingPairs:
     warm starts, and grows with every solution that brings another pair that close: the planner
     then solves again with the larger set, until no pair is added. It starts that solve from the
     solution when the solution keeps every pair of the larger set the margin apart
-    (:meth:`clearance`), and otherwise from the same start as the solution (which passed a link
+    (:meth:`update`), and otherwise from the same start as the solution (which passed a link
     through a pair it did not see, and IPOPT cannot pull a link back around another). Pairs
     never leave it. Verification checks every pair regardless.
 
@@ -292,25 +292,24 @@ class WorkingPairs:
     def __len__(self) -> int:
         return int(self.active.sum())
 
-    def clearance(self, theta: np.ndarray) -> float:
-        """The smallest clearance (m) of the working set's pairs at the configurations ``theta`` (M, j)."""
-        if len(self) == 0:
-            return float("inf")
-        from ocp.model.collision import clearances
-        theta = np.atleast_2d(np.asarray(theta, float))
-        return float(min(clearances(self.robot, theta[lo:lo + 2000], self.pairs).min()
-                         for lo in range(0, len(theta), 2000)))
+    def update(self, theta: np.ndarray) -> tuple[int, float]:
+        """Add the pairs that come within the threshold at the configurations ``theta`` (M, j).
 
-    def extend(self, theta: np.ndarray) -> int:
-        """Add the pairs that come within the threshold at the configurations ``theta`` (M, j);
-        returns how many were added."""
+        Returns how many were added and the smallest clearance (m) of the (grown) working set along
+        ``theta`` (``inf`` when it is empty): one distance evaluation serves both.
+        """
         if len(self.checked) == 0:
-            return 0
+            return 0, float("inf")
         from ocp.model.collision import clearances
-        near = np.zeros(len(self.checked), bool)
         theta = np.atleast_2d(np.asarray(theta, float))
+        nearest = np.full(len(self.checked), np.inf)
         for lo in range(0, len(theta), 2000):   # bounded memory on long motions
-            near |= clearances(self.robot, theta[lo:lo + 2000], self.checked).min(axis=0) < self.threshold
+            nearest = np.minimum(nearest, clearances(self.robot, theta[lo:lo + 2000], self.checked).min(axis=0))
+        near = nearest < self.threshold
         added = near & ~self.active
         self.active |= near
-        return int(added.sum())
+        return int(added.sum()), float(nearest[self.active].min()) if self.active.any() else float("inf")
+
+    def extend(self, theta: np.ndarray) -> int:
+        """:meth:`update`'s count of added pairs."""
+        return self.update(theta)[0]

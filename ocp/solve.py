@@ -430,14 +430,15 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
             f"T = {sol.duration:.4g} s ({sol.solve_time_s:.2f} s)")
         added = added_torques = 0
+        clearance = float("inf")
         if len(working.checked) or torques.limited:
             _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
-            added = working.extend(th) if len(working.checked) else 0
+            added, clearance = working.update(th)
             added_torques = torques.extend(th, dth, ddth)
         if added and sol.success:
             # from the solution when it keeps the new pairs apart too, else from the same start: a
             # solution that passes a link through a pair cannot be pulled back around it
-            clear = working.clearance(th) >= problem.collision_margin
+            clear = clearance >= problem.collision_margin
             say(f"{label}: {added} more capsule pairs come within {1000 * working.threshold:.0f} mm; "
                 f"solving again with {len(working)} of {len(working.checked)}, from "
                 + ("this solution (it keeps them apart)" if clear else "the same start (this solution passes through one)"))

@@ -539,6 +539,12 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
                        elapsed_s=time.perf_counter() - started, corrections=corrections)
 
 
+def _failed_correction(start_s: float, error_before_deg: float, message: str, compute_s: float) -> dict:
+    """The record of a correction manoeuvre that was not played (:func:`_corrections`)."""
+    return {"start_s": start_s, "success": False, "message": message, "error_before_deg": error_before_deg,
+            "compute_s": compute_s}
+
+
 def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int, settings: TrackSettings,
                  rng: np.random.Generator, say: Progress) -> tuple[list[dict], int]:
     """Correction manoeuvres after the plan's end (:attr:`TrackSettings.corrections`); returns their
@@ -559,19 +565,16 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
                          SolverSettings(rate_hz=rows.rate_hz, tolerance_deg=settings.correct_above_deg,
                                         max_iter=CORRECTION_MAX_ITER))
         except ReorientError as exc:
-            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": str(exc),
-                        "error_before_deg": before, "compute_s": time.perf_counter() - started})
+            out.append(_failed_correction(tick / rows.rate_hz, before, str(exc), time.perf_counter() - started))
             break
         compute = time.perf_counter() - started
         if not plan.converged:
-            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": plan.message,
-                        "error_before_deg": before, "compute_s": compute})
+            out.append(_failed_correction(tick / rows.rate_hz, before, plan.message, compute))
             break
         try:
             new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
         except InputError as exc:   # its controller-exact alignment did not converge: the controller cannot follow it
-            out.append({"start_s": tick / rows.rate_hz, "success": False, "message": str(exc),
-                        "error_before_deg": before, "compute_s": compute})
+            out.append(_failed_correction(tick / rows.rate_hz, before, str(exc), compute))
             break
         new = dataclasses.replace(new, start=tick)
         if settings.plant == "mujoco":

@@ -178,11 +178,14 @@ def test_working_pairs_grow_near_and_measure_their_clearance():
 
     problem = load_scenario("planar3-flip").replace(robot=_capsule_robot("planar3"))
     working = WorkingPairs(problem)
-    assert len(working.checked) == 1 and len(working) == 0 and working.clearance(np.zeros((1, 2))) == np.inf
+    assert len(working.checked) == 1 and len(working) == 0
     straight, folded = np.zeros((1, 2)), np.array([[2.6, 2.6]])
-    # straight, links 1 and 3 are far apart: nothing joins; folded over, the pair joins
+    # straight, links 1 and 3 are far apart: nothing joins (an empty set has no clearance to report)
     far = clearances(working.robot, straight, working.checked).min()
-    assert far > problem.collision_margin + WORKING_DISTANCE and working.extend(straight) == 0
-    assert working.extend(np.vstack([straight, folded])) == 1 and len(working) == 1
+    assert far > problem.collision_margin + WORKING_DISTANCE and working.update(straight) == (0, np.inf)
+    # folded over, the pair joins, and the clearance reported is the nearest along the whole motion
     near = clearances(working.robot, folded, working.checked).min()
-    assert working.clearance(np.vstack([straight, folded])) == pytest.approx(min(far, near), abs=1e-15)
+    added, clearance = working.update(np.vstack([straight, folded]))
+    assert added == 1 and len(working) == 1
+    assert clearance == pytest.approx(min(far, near), abs=1e-15)
+    assert working.extend(folded) == 0    # pairs join once

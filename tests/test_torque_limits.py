@@ -37,9 +37,10 @@ def test_plan_keeps_torque_limits():
     assert np.all(used <= 1 + 1e-6) and np.max(used) > 0.98     # the limits bind
     assert limited.duration > free.duration                      # and cost time
     np.testing.assert_array_equal(limited.limits.torque, limit)
-    # the rows were added where the torques came near the limits (ocp.nlp.WorkingTorques), or from the start
+    # the warm start stays under half the limits, so the rows come with the first solution, which
+    # takes both joints there (ocp.nlp.WorkingTorques), and the plan is solved again with them
     labels = [h["label"] for h in limited.params["history"]]
-    assert any("torque rows" in label for label in labels) or len(labels) == len(free.params["history"])
+    assert labels[-1].endswith("(+2 torque rows)") and len(labels) == len(free.params["history"]) + 1
 
 
 def test_working_torques_take_the_joints_near_their_limits():
