@@ -218,7 +218,8 @@ def build_parser() -> argparse.ArgumentParser:
     sol.add_argument("--nodes", type=int, help="mesh intervals (default: from the duration, refined as needed)")
     sol.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
     sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|gradient|adaptive|FILE.csv",
-                     help="initial guess (default auto: elliptic joint loops, both ways round)")
+                     help="initial guess (default auto: elliptic joint loops, both ways round "
+                          "below 6 joints)")
     sol.add_argument("--rate", type=_positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
     sol.add_argument("--interpolation", choices=INTERPOLATION_CHOICES,
                      help=_INTERPOLATION_HELP + " (default linear; quintic with --control jerk)")

@@ -26,7 +26,8 @@ Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), c
 equations, the vector part of ``conj(q_target) (x) q(T)``; then, per interval, rows >= 0: for
 joints with a finite range, rows that keep each interval's position polynomial inside the range
 between the points too (see ``_range_rows``), for joints with a torque limit, rows that keep the
-torque within it at every collocation point (``_torque_rows``), and for robots with capsules,
+torque within it at every collocation point (``_torque_rows``; in the controller-exact solve
+also at the export samples inside each interval), and for robots with capsules,
 the separating-plane rows of every checked pair at every collocation point
 (:class:`ocp.separation.Separation`). Start and end states (attitude, shape, rest) and every
 other limit are bounds on ``w`` at every mesh and stage point (rates are linear and
@@ -246,7 +247,7 @@ def separation(problem: ReorientationProblem, transcription: Transcription,
 
 def interval_function(problem: ReorientationProblem, transcription: Transcription,
                       f: ca.Function | None = None, pairs: CapsulePairs | None = None,
-                      torque_joints: np.ndarray | None = None) -> ca.Function:
+                      torque_joints: np.ndarray | None = None, torque_fractions: tuple[float, ...] = ()) -> ca.Function:
     """One mesh interval as an SX function (mapped over the intervals by every NLP builder).
 
     ``(x0 (nx,), vec(xc) (nx ns,), u (nu,), h) -> (defects / sx (nx ns,), x_end (nx,), energy,
@@ -257,6 +258,8 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     ``u = [joint control (j), planes (np)]``; the dynamics and the objective use the joint
     control only. ``pairs``: the capsule pairs with planes (default: :func:`separation`'s).
     ``torque_joints``: the joints with torque rows (default: every joint with a torque limit).
+    ``torque_fractions``: more points for them, as fractions of the interval in (0, 1)
+    (acceleration control: the controller-exact export's samples inside the interval).
     """
     f = f or dynamics_function(problem)
     j = problem.n_joints
@@ -282,7 +285,7 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     else:
         acc_sq = h * ca.sumsqr(uj)
         jerk_sq = ca.SX(0)
-    rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj, torque_joints)]
+    rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj, torque_joints, torque_fractions, h)]
     if planes is not None:
         rows.append(planes.rows([pts[4:4 + j, p] for p in range(ns + 1)] + [x_end[4:4 + j]], u[nj:]))
     return ca.Function("interval", [x0, ca.vec(xc), u, h],
@@ -291,7 +294,7 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
 
 def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_intervals: int,
               wrap_turns: np.ndarray | None = None, pairs: CapsulePairs | None = None,
-              torque_joints: np.ndarray | None = None) -> NLP:
+              torque_joints: np.ndarray | None = None, torque_fractions: tuple[float, ...] = ()) -> NLP:
     """Transcribe ``problem`` on ``n_intervals`` equal intervals.
 
     Parameters
@@ -306,6 +309,9 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     torque_joints : ndarray of int, optional
         The joints whose torque limits get rows (default: every joint with a limit; the planner
         passes those that come near their limit, :class:`WorkingTorques`).
+    torque_fractions : tuple of float
+        Points inside every interval (fractions in (0, 1)) where those rows hold too, besides the
+        collocation points (acceleration control only; :func:`_torque_rows`).
     """
     started = time.perf_counter()
     j = problem.n_joints
@@ -318,7 +324,7 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     if planes is not None:
         su = np.concatenate([su, np.ones(planes.size)])
     layout = Layout(n, ns, nx, su.size, not problem.is_fixed_duration, sx, su, planes)
-    interval = interval_function(problem, transcription, f, pairs, torque_joints)
+    interval = interval_function(problem, transcription, f, pairs, torque_joints, tuple(torque_fractions))
     mapped = interval.map(n, "serial")
 
     w = ca.MX.sym("w", layout.size)
@@ -390,10 +396,17 @@ def _range_rows(problem: ReorientationProblem, x0, x_end, h) -> ca.SX:
     return ca.vertcat(*rows) if rows else ca.SX(0, 1)
 
 
-def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | None = None) -> ca.SX:
+def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | None = None,
+                 fractions: tuple[float, ...] = (), h=None) -> ca.SX:
     """Rows ``1 -+ tau_i / tau_max_i >= 0`` at every point of the interval (mesh point and stages)
     for ``joints`` (default: the joints with a torque limit); ``tau`` is the zero-momentum inverse
-    dynamics of the point's angles, rates and acceleration (:mod:`ocp.model.inverse_dynamics`)."""
+    dynamics of the point's angles, rates and acceleration (:mod:`ocp.model.inverse_dynamics`).
+
+    ``fractions`` (acceleration control) adds points at ``s h`` into the interval of length ``h``,
+    where the joints' motion is exactly ``theta0 + s h dtheta0 + (s h)^2 u / 2`` at rate
+    ``dtheta0 + s h u`` (constant acceleration ``u``)."""
+    if fractions and problem.control == "jerk":
+        raise ValueError("torque rows at interval fractions need acceleration control")
     limited = np.flatnonzero(np.isfinite(problem.limits.torque))
     if joints is not None:
         limited = np.intersect1d(limited, np.asarray(joints, int))
@@ -401,11 +414,17 @@ def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | Non
         return ca.SX(0, 1)
     j = problem.n_joints
     tau_fn = inverse_dynamics(problem.robot).tau
-    rows = []
+    points = []
     for p in range(pts.shape[1]):
         x = pts[:, p]
-        acc = x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u
-        tau = tau_fn(x[4:4 + j], x[4 + j:4 + 2 * j], acc)
+        points.append((x[4:4 + j], x[4 + j:4 + 2 * j], x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u))
+    th0, dth0 = pts[4:4 + j, 0], pts[4 + j:4 + 2 * j, 0]
+    for frac in fractions:
+        dt = float(frac) * h
+        points.append((th0 + dt * dth0 + 0.5 * dt ** 2 * u, dth0 + dt * u, u))
+    rows = []
+    for th, dth, acc in points:
+        tau = tau_fn(th, dth, acc)
         scaled = tau[limited.tolist()] / ca.DM(problem.limits.torque[limited])
         rows += [1 - scaled, 1 + scaled]
     return ca.vertcat(*rows)

@@ -66,9 +66,10 @@ from ocp.model.reach import reachable_pairs
 from ocp.model.tree import Robot
 
 __all__ = ["Separation", "WorkingPairs", "separation_of", "checked_pairs", "plane_rows", "NLP_EXTRA_MARGIN",
-           "ROWS_PER_PAIR", "WORKING_DISTANCE"]
+           "ROWS_PER_PAIR", "WORKING_DISTANCE", "GROWING_DISTANCE"]
 
-WORKING_DISTANCE = 0.10  # m beyond the margin: pairs closer than this along a motion get planes (WorkingPairs)
+WORKING_DISTANCE = 0.20  # m beyond the margin: pairs closer than this along a warm start get planes (WorkingPairs)
+GROWING_DISTANCE = 0.05  # m beyond the margin: pairs closer than this along a solution join them (WorkingPairs)
 ROWS_PER_PAIR = 9   # per pair and plane: four at each end of its gap, |n| <= 1
 NLP_EXTRA_MARGIN = 0.0   # m, see the module docstring
 
@@ -263,14 +264,18 @@ class WorkingPairs:
 
     A pair whose capsules stay far apart along the motion has inactive rows: they change neither
     the optimum nor the iterates, but each costs ``4 G`` variables and ``9 G`` rows per interval
-    (solo12 has 72 checked pairs; its warm start brings 19 within 10 cm). The working set starts
-    with the pairs that come within the margin plus :data:`WORKING_DISTANCE` anywhere along the
-    warm starts, and grows with every solution that brings another pair that close: the planner
-    then solves again with the larger set, until no pair is added. It starts that solve from the
-    solution when the solution keeps every pair of the larger set the margin apart
-    (:meth:`update`), and otherwise from the same start as the solution (which passed a link
-    through a pair it did not see, and IPOPT cannot pull a link back around another). Pairs
-    never leave it. Verification checks every pair regardless.
+    (solo12 has 72 checked pairs; its warm start brings 20 within 10 cm and 49 within 20 cm).
+    The working set starts with the pairs that come within the margin plus
+    :data:`WORKING_DISTANCE` anywhere along the warm starts (:meth:`extend`), and grows with
+    every solution that brings another pair within the margin plus the shorter
+    :data:`GROWING_DISTANCE` (:meth:`update`): the planner then solves again with the larger set,
+    until no pair is added. It starts that solve from the solution when the solution keeps every
+    pair of the larger set the margin apart, and otherwise from the same start as the solution
+    (which passed a link through a pair it did not see, and IPOPT cannot pull a link back
+    around another: measured on solo12, such a re-solve from the solution climbed from T = 1.2 s
+    to 3.4 s in 140 iterations). Each re-solve from the same start costs a whole solve, hence
+    the wide first net: on solo12-righting 10 cm brought 21-32 more pairs with the first
+    solution. Pairs never leave the set. Verification checks every pair regardless.
 
     Parameters
     ----------
@@ -280,7 +285,8 @@ class WorkingPairs:
 
     def __init__(self, problem) -> None:
         self.robot = problem.robot
-        self.threshold = problem.collision_margin + WORKING_DISTANCE
+        self.threshold = problem.collision_margin + GROWING_DISTANCE
+        self.start_threshold = problem.collision_margin + WORKING_DISTANCE
         self.checked = checked_pairs(problem.robot, problem.limits.position, problem.collision_margin)
         self.active = np.zeros(len(self.checked), bool)
 
@@ -292,12 +298,14 @@ class WorkingPairs:
     def __len__(self) -> int:
         return int(self.active.sum())
 
-    def update(self, theta: np.ndarray) -> tuple[int, float]:
-        """Add the pairs that come within the threshold at the configurations ``theta`` (M, j).
+    def update(self, theta: np.ndarray, threshold: float | None = None) -> tuple[int, float]:
+        """Add the pairs that come within ``threshold`` (m; default the margin plus
+        :data:`GROWING_DISTANCE`) at the configurations ``theta`` (M, j), a solution's.
 
         Returns how many were added and the smallest clearance (m) of the (grown) working set along
         ``theta`` (``inf`` when it is empty): one distance evaluation serves both.
         """
+        threshold = self.threshold if threshold is None else threshold
         if len(self.checked) == 0:
             return 0, float("inf")
         from ocp.model.collision import clearances
@@ -305,11 +313,12 @@ class WorkingPairs:
         nearest = np.full(len(self.checked), np.inf)
         for lo in range(0, len(theta), 2000):   # bounded memory on long motions
             nearest = np.minimum(nearest, clearances(self.robot, theta[lo:lo + 2000], self.checked).min(axis=0))
-        near = nearest < self.threshold
+        near = nearest < threshold
         added = near & ~self.active
         self.active |= near
         return int(added.sum()), float(nearest[self.active].min()) if self.active.any() else float("inf")
 
     def extend(self, theta: np.ndarray) -> int:
-        """:meth:`update`'s count of added pairs."""
-        return self.update(theta)[0]
+        """Add the pairs that come within the margin plus :data:`WORKING_DISTANCE` along a warm
+        start's configurations ``theta`` (M, j); returns how many."""
+        return self.update(theta, self.start_threshold)[0]

@@ -35,11 +35,25 @@ from ocp.warmstart import make_guesses
 
 __all__ = ["SolverSettings", "solve", "solve_nlp", "screen", "Screening", "sample_solution", "verified_result", "coarse_nodes",
            "refined_nodes", "export_grid", "evaluation_time", "pick_linear_solver", "linear_solver_options",
-           "NLPSolution", "describe_status", "check_controller_exact"]
+           "NLPSolution", "describe_status", "check_controller_exact", "BIG_ROBOT_JOINTS"]
 
 Progress = Callable[[str], None]
 
 POLISH_MAX_NODES = 400  # see SolverSettings.polish
+BIG_ROBOT_JOINTS = 6
+"""Robots with this many joints or more, where one IPOPT iteration costs about a second
+(solo12, astronaut), are solved two ways differently from the small ones, whose benchmarks the
+defaults were tuned with:
+
+* the runs that start from a warm start rather than a solution use IPOPT's adaptive barrier
+  update (``mu_strategy adaptive``, unless ``SolverSettings.ipopt`` sets ``mu_strategy``).
+  Measured on solo12-righting (24 intervals, 20 capsule pairs): 196 iterations to T = 1.163 s
+  instead of 325 to 1.199 s with the monotone default;
+* the coarse mesh has about 2 intervals per joint stroke (at least :data:`BIG_COARSE_MIN`)
+  instead of 4 (:func:`coarse_nodes`): solo12-righting's 7-loop warm start gets 28 intervals
+  instead of 56, at 0.5 s per iteration instead of 1.2 s; the refined mesh that follows is
+  fitted to the solution's duration as for any robot."""
+BIG_COARSE_MIN = 24
 
 
 @dataclass(frozen=True)
@@ -408,18 +422,21 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
     history: list[dict[str, Any]] = []
 
     def run(n: int, start: Guess, duration: float | None, label: str, fixed: float | None = None,
-            turns: np.ndarray | None = None) -> NLPSolution:
+            turns: np.ndarray | None = None, fractions: tuple[float, ...] = ()) -> NLPSolution:
         nonlocal build_time, solve_time, iterations
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
             turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
-        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs, torque_joints=torques.joints)
+        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs, torque_joints=torques.joints,
+                        torque_fractions=fractions)
         build_time += nlp.build_time_s
         w0 = guess_to_w(nlp, start, duration)
         run_settings = settings
         if duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
             # warm-started from a solution: start with a small barrier parameter
             run_settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
+        elif duration is None and problem.n_joints >= BIG_ROBOT_JOINTS and "mu_strategy" not in settings.ipopt:
+            run_settings = replace(settings, ipopt={**settings.ipopt, "mu_strategy": "adaptive"})
         sol = solve_nlp(nlp, w0, run_settings, progress, label)
         build_time += sol.setup_time_s
         solve_time += sol.solve_time_s
@@ -439,17 +456,28 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             # from the solution when it keeps the new pairs apart too, else from the same start: a
             # solution that passes a link through a pair cannot be pulled back around it
             clear = clearance >= problem.collision_margin
-            say(f"{label}: {added} more capsule pairs come within {1000 * working.threshold:.0f} mm; "
-                f"solving again with {len(working)} of {len(working.checked)}, from "
+            near = f"{added} more capsule pairs come within {1000 * working.threshold:.0f} mm"
+            if not clear:
+                # the solve starts over: give it every pair this solution brings within the warm
+                # start's wider net too, not only the near ones, so that it cannot pass through the
+                # next pair it did not see (astronaut-turn: +2 pairs, then +7, each a whole solve)
+                wider = working.update(th, working.start_threshold)[0]
+                added += wider
+                near += f" (and {wider} more within {1000 * working.start_threshold:.0f} mm)" if wider else ""
+            also = (f" and torque rows on {len(torques.joints)} of {torques.limited} joints (+{added_torques})"
+                    if added_torques else "")
+            say(f"{label}: {near}; solving again with {len(working)} of {len(working.checked)}{also}, from "
                 + ("this solution (it keeps them apart)" if clear else "the same start (this solution passes through one)"))
+            tag = f"{label} (+{added} pairs" + (f", +{added_torques} torque rows)" if added_torques else ")")
             if clear:
-                return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added} pairs)", fixed, turns)
-            return run(n, start, duration, f"{label} (+{added} pairs)", fixed, turns)
+                return run(n, _guess_from_solution(sol), sol.duration, tag, fixed, turns, fractions)
+            return run(n, start, duration, tag, fixed, turns, fractions)
         if added_torques and sol.success:
             say(f"{label}: {added_torques} more joints reach {100 * TORQUE_WORKING_FRACTION:.0f} % of their torque "
                 f"limit; solving again with torque rows on {len(torques.joints)} of {torques.limited}")
             # from the solution: a torque row it violates is repaired like any other
-            return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns)
+            return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns,
+                       fractions)
         return sol
 
     sol, start_guess = None, guesses[0]
@@ -565,7 +593,8 @@ def refined_nodes(duration: float, n0: int, settings: SolverSettings) -> int:
 
 
 def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
-    """Intervals enough to follow the guess: about 4 per stroke, at most one per 20 ms.
+    """Intervals enough to follow the guess: about 4 per stroke, at most one per 20 ms (2 per
+    stroke, at least :data:`BIG_COARSE_MIN`, for robots of :data:`BIG_ROBOT_JOINTS` joints).
 
     A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis). A jumpy
     guess (the gradient baseline's rates chatter) would otherwise ask for thousands of
@@ -577,6 +606,8 @@ def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
         signs = np.sign(rate[np.abs(rate) > threshold]) if threshold > 0 else np.zeros(0)
         strokes = max(strokes, 1 + int(np.sum(signs[1:] != signs[:-1])))
     cap = max(settings.min_nodes, math.ceil(guess.duration / 0.02))
+    if guess.theta.shape[1] >= BIG_ROBOT_JOINTS:
+        return int(np.clip(2 * strokes, min(BIG_COARSE_MIN, settings.min_nodes), min(settings.max_nodes, cap)))
     return int(np.clip(4 * strokes, settings.min_nodes, min(settings.max_nodes, cap)))
 
 
@@ -656,14 +687,20 @@ def _controller_exact(problem, sol, result, settings, run, start_guess, history,
     slack = 0.0 if problem.is_fixed_duration else settings.time_margin
     margins = [slack] if problem.is_fixed_duration or slack >= ALIGN_RETRY_MARGIN else [slack, ALIGN_RETRY_MARGIN]
     for margin in margins:
-        # torque rows hold at the collocation points only: with torque limits every sample is a mesh
-        # point, so that every exported row's torque is one the NLP bounds
+        # every exported row's torque must be one the NLP bounds: with torque rows and acceleration
+        # control they also hold at the samples inside each interval (exact there: constant
+        # acceleration); with jerk control every sample is a mesh point (solo12-righting: 46
+        # intervals of three samples instead of 138 of one)
+        jerk = problem.control == "jerk"
         samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals,
-                                    1 if problem.limits.has_torque_limits else None)
+                                    1 if jerk and problem.limits.has_torque_limits else None)
         duration = samples / rate
         n = samples // per
         fixed = None if problem.is_fixed_duration else duration
-        aligned = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed)
+        # (no rows for joints without torque rows, whichever fractions)
+        fractions = () if jerk else tuple(k / per for k in range(1, per))
+        aligned = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed,
+                      fractions=fractions)
         if aligned.success:
             break
     build_time, solve_time, iterations = totals()

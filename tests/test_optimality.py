@@ -196,6 +196,32 @@ def test_registry_holds_every_family_and_auto_picks_by_the_loop_count():
     assert auto_family(load_scenario("planar3-flip")) == "loops"             # about 2
 
 
+def test_a_motion_played_backwards_turns_180_deg_the_other_way_to_the_same_attitude():
+    # why auto may start big robots one way round only (ocp.warmstart.registry.ONE_WAY_JOINTS):
+    # a rest-to-rest shape loop played backwards gives the inverse rotation, and Rot(u, pi) is its
+    # own inverse. Checked by re-simulation of an unsolved, tilting warm start on spatial4.
+    from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply
+    from ocp.warmstart import make_guesses
+
+    problem = load_scenario("spatial4-flip")
+    guess = make_guesses(problem, "loops")[0]
+    t, th, dth = guess.t, guess.theta, guess.dtheta
+    forward = simulate(problem.robot, JointMotion.from_samples(t, th, dth), problem.initial_quaternion,
+                       t_eval=t[[0, -1]])
+    backward = simulate(problem.robot, JointMotion.from_samples(t, th[::-1], -dth[::-1]),
+                        problem.initial_quaternion, t_eval=t[[0, -1]])
+    q0 = problem.initial_quaternion
+    turn_f = quat_multiply(quat_conjugate(q0), forward.quaternion[-1])    # body-frame turns
+    turn_b = quat_multiply(quat_conjugate(q0), backward.quaternion[-1])
+    assert attitude_error_deg(turn_b, quat_conjugate(turn_f)) < 1e-6      # the inverse rotation
+    angle = math.degrees(2 * math.acos(min(1.0, abs(turn_f[0]))))
+    assert angle > 150                                                    # a near-half turn, tilted
+    assert attitude_error_deg(forward.quaternion[-1], problem.target_quaternion) > 0.05
+    # ... so only an exact half turn is its own inverse: ask auto for one way round on big robots
+    assert len(make_guesses(problem)) == 6                  # 3 joints: three seeds, both ways round
+    assert len(make_guesses(load_scenario("astronaut-turn"))) == 1        # 12 joints: one way
+
+
 def test_long_limited_turn_is_a_verified_gait_transcription_with_the_mirror_pair():
     problem = load_scenario("planar3-flip-limited")
     result = solve(problem)

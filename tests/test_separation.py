@@ -174,15 +174,18 @@ def test_a_plan_that_collides_without_the_constraint_keeps_the_margin_with_it():
 
 
 def test_working_pairs_grow_near_and_measure_their_clearance():
-    from ocp.separation import WORKING_DISTANCE, WorkingPairs
+    from ocp.separation import GROWING_DISTANCE, WORKING_DISTANCE, WorkingPairs
 
     problem = load_scenario("planar3-flip").replace(robot=_capsule_robot("planar3"))
     working = WorkingPairs(problem)
     assert len(working.checked) == 1 and len(working) == 0
     straight, folded = np.zeros((1, 2)), np.array([[2.6, 2.6]])
-    # straight, links 1 and 3 are far apart: nothing joins (an empty set has no clearance to report)
+    # straight, links 1 and 3 are 12 cm apart: a solution there adds nothing (an empty set has no
+    # clearance to report), a warm start there does (its net is wider)
     far = clearances(working.robot, straight, working.checked).min()
-    assert far > problem.collision_margin + WORKING_DISTANCE and working.update(straight) == (0, np.inf)
+    assert problem.collision_margin + GROWING_DISTANCE < far < problem.collision_margin + WORKING_DISTANCE
+    assert working.update(straight) == (0, np.inf)
+    assert WorkingPairs(problem).extend(straight) == 1
     # folded over, the pair joins, and the clearance reported is the nearest along the whole motion
     near = clearances(working.robot, folded, working.checked).min()
     added, clearance = working.update(np.vstack([straight, folded]))

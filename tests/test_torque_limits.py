@@ -72,3 +72,45 @@ def test_torque_rows_derivatives_equal_casadi_ad(control):
     speed_rows = 2 * 2 * 5 if control == "jerk" else 0
     assert nlp.lbg.size - int(np.sum(nlp.lbg == nlp.ubg)) == 2 * 2 * 4 * 5 + speed_rows
     assert_assembled_equals_ad(nlp)
+
+
+def test_torque_rows_inside_intervals_follow_the_constant_acceleration_motion():
+    """Rows at a fraction s of an interval: the torque of theta0 + s h dtheta0 + (s h)^2 u / 2."""
+    from ocp.model.inverse_dynamics import joint_torques
+    from ocp.nlp import interval_function
+
+    robot = ocp.load_robot("planar3").with_limits(torque=np.array([0.05, 0.02]))
+    problem = ReorientationProblem(robot=robot, initial_quaternion=np.array([1.0, 0, 0, 0]),
+                                   target_quaternion=quat_from_euler_xyz([0.0, 0.0, 0.5]),
+                                   joint_start=np.zeros(2), limits=Limits.from_robot(robot), objective={"time": 1.0})
+    radau = make_transcription("radau", 3)
+    plain = interval_function(problem, radau)
+    inside = interval_function(problem, radau, torque_fractions=(1 / 3, 2 / 3))
+    rng = np.random.default_rng(3)
+    x0 = np.concatenate([[1.0, 0, 0, 0], rng.uniform(-1, 1, 2), rng.uniform(-3, 3, 2)])
+    xc, u, h = rng.uniform(-1, 1, 8 * 3), rng.uniform(-50, 50, 2), 0.04
+    rows_plain = np.asarray(plain(x0, xc, u, h)[5]).ravel()
+    rows = np.asarray(inside(x0, xc, u, h)[5]).ravel()
+    assert rows.size == rows_plain.size + 2 * 2 * 2
+    np.testing.assert_array_equal(rows[:rows_plain.size], rows_plain)
+    for k, s in enumerate((1 / 3, 2 / 3)):
+        dt = s * h
+        th, dth = x0[4:6] + dt * x0[6:8] + 0.5 * dt ** 2 * u, x0[6:8] + dt * u
+        tau = joint_torques(robot, th[None], dth[None], u[None])[0] / robot.torque_limits
+        got = rows[rows_plain.size + 4 * k: rows_plain.size + 4 * (k + 1)]
+        np.testing.assert_allclose(got, np.concatenate([1 - tau, 1 + tau]), rtol=0, atol=1e-12)
+
+
+def test_controller_exact_plan_keeps_torque_limits_at_every_exported_sample():
+    # intervals of several samples (not one sample each): the rows inside them bound the samples
+    problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]))
+    free = solve(problem, SETTINGS)
+    limit = 0.6 * np.max(np.abs(free.torque), axis=0)
+    robot = problem.robot.with_limits(torque=limit)
+    limits = Limits(problem.limits.position, problem.limits.velocity, problem.limits.acceleration, robot.torque_limits)
+    exact = solve(problem.replace(robot=robot, limits=limits), SolverSettings(compile="never", nodes=30))
+    assert exact.success, exact.verification.reasons
+    assert exact.params["samples_per_interval"] > 1
+    assert exact.verification.limit_excess["torque"] <= 1e-6
+    used = np.max(np.abs(exact.torque), axis=0) / limit
+    assert np.all(used <= 1 + 1e-6) and np.max(used) > 0.98

@@ -26,7 +26,7 @@ from ocp.guess import Guess
 from ocp.problem import ReorientationProblem
 
 __all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "ways_round", "auto_family",
-           "PROVIDERS", "Progress"]
+           "PROVIDERS", "Progress", "ONE_WAY_JOINTS"]
 
 Progress = Callable[[str], None]
 
@@ -145,6 +145,17 @@ IPOPT run, and the solver keeps the best and refines it. Measured (default setti
 * 4 joints and more: each coarse run costs seconds; not enabled."""
 
 
+ONE_WAY_JOINTS = 6
+"""With ``auto``, robots with this many joints or more get a warm start one way round only (the
+shorter; at 180 deg, the angle's own sign). Each start costs a whole coarse-mesh IPOPT run, the
+bulk of their solve (solo12-righting: about 150 s), and at 180 deg the other way round offers no
+other optimum: a rest-to-rest motion played backwards returns the shape path's inverse rotation,
+``Rot(u, pi)^-1 = Rot(u, pi)``, within the same limits, in the same time, so both ways round have
+the same optimal duration. The second start only lands elsewhere because IPOPT's path and the
+Radau mesh are not time-symmetric: on spatial4-flip the two ways of one loop end 0.7-4.6 % apart
+on the coarse mesh, either way the better, which is what ``--starts K`` offers for the price."""
+
+
 def _parallel_axes(problem: ReorientationProblem) -> bool:
     axes = problem.robot.axes
     return bool(np.all(np.linalg.norm(np.cross(axes, axes[0]), axis=1) < 1e-9))
@@ -165,8 +176,10 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     """Initial guesses to try, shortest first.
 
     A turn of ``phi`` about ``u`` is also one of ``phi - 2 pi``; at 180 deg both ways round are
-    equally long and lead to different local optima, so families that depend on the way round
-    are asked for both and the solver keeps the better solution.
+    equally long and IPOPT lands on different local optima from them, so families that depend
+    on the way round are asked for both and the solver keeps the better solution; with ``auto``,
+    robots whose joints are all parallel, or that have :data:`ONE_WAY_JOINTS` joints or more,
+    get the shorter way only.
 
     Parameters
     ----------
@@ -198,8 +211,8 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
         name, path = "file", Path(name)
     fam = family(name)
     turns = ways_round(problem) if fam.both_ways else [problem.turn_angle]
-    if strategy == "auto" and name == "loops" and parallel:
-        turns = turns[:1]
+    if strategy == "auto" and (name == "loops" and parallel or problem.n_joints >= ONE_WAY_JOINTS):
+        turns = sorted(turns, key=abs)[:1]
     found: list[Guess] = []
     failures = []
     for s in seeds:
