@@ -22,10 +22,16 @@ from ocp.model.robot import Robot
 from ocp.result import Limits
 from ocp.simulate import Pointing
 
-__all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder"]
+__all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder", "BIG_ROBOT_JOINTS"]
 
 OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk")
 ControlOrder = Literal["acceleration", "jerk"]
+
+BIG_ROBOT_JOINTS = 6
+"""Robots with this many joints or more are *big*: an IPOPT iteration costs about a second on them
+(solo12, the astronaut), so the planner gives them fewer and cheaper starts than the small robots
+its defaults were tuned on: one way round (:func:`ocp.warmstart.make_guesses`), IPOPT's adaptive
+barrier and a coarser first mesh (:data:`ocp.solve.BIG_COARSE_MIN`)."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -24,7 +24,7 @@ from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.nlp import NLP, TORQUE_WORKING_FRACTION, WorkingTorques, build_nlp, sample_mesh
-from ocp.problem import ReorientationProblem
+from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.reachability import check_reachable
 from ocp.result import Result
 from ocp.separation import WorkingPairs
@@ -35,25 +35,24 @@ from ocp.warmstart import make_guesses
 
 __all__ = ["SolverSettings", "solve", "solve_nlp", "screen", "Screening", "sample_solution", "verified_result", "coarse_nodes",
            "refined_nodes", "export_grid", "evaluation_time", "pick_linear_solver", "linear_solver_options",
-           "NLPSolution", "describe_status", "check_controller_exact", "BIG_ROBOT_JOINTS"]
+           "NLPSolution", "describe_status", "check_controller_exact", "BIG_COARSE_MIN"]
 
 Progress = Callable[[str], None]
 
 POLISH_MAX_NODES = 400  # see SolverSettings.polish
-BIG_ROBOT_JOINTS = 6
-"""Robots with this many joints or more, where one IPOPT iteration costs about a second
-(solo12, astronaut), are solved two ways differently from the small ones, whose benchmarks the
-defaults were tuned with:
+BIG_COARSE_MIN = 24
+"""Big robots (:data:`ocp.problem.BIG_ROBOT_JOINTS`), where one IPOPT iteration costs about a
+second, are solved two ways differently from the small ones, whose benchmarks the defaults were
+tuned with:
 
 * the runs that start from a warm start rather than a solution use IPOPT's adaptive barrier
   update (``mu_strategy adaptive``, unless ``SolverSettings.ipopt`` sets ``mu_strategy``).
   Measured on solo12-righting (24 intervals, 20 capsule pairs): 196 iterations to T = 1.163 s
   instead of 325 to 1.199 s with the monotone default;
-* the coarse mesh has about 2 intervals per joint stroke (at least :data:`BIG_COARSE_MIN`)
-  instead of 4 (:func:`coarse_nodes`): solo12-righting's 7-loop warm start gets 28 intervals
-  instead of 56, at 0.5 s per iteration instead of 1.2 s; the refined mesh that follows is
+* the coarse mesh has about 2 intervals per joint stroke, at least this many, instead of 4
+  (:func:`coarse_nodes`): solo12-righting's 7-loop warm start (15 strokes) gets 30 intervals
+  instead of 60, at about 0.5 s per iteration instead of 1.2 s; the refined mesh that follows is
   fitted to the solution's duration as for any robot."""
-BIG_COARSE_MIN = 24
 
 
 @dataclass(frozen=True)
@@ -594,7 +593,7 @@ def refined_nodes(duration: float, n0: int, settings: SolverSettings) -> int:
 
 def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
     """Intervals enough to follow the guess: about 4 per stroke, at most one per 20 ms (2 per
-    stroke, at least :data:`BIG_COARSE_MIN`, for robots of :data:`BIG_ROBOT_JOINTS` joints).
+    stroke, at least :data:`BIG_COARSE_MIN`, for robots of :data:`~ocp.problem.BIG_ROBOT_JOINTS` joints).
 
     A stroke is a reversal of a joint rate between +-10 % of its peak (hysteresis). A jumpy
     guess (the gradient baseline's rates chatter) would otherwise ask for thousands of

@@ -197,7 +197,7 @@ def test_registry_holds_every_family_and_auto_picks_by_the_loop_count():
 
 
 def test_a_motion_played_backwards_turns_180_deg_the_other_way_to_the_same_attitude():
-    # why auto may start big robots one way round only (ocp.warmstart.registry.ONE_WAY_JOINTS):
+    # why auto may start big robots one way round only (ocp.problem.BIG_ROBOT_JOINTS):
     # a rest-to-rest shape loop played backwards gives the inverse rotation, and Rot(u, pi) is its
     # own inverse. Checked by re-simulation of an unsolved, tilting warm start on spatial4.
     from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply

@@ -23,10 +23,10 @@ import numpy as np
 
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess
-from ocp.problem import ReorientationProblem
+from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 
 __all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "ways_round", "auto_family",
-           "PROVIDERS", "Progress", "ONE_WAY_JOINTS"]
+           "PROVIDERS", "Progress"]
 
 Progress = Callable[[str], None]
 
@@ -145,15 +145,14 @@ IPOPT run, and the solver keeps the best and refines it. Measured (default setti
 * 4 joints and more: each coarse run costs seconds; not enabled."""
 
 
-ONE_WAY_JOINTS = 6
-"""With ``auto``, robots with this many joints or more get a warm start one way round only (the
-shorter; at 180 deg, the angle's own sign). Each start costs a whole coarse-mesh IPOPT run, the
-bulk of their solve (solo12-righting: about 150 s), and at 180 deg the other way round offers no
-other optimum: a rest-to-rest motion played backwards returns the shape path's inverse rotation,
-``Rot(u, pi)^-1 = Rot(u, pi)``, within the same limits, in the same time, so both ways round have
-the same optimal duration. The second start only lands elsewhere because IPOPT's path and the
-Radau mesh are not time-symmetric: on spatial4-flip the two ways of one loop end 0.7-4.6 % apart
-on the coarse mesh, either way the better, which is what ``--starts K`` offers for the price."""
+# Why big robots (ocp.problem.BIG_ROBOT_JOINTS) get a warm start one way round only, with ``auto``
+# (the shorter; at 180 deg, the angle's own sign): each start costs a whole coarse-mesh IPOPT run,
+# the bulk of their solve (solo12-righting: about 150 s), and at 180 deg the other way round offers
+# no other optimum. A rest-to-rest motion played backwards returns the shape path's inverse
+# rotation, Rot(u, pi)^-1 = Rot(u, pi), within the same limits, in the same time, so both ways
+# round have the same optimal duration. The second start only lands elsewhere because IPOPT's path
+# and the Radau mesh are not time-symmetric: on spatial4-flip the two ways of one loop end
+# 0.7-4.6 % apart on the coarse mesh, either way the better, which is what ``--starts K`` offers.
 
 
 def _parallel_axes(problem: ReorientationProblem) -> bool:
@@ -178,7 +177,7 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     A turn of ``phi`` about ``u`` is also one of ``phi - 2 pi``; at 180 deg both ways round are
     equally long and IPOPT lands on different local optima from them, so families that depend
     on the way round are asked for both and the solver keeps the better solution; with ``auto``,
-    robots whose joints are all parallel, or that have :data:`ONE_WAY_JOINTS` joints or more,
+    robots whose joints are all parallel, or that have :data:`~ocp.problem.BIG_ROBOT_JOINTS` joints or more,
     get the shorter way only.
 
     Parameters
@@ -211,7 +210,7 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
         name, path = "file", Path(name)
     fam = family(name)
     turns = ways_round(problem) if fam.both_ways else [problem.turn_angle]
-    if strategy == "auto" and (name == "loops" and parallel or problem.n_joints >= ONE_WAY_JOINTS):
+    if strategy == "auto" and (name == "loops" and parallel or problem.n_joints >= BIG_ROBOT_JOINTS):
         turns = sorted(turns, key=abs)[:1]
     found: list[Guess] = []
     failures = []
