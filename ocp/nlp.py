@@ -47,13 +47,13 @@ import numpy as np
 from ocp.model.collision import CapsulePairs
 from ocp.model.dynamics import momentum_model
 from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques
-from ocp.problem import ReorientationProblem
+from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.separation import Separation, checked_pairs, separation_of
 from ocp.transcription import Transcription
 
 __all__ = ["Layout", "NLP", "build_nlp", "dynamics_function", "interval_function", "state_box", "scales",
            "terminal_attitude", "sample_mesh", "variable_bounds", "separation", "point_angles", "WorkingTorques",
-           "TORQUE_WORKING_FRACTION", "Q_BOUND", "RANGE_MARGIN"]
+           "TORQUE_WORKING_FRACTION", "BIG_TORQUE_WORKING_FRACTION", "Q_BOUND", "RANGE_MARGIN"]
 
 Q_BOUND = 1.5  # quaternion components stay unit; a loose box keeps IPOPT away from nonsense
 # Joint ranges are tightened by this fraction of their width inside the NLP, so that IPOPT's
@@ -434,6 +434,13 @@ TORQUE_WORKING_FRACTION = 0.5
 """A joint gets torque rows once its zero-momentum torque reaches this fraction of its limit along
 a warm start or a solution (:class:`WorkingTorques`)."""
 
+BIG_TORQUE_WORKING_FRACTION = 0.9
+"""The same fraction on big robots (:data:`~ocp.problem.BIG_ROBOT_JOINTS` joints or more), where
+torque rows on any joint need the whole tree's inverse dynamics at every point and multiply the
+cost of an iteration: measured on solo12-righting (30 intervals, no capsule planes, 20 IPOPT
+iterations), the interval Hessians took 54 ms a call without torque rows and 370 ms with rows on
+2 of 12 joints. Its loops warm start reaches 0.61 of a limit and its solution 0.91."""
+
 
 class WorkingTorques:
     """The joints whose torque limits the planner writes as rows: those that come near them.
@@ -442,7 +449,8 @@ class WorkingTorques:
     joints (the Newton-Euler inverse dynamics at every collocation point: on solo12 they make the
     interval Hessian 5.7 times longer, 2.6M instructions against 0.46M without them), and a row
     far from its limit changes nothing. The working set starts with the joints whose torque
-    reaches :data:`TORQUE_WORKING_FRACTION` of the limit along the warm starts, and grows with
+    reaches :data:`TORQUE_WORKING_FRACTION` (:data:`BIG_TORQUE_WORKING_FRACTION` on big robots,
+    attribute ``fraction``) of the limit along the warm starts, and grows with
     every solution that brings another joint there; the planner then solves again with the
     larger set. Joints never leave it; verification checks every limit regardless.
     """
@@ -451,6 +459,7 @@ class WorkingTorques:
         self.robot = problem.robot
         self.limit = np.asarray(problem.limits.torque, float)
         self.active = np.zeros(problem.n_joints, bool)
+        self.fraction = BIG_TORQUE_WORKING_FRACTION if problem.n_joints >= BIG_ROBOT_JOINTS else TORQUE_WORKING_FRACTION
 
     @property
     def limited(self) -> int:
@@ -467,7 +476,7 @@ class WorkingTorques:
         if not self.limited:
             return 0
         tau = joint_torques(self.robot, theta, dtheta, ddtheta)
-        near = np.isfinite(self.limit) & (np.max(np.abs(tau), axis=0) >= TORQUE_WORKING_FRACTION * self.limit)
+        near = np.isfinite(self.limit) & (np.max(np.abs(tau), axis=0) >= self.fraction * self.limit)
         added = near & ~self.active
         self.active |= near
         return int(added.sum())

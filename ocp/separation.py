@@ -269,13 +269,13 @@ class WorkingPairs:
     :data:`WORKING_DISTANCE` anywhere along the warm starts (:meth:`extend`), and grows with
     every solution that brings another pair within the margin plus the shorter
     :data:`GROWING_DISTANCE` (:meth:`update`): the planner then solves again with the larger set,
-    until no pair is added. It starts that solve from the solution when the solution keeps every
-    pair of the larger set the margin apart, and otherwise from the same start as the solution
-    (which passed a link through a pair it did not see, and IPOPT cannot pull a link back
-    around another: measured on solo12, such a re-solve from the solution climbed from T = 1.2 s
-    to 3.4 s in 140 iterations). Each re-solve from the same start costs a whole solve, hence
-    the wide first net: on solo12-righting 10 cm brought 21-32 more pairs with the first
-    solution. Pairs never leave the set. Verification checks every pair regardless.
+    until no pair is added. It starts that solve from the solution and its multipliers
+    (:mod:`ocp.resolve`), also when the solution passed a link through a pair it did not see:
+    then it also adds every pair within the wider net of that solution. Without the multipliers
+    IPOPT left the optimum (on solo12, such a re-solve climbed from T = 1.2 s to 3.4 s in 140
+    iterations), so that the planner used to start over from the warm start, a whole solve each
+    time; hence the wide first net: on solo12-righting 10 cm brought 21-32 more pairs with the
+    first solution. Pairs never leave the set. Verification checks every pair regardless.
 
     Parameters
     ----------

@@ -23,8 +23,9 @@ from ocp.derivatives import assembled_options, cached_interval_derivatives
 from ocp.errors import InputError, ReorientError
 from ocp.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
 from ocp.model.inverse_dynamics import joint_torques
-from ocp.nlp import NLP, TORQUE_WORKING_FRACTION, WorkingTorques, build_nlp, sample_mesh
+from ocp.nlp import NLP, WorkingTorques, build_nlp, sample_mesh
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
+from ocp.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
 from ocp.reachability import check_reachable
 from ocp.result import Result
 from ocp.separation import WorkingPairs
@@ -183,6 +184,8 @@ class NLPSolution:
     solve_time_s: float
     stats: dict
     setup_time_s: float = 0.0   # derivative functions (compiling or loading them) and IPOPT's setup
+    lam_x: np.ndarray | None = None   # IPOPT's bound multipliers (w's size), for a warm start
+    lam_g: np.ndarray | None = None   # its constraint multipliers (g's size)
 
     @property
     def duration(self) -> float:
@@ -267,8 +270,9 @@ class _ProgressCallback(ca.Callback):
 
 
 def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,
-              label: str = "") -> NLPSolution:
-    """Run IPOPT on ``nlp`` from ``w0``."""
+              label: str = "", multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> NLPSolution:
+    """Run IPOPT on ``nlp`` from ``w0`` (and from the multipliers ``(lam_x, lam_g)`` when given:
+    pair them with ``warm_start_init_point``, :data:`ocp.resolve.WARM_IPOPT`)."""
     opts: dict[str, Any] = {"print_time": False, "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
                             "ipopt.print_level": 5 if settings.verbose else 0, "ipopt.sb": "yes"}
     callback = None
@@ -287,7 +291,8 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     solver = ca.nlpsol("reorient", "ipopt", nlp.nlp, opts)
     started = time.perf_counter()
     setup = started - setup_started
-    sol = solver(x0=w0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg)
+    start = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
+    sol = solver(x0=w0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **start)
     elapsed = time.perf_counter() - started
     stats = solver.stats()
     status = stats.get("return_status", "unknown")
@@ -298,7 +303,7 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     keep["linear_solver"] = opts["ipopt.linear_solver"]
     return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
                        iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep,
-                       setup_time_s=setup)
+                       setup_time_s=setup, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel())
 
 
 def evaluation_time(stats: Mapping[str, Any]) -> float:
@@ -421,22 +426,36 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
     history: list[dict[str, Any]] = []
 
     def run(n: int, start: Guess, duration: float | None, label: str, fixed: float | None = None,
-            turns: np.ndarray | None = None, fractions: tuple[float, ...] = ()) -> NLPSolution:
+            turns: np.ndarray | None = None, fractions: tuple[float, ...] = (),
+            warm: tuple[NLPSolution, WorkingSets] | None = None) -> NLPSolution:
+        """Solve on ``n`` intervals from ``start`` (or, with ``warm``, from that solution of an NLP on
+        the same mesh with smaller working sets and its multipliers: :mod:`ocp.resolve`); solve
+        again while the solution brings more pairs or torque rows into the working sets."""
         nonlocal build_time, solve_time, iterations
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
             turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
+        sets = WorkingSets(working.active.copy(), torques.joints.copy())
         nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs, torque_joints=torques.joints,
                         torque_fractions=fractions)
         build_time += nlp.build_time_s
-        w0 = guess_to_w(nlp, start, duration)
+        multipliers = None
         run_settings = settings
-        if duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
+        if warm is not None:
+            # the same mesh, grown working sets: the solution and its multipliers carry over exactly
+            before, before_sets = warm
+            ws = same_mesh_start(before.nlp, before.w, before.lam_x, before.lam_g, before_sets, nlp, sets,
+                                 transcription.n_stage + 1 + len(fractions))
+            w0, multipliers = ws.w, (ws.lam_x, ws.lam_g)
+            run_settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
+        else:
+            w0 = guess_to_w(nlp, start, duration)
+        if warm is None and duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
             # warm-started from a solution: start with a small barrier parameter
             run_settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
         elif duration is None and problem.n_joints >= BIG_ROBOT_JOINTS and "mu_strategy" not in settings.ipopt:
             run_settings = replace(settings, ipopt={**settings.ipopt, "mu_strategy": "adaptive"})
-        sol = solve_nlp(nlp, w0, run_settings, progress, label)
+        sol = solve_nlp(nlp, w0, run_settings, progress, label, multipliers)
         build_time += sol.setup_time_s
         solve_time += sol.solve_time_s
         iterations += sol.iterations
@@ -452,31 +471,30 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             added, clearance = working.update(th)
             added_torques = torques.extend(th, dth, ddth)
         if added and sol.success:
-            # from the solution when it keeps the new pairs apart too, else from the same start: a
-            # solution that passes a link through a pair cannot be pulled back around it
             clear = clearance >= problem.collision_margin
             near = f"{added} more capsule pairs come within {1000 * working.threshold:.0f} mm"
             if not clear:
-                # the solve starts over: give it every pair this solution brings within the warm
-                # start's wider net too, not only the near ones, so that it cannot pass through the
-                # next pair it did not see (astronaut-turn: +2 pairs, then +7, each a whole solve)
+                # give the next solve every pair this solution brings within the warm start's wider
+                # net too, not only the near ones, so that it cannot pass through the next pair it
+                # did not see (astronaut-turn: +2 pairs, then +7, each one more solve)
                 wider = working.update(th, working.start_threshold)[0]
                 added += wider
                 near += f" (and {wider} more within {1000 * working.start_threshold:.0f} mm)" if wider else ""
             also = (f" and torque rows on {len(torques.joints)} of {torques.limited} joints (+{added_torques})"
                     if added_torques else "")
             say(f"{label}: {near}; solving again with {len(working)} of {len(working.checked)}{also}, from "
-                + ("this solution (it keeps them apart)" if clear else "the same start (this solution passes through one)"))
+                + ("this solution (it keeps them apart)" if clear else "this solution (it passes through one)"))
             tag = f"{label} (+{added} pairs" + (f", +{added_torques} torque rows)" if added_torques else ")")
-            if clear:
-                return run(n, _guess_from_solution(sol), sol.duration, tag, fixed, turns, fractions)
-            return run(n, start, duration, tag, fixed, turns, fractions)
+            # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
+            # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
+            # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
+            return run(n, start, sol.duration, tag, fixed, turns, fractions, warm=(sol, sets))
         if added_torques and sol.success:
-            say(f"{label}: {added_torques} more joints reach {100 * TORQUE_WORKING_FRACTION:.0f} % of their torque "
+            say(f"{label}: {added_torques} more joints reach {100 * torques.fraction:.0f} % of their torque "
                 f"limit; solving again with torque rows on {len(torques.joints)} of {torques.limited}")
             # from the solution: a torque row it violates is repaired like any other
-            return run(n, _guess_from_solution(sol), sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns,
-                       fractions)
+            return run(n, start, sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns,
+                       fractions, warm=(sol, sets))
         return sol
 
     sol, start_guess = None, guesses[0]
@@ -509,7 +527,11 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
                                  (build_time, solve_time, iterations), guess_time, say)
     else:
         n0 = sol.nlp.n_intervals
-        if settings.nodes is None and sol.success:
+        # big robots: the controller-exact solve re-meshes anyway (intervals no longer than these),
+        # and a finer mesh started without multipliers leaves the optimum (astronaut-turn: T = 0.99
+        # s on 24 intervals, 4.27 s after 50 iterations on 48); verification still refines on error
+        big = final.controller_exact and problem.n_joints >= BIG_ROBOT_JOINTS
+        if settings.nodes is None and sol.success and not big:
             want = refined_nodes(sol.duration, n0, settings)
             if want > n0:
                 sol = run(want, _guess_from_solution(sol), sol.duration, f"mesh {want}")
