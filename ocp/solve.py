@@ -645,8 +645,18 @@ def _objective_of(result: Result) -> float:
 
 
 def _fixed_time_objective(problem: ReorientationProblem) -> dict[str, float]:
+    """The objective at a given duration: the problem's other terms, else a small acceleration
+    term that makes the solution unique. On big robots (:data:`~ocp.problem.BIG_ROBOT_JOINTS`)
+    that term is divided by the sum of the squared acceleration limits (so it is at most the
+    duration times 1e-6): at 1e-6 alone it was O(1) on solo12 (12 joints up to 400 rad/s^2),
+    and IPOPT spent 110+ iterations reducing it after the plan was feasible."""
     weights = {k: v for k, v in problem.objective.items() if k != "time" and v > 0}
-    return weights or {"acceleration": 1e-6}
+    if weights:
+        return weights
+    acc = np.asarray(problem.limits.acceleration, float)
+    if problem.n_joints >= BIG_ROBOT_JOINTS and np.all(np.isfinite(acc)) and np.all(acc > 0):
+        return {"acceleration": 1e-6 / float(np.sum(acc ** 2))}
+    return {"acceleration": 1e-6}
 
 
 def check_controller_exact(problem: ReorientationProblem, settings: SolverSettings) -> None:
