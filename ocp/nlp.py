@@ -434,12 +434,13 @@ TORQUE_WORKING_FRACTION = 0.5
 """A joint gets torque rows once its zero-momentum torque reaches this fraction of its limit along
 a warm start or a solution (:class:`WorkingTorques`)."""
 
-BIG_TORQUE_WORKING_FRACTION = 0.9
-"""The same fraction on big robots (:data:`~ocp.problem.BIG_ROBOT_JOINTS` joints or more), where
-torque rows on any joint need the whole tree's inverse dynamics at every point and multiply the
-cost of an iteration: measured on solo12-righting (30 intervals, no capsule planes, 20 IPOPT
-iterations), the interval Hessians took 54 ms a call without torque rows and 370 ms with rows on
-2 of 12 joints. Its loops warm start reaches 0.61 of a limit and its solution 0.91."""
+BIG_TORQUE_WORKING_FRACTION = 1.0
+"""The same fraction on big robots (:data:`~ocp.problem.BIG_ROBOT_JOINTS` joints or more): rows
+only for the joints whose limit a solution breaks. There torque rows on any joint need the whole
+tree's inverse dynamics at every point and multiply the cost of an iteration: measured on
+solo12-righting (30 intervals, no capsule planes, 20 IPOPT iterations), the interval Hessians
+took 54 ms a call without torque rows and 370 ms with rows on 2 of 12 joints. Its loops warm
+start reaches 0.61 of a limit and its plan 0.90."""
 
 
 class WorkingTorques:
@@ -451,8 +452,9 @@ class WorkingTorques:
     far from its limit changes nothing. The working set starts with the joints whose torque
     reaches :data:`TORQUE_WORKING_FRACTION` (:data:`BIG_TORQUE_WORKING_FRACTION` on big robots,
     attribute ``fraction``) of the limit along the warm starts, and grows with
-    every solution that brings another joint there; the planner then solves again with the
-    larger set. Joints never leave it; verification checks every limit regardless.
+    every solution that brings another joint there; the planner solves again with the larger
+    set when the solution breaks a limit, and otherwise gives the rows to its next solves.
+    Joints never leave it; verification checks every limit regardless.
     """
 
     def __init__(self, problem: ReorientationProblem) -> None:
@@ -460,6 +462,7 @@ class WorkingTorques:
         self.limit = np.asarray(problem.limits.torque, float)
         self.active = np.zeros(problem.n_joints, bool)
         self.fraction = BIG_TORQUE_WORKING_FRACTION if problem.n_joints >= BIG_ROBOT_JOINTS else TORQUE_WORKING_FRACTION
+        self.peak = np.zeros(problem.n_joints)   # |tau| / limit at the last samples (0 without a limit)
 
     @property
     def limited(self) -> int:
@@ -472,11 +475,14 @@ class WorkingTorques:
         return np.flatnonzero(self.active)
 
     def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> int:
-        """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many."""
+        """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many
+        (and keeps each joint's peak ratio to its limit in ``peak``)."""
         if not self.limited:
             return 0
         tau = joint_torques(self.robot, theta, dtheta, ddtheta)
-        near = np.isfinite(self.limit) & (np.max(np.abs(tau), axis=0) >= self.fraction * self.limit)
+        finite = np.isfinite(self.limit)
+        self.peak = np.where(finite, np.max(np.abs(tau), axis=0) / np.where(finite, self.limit, 1.0), 0.0)
+        near = finite & (self.peak >= self.fraction)
         added = near & ~self.active
         self.active |= near
         return int(added.sum())

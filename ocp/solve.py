@@ -470,32 +470,34 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
             added, clearance = working.update(th)
             added_torques = torques.extend(th, dth, ddth)
-        if added and sol.success:
-            clear = clearance >= problem.collision_margin
-            near = f"{added} more capsule pairs come within {1000 * working.threshold:.0f} mm"
-            if not clear:
-                # give the next solve every pair this solution brings within the warm start's wider
-                # net too, not only the near ones, so that it cannot pass through the next pair it
-                # did not see (astronaut-turn: +2 pairs, then +7, each one more solve)
-                wider = working.update(th, working.start_threshold)[0]
-                added += wider
-                near += f" (and {wider} more within {1000 * working.start_threshold:.0f} mm)" if wider else ""
-            also = (f" and torque rows on {len(torques.joints)} of {torques.limited} joints (+{added_torques})"
-                    if added_torques else "")
-            say(f"{label}: {near}; solving again with {len(working)} of {len(working.checked)}{also}, from "
-                + ("this solution (it keeps them apart)" if clear else "this solution (it passes through one)"))
-            tag = f"{label} (+{added} pairs" + (f", +{added_torques} torque rows)" if added_torques else ")")
-            # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
-            # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
-            # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
-            return run(n, start, sol.duration, tag, fixed, turns, fractions, warm=(sol, sets))
-        if added_torques and sol.success:
-            say(f"{label}: {added_torques} more joints reach {100 * torques.fraction:.0f} % of their torque "
-                f"limit; solving again with torque rows on {len(torques.joints)} of {torques.limited}")
-            # from the solution: a torque row it violates is repaired like any other
-            return run(n, start, sol.duration, f"{label} (+{added_torques} torque rows)", fixed, turns,
-                       fractions, warm=(sol, sets))
-        return sol
+        if not sol.success or not (added or added_torques):
+            return sol
+        clear = not added or clearance >= problem.collision_margin
+        # a joint that had no rows in this solve and went past its limit
+        broken = bool(np.any(np.delete(torques.peak, sets.torque_joints) > 1.0))
+        if clear and not broken:
+            # every new plane and row would be inactive here, so this solution is their optimum
+            # too: they join the next solves (a finer or the controller-exact mesh)
+            say(f"{label}: {_grown(added, working, added_torques, torques)}; they join the next solves "
+                "(this solution keeps them)")
+            return sol
+        near = _grown(added, working, added_torques, torques)
+        if not clear:
+            # give the next solve every pair this solution brings within the warm start's wider net
+            # too, not only the near ones, so that it cannot pass through the next pair it did not
+            # see (astronaut-turn: +2 pairs, then +7, each one more solve)
+            wider = working.update(th, working.start_threshold)[0]
+            added += wider
+            near += f" (and {wider} more pairs within {1000 * working.start_threshold:.0f} mm)" if wider else ""
+        why = "it passes through a pair" if not clear else "it breaks a torque limit"
+        say(f"{label}: {near}; solving again with {len(working)} of {len(working.checked)} pairs and torque rows "
+            f"on {len(torques.joints)} of {torques.limited} joints, from this solution ({why})")
+        tag = f"{label} (" + ", ".join(([f"+{added} pairs"] if added else [])
+                                       + ([f"+{added_torques} torque rows"] if added_torques else [])) + ")"
+        # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
+        # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
+        # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
+        return run(n, start, sol.duration, tag, fixed, turns, fractions, warm=(sol, sets))
 
     sol, start_guess = None, guesses[0]
     k = 0
@@ -630,6 +632,16 @@ def coarse_nodes(guess: Guess, settings: SolverSettings) -> int:
     if guess.theta.shape[1] >= BIG_ROBOT_JOINTS:
         return int(np.clip(2 * strokes, min(BIG_COARSE_MIN, settings.min_nodes), min(settings.max_nodes, cap)))
     return int(np.clip(4 * strokes, settings.min_nodes, min(settings.max_nodes, cap)))
+
+
+def _grown(added: int, working: WorkingPairs, added_torques: int, torques: WorkingTorques) -> str:
+    """What a solution added to the working sets, for the progress line."""
+    parts = []
+    if added:
+        parts.append(f"{added} more capsule pairs come within {1000 * working.threshold:.0f} mm")
+    if added_torques:
+        parts.append(f"{added_torques} more joints reach {100 * torques.fraction:.0f} % of their torque limit")
+    return " and ".join(parts)
 
 
 def _cost(sol) -> float:
