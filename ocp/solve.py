@@ -41,6 +41,10 @@ __all__ = ["SolverSettings", "solve", "solve_nlp", "screen", "Screening", "sampl
 Progress = Callable[[str], None]
 
 POLISH_MAX_NODES = 400  # see SolverSettings.polish
+WARM_MIN_ITER = 100
+"""Iterations a re-solve from a solution and its multipliers (:mod:`ocp.resolve`) may take at
+least; at most it may take as many as the solve it follows, and then the planner starts over."""
+
 BIG_COARSE_MIN = 24
 """Big robots (:data:`ocp.problem.BIG_ROBOT_JOINTS`), where one IPOPT iteration costs about a
 second, are solved two ways differently from the small ones, whose benchmarks the defaults were
@@ -442,19 +446,21 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         multipliers = None
         run_settings = settings
         if warm is not None:
-            # the same mesh, grown working sets: the solution and its multipliers carry over exactly
+            # the same mesh, grown working sets: the solution and its multipliers carry over exactly;
+            # at most as many iterations as the solve it follows (at least WARM_MIN_ITER)
             before, before_sets = warm
             ws = same_mesh_start(before.nlp, before.w, before.lam_x, before.lam_g, before_sets, nlp, sets,
                                  transcription.n_stage + 1 + len(fractions))
             w0, multipliers = ws.w, (ws.lam_x, ws.lam_g)
-            run_settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
+            run_settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt},
+                                   max_iter=min(settings.max_iter, max(WARM_MIN_ITER, before.iterations)))
         else:
             w0 = guess_to_w(nlp, start, duration)
-        if warm is None and duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
-            # warm-started from a solution: start with a small barrier parameter
-            run_settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
-        elif duration is None and problem.n_joints >= BIG_ROBOT_JOINTS and "mu_strategy" not in settings.ipopt:
-            run_settings = replace(settings, ipopt={**settings.ipopt, "mu_strategy": "adaptive"})
+            if duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
+                # warm-started from a solution: start with a small barrier parameter
+                run_settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
+            elif duration is None and problem.n_joints >= BIG_ROBOT_JOINTS and "mu_strategy" not in settings.ipopt:
+                run_settings = replace(settings, ipopt={**settings.ipopt, "mu_strategy": "adaptive"})
         sol = solve_nlp(nlp, w0, run_settings, progress, label, multipliers)
         build_time += sol.setup_time_s
         solve_time += sol.solve_time_s
@@ -464,6 +470,13 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
                         "setup_time_s": sol.setup_time_s, "duration": sol.duration, "label": label})
         say(f"{label}: {describe_status(sol.status)} after {sol.iterations} iterations, "
             f"T = {sol.duration:.4g} s ({sol.solve_time_s:.2f} s)")
+        if warm is not None and not sol.success:
+            # the warm start did not converge (solo12-righting with a 15 cm first net: from a
+            # solution that passed through a pair, T climbed to its 20 s bound): start over from
+            # the warm start, with the grown working sets
+            say(f"{label}: {describe_status(sol.status)} from the previous solution; starting over from the "
+                "warm start with the same pairs and torque rows")
+            return run(n, start, duration, f"{label} (started over)", fixed, turns, fractions)
         added = added_torques = 0
         clearance = float("inf")
         if len(working.checked) or torques.limited:
@@ -497,7 +510,7 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
         # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
         # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
-        return run(n, start, sol.duration, tag, fixed, turns, fractions, warm=(sol, sets))
+        return run(n, start, duration, tag, fixed, turns, fractions, warm=(sol, sets))
 
     sol, start_guess = None, guesses[0]
     k = 0
