@@ -474,8 +474,8 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             # the warm start did not converge (solo12-righting with a 15 cm first net: from a
             # solution that passed through a pair, T climbed to its 20 s bound): start over from
             # the warm start, with the grown working sets
-            say(f"{label}: {describe_status(sol.status)} from the previous solution; starting over from the "
-                "warm start with the same pairs and torque rows")
+            say(f"{label}: no convergence from the previous solution within {run_settings.max_iter} iterations; "
+                "starting over from the warm start with the same pairs and torque rows")
             return run(n, start, duration, f"{label} (started over)", fixed, turns, fractions)
         added = added_torques = 0
         clearance = float("inf")
