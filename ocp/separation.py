@@ -268,10 +268,10 @@ class WorkingPairs:
     The working set starts with the pairs that come within the margin plus
     :data:`WORKING_DISTANCE` anywhere along the warm starts (:meth:`extend`), and grows with
     every solution that brings another pair within the margin plus the shorter
-    :data:`GROWING_DISTANCE` (:meth:`update`): the planner then solves again with the larger set,
-    until no pair is added. It starts that solve from the solution and its multipliers
-    (:mod:`ocp.resolve`), also when the solution passed a link through a pair it did not see:
-    then it also adds every pair within the wider net of that solution. Without the multipliers
+    :data:`GROWING_DISTANCE` (:meth:`update`). The larger set serves the next solves; when the
+    solution passed a link through a pair it did not see, the planner also adds every pair
+    within the wider net of that solution and solves again on the same mesh, from the solution
+    and its multipliers (:mod:`ocp.resolve`), until no pair is added. Without the multipliers
     IPOPT left the optimum (on solo12, such a re-solve climbed from T = 1.2 s to 3.4 s in 140
     iterations), so that the planner used to start over from the warm start, a whole solve each
     time; hence the wide first net: on solo12-righting 10 cm brought 21-32 more pairs with the
