@@ -28,10 +28,12 @@ OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk")
 ControlOrder = Literal["acceleration", "jerk"]
 
 BIG_ROBOT_JOINTS = 6
-"""Robots with this many joints or more are *big*: an IPOPT iteration costs about a second on them
-(solo12, the astronaut), so the planner gives them fewer and cheaper starts than the small robots
-its defaults were tuned on: one way round (:func:`ocp.warmstart.make_guesses`), IPOPT's adaptive
-barrier and a coarser first mesh (:data:`ocp.solve.BIG_COARSE_MIN`)."""
+"""Robots with this many joints or more are *big*: an IPOPT iteration costs 0.2-2 s on them
+(solo12, the astronaut), so the planner gives them fewer and cheaper solves than the small robots
+its defaults were tuned on: one way round (:func:`ocp.warmstart.make_guesses`); IPOPT's adaptive
+barrier, a coarser first mesh and no refinement before the controller-exact solve
+(:data:`ocp.solve.BIG_COARSE_MIN`); torque rows only once a limit is broken
+(:data:`ocp.nlp.BIG_TORQUE_WORKING_FRACTION`); a scaled fixed-duration regulariser."""
 
 
 @dataclass(frozen=True, eq=False)

@@ -28,6 +28,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.nlp import NLP, point_angles
+from ocp.separation import ROWS_PER_PAIR
 
 __all__ = ["WorkingSets", "WarmStart", "same_mesh_start", "WARM_IPOPT"]
 
@@ -138,8 +139,8 @@ def same_mesh_start(nlp_old: NLP, w: np.ndarray, lam_x: np.ndarray, lam_g: np.nd
     k_old, k_new = len(old.torque_joints), len(new.torque_joints)
     g = ln.separation.n_planes if ln.separation is not None else 0
     p_old, p_new = int(np.sum(old.pairs)), int(np.sum(new.pairs))
-    n_range = r_old - 2 * n_torque_points * k_old - 9 * g * p_old
-    if n_range < 0 or n_range != r_new - 2 * n_torque_points * k_new - 9 * g * p_new:
+    n_range = r_old - 2 * n_torque_points * k_old - ROWS_PER_PAIR * g * p_old
+    if n_range < 0 or n_range != r_new - 2 * n_torque_points * k_new - ROWS_PER_PAIR * g * p_new:
         raise ValueError("same_mesh_start: the row counts do not match the working sets")
     blk_old = np.asarray(lam_g[n_eq:], float).reshape(n, r_old)
     blk_new = np.zeros((n, r_new))
@@ -150,9 +151,9 @@ def same_mesh_start(nlp_old: NLP, w: np.ndarray, lam_x: np.ndarray, lam_g: np.nd
         tq_new[..., torque_map] = tq
         blk_new[:, n_range:n_range + 2 * n_torque_points * k_new] = tq_new.reshape(n, -1)
     if p_old:
-        pl = blk_old[:, r_old - 9 * g * p_old:].reshape(n, g, p_old, 9)
-        pl_new = np.zeros((n, g, p_new, 9))
+        pl = blk_old[:, r_old - ROWS_PER_PAIR * g * p_old:].reshape(n, g, p_old, ROWS_PER_PAIR)
+        pl_new = np.zeros((n, g, p_new, ROWS_PER_PAIR))
         pl_new[:, :, plane_map] = pl
-        blk_new[:, r_new - 9 * g * p_new:] = pl_new.reshape(n, -1)
+        blk_new[:, r_new - ROWS_PER_PAIR * g * p_new:] = pl_new.reshape(n, -1)
     lg_new = np.concatenate([np.asarray(lam_g[:n_eq], float), blk_new.ravel()])
     return WarmStart(w_new, lx_new, lg_new)

@@ -46,9 +46,8 @@ WARM_MIN_ITER = 100
 least; at most it may take as many as the solve it follows, and then the planner starts over."""
 
 BIG_COARSE_MIN = 24
-"""Big robots (:data:`ocp.problem.BIG_ROBOT_JOINTS`), where one IPOPT iteration costs about a
-second, are solved two ways differently from the small ones, whose benchmarks the defaults were
-tuned with:
+"""Big robots (:data:`ocp.problem.BIG_ROBOT_JOINTS`, whose docstring lists every difference) are
+solved differently from the small ones, whose benchmarks the defaults were tuned with. Here:
 
 * the runs that start from a warm start rather than a solution use IPOPT's adaptive barrier
   update (``mu_strategy adaptive``, unless ``SolverSettings.ipopt`` sets ``mu_strategy``).
@@ -56,8 +55,10 @@ tuned with:
   instead of 325 to 1.199 s with the monotone default;
 * the coarse mesh has about 2 intervals per joint stroke, at least this many, instead of 4
   (:func:`coarse_nodes`): solo12-righting's 7-loop warm start (15 strokes) gets 30 intervals
-  instead of 60, at about 0.5 s per iteration instead of 1.2 s; the refined mesh that follows is
-  fitted to the solution's duration as for any robot."""
+  instead of 60, at about 0.5 s per iteration instead of 1.2 s;
+* with ``controller_exact`` there is no refined mesh: the controller-exact solve follows the
+  coarse one directly (it re-meshes anyway);
+* at a fixed duration the acceleration regulariser is scaled (:func:`_fixed_time_objective`)."""
 
 
 @dataclass(frozen=True)
@@ -433,8 +434,9 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             turns: np.ndarray | None = None, fractions: tuple[float, ...] = (),
             warm: tuple[NLPSolution, WorkingSets] | None = None) -> NLPSolution:
         """Solve on ``n`` intervals from ``start`` (or, with ``warm``, from that solution of an NLP on
-        the same mesh with smaller working sets and its multipliers: :mod:`ocp.resolve`); solve
-        again while the solution brings more pairs or torque rows into the working sets."""
+        the same mesh with smaller working sets and its multipliers: :mod:`ocp.resolve`). The
+        working sets grow with what the solution brings near; solve again on this mesh while the
+        solution breaks a new pair's margin or a torque limit of a joint without rows."""
         nonlocal build_time, solve_time, iterations
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
@@ -488,13 +490,12 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         clear = not added or clearance >= problem.collision_margin
         # a joint that had no rows in this solve and went past its limit
         broken = bool(np.any(np.delete(torques.peak, sets.torque_joints) > 1.0))
+        near = _grown(added, working, added_torques, torques)
         if clear and not broken:
             # every new plane and row would be inactive here, so this solution is their optimum
             # too: they join the next solves (a finer or the controller-exact mesh)
-            say(f"{label}: {_grown(added, working, added_torques, torques)}; they join the next solves "
-                "(this solution keeps them)")
+            say(f"{label}: {near}; they join the next solves (this solution keeps them)")
             return sol
-        near = _grown(added, working, added_torques, torques)
         if not clear:
             # give the next solve every pair this solution brings within the warm start's wider net
             # too, not only the near ones, so that it cannot pass through the next pair it did not
