@@ -20,7 +20,9 @@ Every task runs with the BLAS libraries numpy and scipy load pinned to one threa
 dense linear algebra, and through the warm starts IPOPT's iterates (a different number of
 iterations, plans equal to only ~1e-5); Dask's workers run single-threaded BLAS by default.
 Pinning makes a task's result the same on every executor and on machines with any number of
-cores, and avoids oversubscribing the cores with ``jobs`` processes times BLAS threads.
+cores, and avoids oversubscribing the cores with ``jobs`` processes times BLAS threads. For the
+same reason local worker processes evaluate interpreted NLP derivatives on one thread
+(:data:`ocp.derivatives.EVAL_THREADS`; their values do not depend on the thread count).
 """
 
 from __future__ import annotations
@@ -79,6 +81,14 @@ def _call(fn: Callable[[T], R], task: T) -> R | ReorientError:
             return exc
 
 
+def _worker_setup() -> None:
+    """A local worker process evaluates NLP derivatives on one thread: ``jobs`` processes already
+    share the cores (:data:`ocp.derivatives.EVAL_THREADS`)."""
+    from ocp.derivatives import set_eval_threads
+
+    set_eval_threads(1)
+
+
 def run_tasks(fn: Callable[[T], R], tasks: Sequence[T], jobs: int = 1, scheduler: str | None = None,
               progress: Callable[[TaskDone], None] | None = None,
               timeout_s: float = CONNECT_TIMEOUT_S) -> list[R | ReorientError]:
@@ -130,7 +140,7 @@ def run_tasks(fn: Callable[[T], R], tasks: Sequence[T], jobs: int = 1, scheduler
 
 def _run_pool(fn: Callable, tasks: list, jobs: int, report: Callable[[TaskDone], None]) -> list:
     results: list = [None] * len(tasks)
-    pool = ProcessPoolExecutor(max_workers=jobs)
+    pool = ProcessPoolExecutor(max_workers=jobs, initializer=_worker_setup)
     try:
         index = {pool.submit(_call, fn, task): k for k, task in enumerate(tasks)}
         for done, future in enumerate(as_completed(index), start=1):

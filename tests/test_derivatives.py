@@ -18,7 +18,7 @@ import pytest
 
 import ocp
 from ocp.compiled import compile_functions, find_compiler
-from ocp.derivatives import assembled_options, interval_derivatives
+from ocp.derivatives import assembled_options, interval_derivatives, set_eval_threads
 from ocp.nlp import build_nlp
 from ocp.problem import ReorientationProblem
 from ocp.result import Limits
@@ -80,6 +80,42 @@ def test_assembled_derivatives_equal_casadi_ad_of_the_whole_nlp(robot_name, sche
         scale = np.max(np.abs(_dense(h_ref)))
         assert scale > 0
         assert np.max(np.abs(_dense(h_asm) - _dense(h_ref))) <= REL * scale
+
+
+def test_threaded_evaluation_gives_the_serial_numbers_bit_for_bit():
+    """Interpreted derivatives are evaluated on threads, each interval in its own slot: the
+    assembled Jacobian and Hessian must equal the serial ones exactly, not just to rounding."""
+    nlp = build_nlp(_problem("spatial4"), make_transcription("radau", 3), 7)
+    derivs = interval_derivatives(nlp.interval, "never")
+    rng = np.random.default_rng(5)
+    w = rng.uniform(-0.8, 0.8, nlp.layout.size)
+    w[0] = 1.3
+    lam_g = rng.normal(size=nlp.lbg.size)
+    values = {}
+    try:
+        for threads in (1, 3):
+            set_eval_threads(threads)
+            kind = derivs.mapped(derivs.hess, 7).class_name()   # 7 intervals on 3 threads: an MX wrapper
+            assert (kind == "Map") == (threads == 1)
+            opts = assembled_options(nlp, nlp.interval, derivs)
+            values[threads] = (_dense(opts["jac_g"](w, [])[1]), _dense(opts["hess_lag"](w, [], 1.0, lam_g)))
+    finally:
+        set_eval_threads(None)
+    np.testing.assert_array_equal(values[3][0], values[1][0])
+    np.testing.assert_array_equal(values[3][1], values[1][1])
+    assert np.count_nonzero(values[1][1]) > 100
+
+
+@needs_cc
+def test_compiled_derivatives_are_mapped_serially(tmp_path, monkeypatch):
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path))
+    nlp = build_nlp(_problem("planar3"), make_transcription("radau", 3), 5)
+    derivs = interval_derivatives(nlp.interval, "always")
+    try:
+        set_eval_threads(4)
+        assert derivs.compiled and derivs.mapped(derivs.hess, 5).class_name() == "Map"
+    finally:
+        set_eval_threads(None)
 
 
 @needs_cc

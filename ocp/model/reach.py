@@ -176,9 +176,25 @@ def reachable_pairs(robot: Robot, position_limits: np.ndarray, margin: float, bu
         else _run(robot, pairs, limits, float(margin), int(budget))
 
 
+REACH_CACHE_VERSION = 1
+
+
 @lru_cache(maxsize=16)
 def _reachable(robot: Robot, limits: tuple, margin: float, budget: int) -> PairReach:
-    return _run(robot, capsule_pairs(robot), np.array(limits, float), margin, budget)
+    """:func:`_run` on every capsule pair, memoised in the process and on disk (:mod:`ocp.cache`,
+    kind ``reach``): the search is deterministic (seeded) and takes 1.7 s on solo12. An entry only
+    decides which pairs get planes; verification still checks every pair, so a stale one could
+    fail a plan but never pass a colliding one."""
+    from ocp.cache import cache_key, load_json, save_json
+
+    pairs = capsule_pairs(robot)
+    key = cache_key(robot.key(), np.array(limits, float), margin, budget, float(REACH_CACHE_VERSION))
+    entry = load_json("reach", key)
+    if entry is not None and len(entry.get("status", ())) == len(pairs):
+        return PairReach(tuple(entry["status"]), np.array(entry["closest"], float), int(entry["boxes"]))
+    found = _run(robot, pairs, np.array(limits, float), margin, budget)
+    save_json("reach", key, {"status": list(found.status), "closest": found.closest.tolist(), "boxes": found.boxes})
+    return found
 
 
 def _run(robot: Robot, pairs: CapsulePairs, limits: np.ndarray, margin: float, budget: int) -> PairReach:
