@@ -32,6 +32,8 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
+from ocp.errors import InputError
+
 __all__ = ["IntervalDerivatives", "interval_derivatives", "cached_interval_derivatives", "assembled_options", "COMPILE_MAX_INSTRUCTIONS",
            "EVAL_THREADS", "eval_threads", "set_eval_threads",
            "multiphase_options"]
@@ -73,13 +75,14 @@ class IntervalDerivatives:
     def mapped(self, fn: ca.Function, n: int) -> ca.Function:
         """``fn`` (``jac`` or ``hess``) mapped over ``n`` intervals: serially when compiled, on
         :func:`eval_threads` threads when interpreted (:data:`EVAL_THREADS`)."""
-        threads = 1 if self.compiled else min(eval_threads(), n)
+        threads = eval_threads()        # checks $REORIENT_THREADS whichever way the functions run
+        threads = 1 if self.compiled else min(threads, n)
         return fn.map(n, "thread", threads) if threads > 1 else fn.map(n, "serial")
 
 
 EVAL_THREADS: int | None = None
-"""Threads that evaluate interpreted interval derivatives (None: the cores this process may use,
-at most 4; :func:`set_eval_threads`). Each interval's block is computed by one thread into its
+"""Threads that evaluate interpreted interval derivatives (None: ``$REORIENT_THREADS``, else the
+cores this process may use, at most 4; :func:`eval_threads`, :func:`set_eval_threads`). Each interval's block is computed by one thread into its
 own slot, so the values are the same bit for bit with any count. Compiled derivatives stay
 serial: they take well under a millisecond an interval, where starting threads would cost more
 than it saves. Measured on solo12-righting (30 intervals, 49 capsule pairs, 60 IPOPT
@@ -87,9 +90,16 @@ iterations, 2 cores): Hessians 3.98 -> 2.61 s, Jacobians 2.28 -> 1.79 s."""
 
 
 def eval_threads() -> int:
-    """The thread count of :data:`EVAL_THREADS` (at least 1)."""
+    """The thread count of :data:`EVAL_THREADS` (at least 1); when unset, ``$REORIENT_THREADS``
+    (a whole number >= 1), else the cores this process may use, at most 4."""
     if EVAL_THREADS is not None:
         return max(1, int(EVAL_THREADS))
+    text = os.environ.get("REORIENT_THREADS", "").strip()
+    if text:
+        if not text.isdigit() or int(text) < 1:
+            raise InputError(f"must be a whole number >= 1 (got {text!r}); unset it to use the cores",
+                             field="REORIENT_THREADS")
+        return int(text)
     try:
         cores = len(os.sched_getaffinity(0))
     except AttributeError:      # not on Linux

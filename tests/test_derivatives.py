@@ -18,7 +18,7 @@ import pytest
 
 import ocp
 from ocp.compiled import compile_functions, find_compiler
-from ocp.derivatives import assembled_options, interval_derivatives, set_eval_threads
+from ocp.derivatives import assembled_options, eval_threads, interval_derivatives, set_eval_threads
 from ocp.nlp import build_nlp
 from ocp.problem import ReorientationProblem
 from ocp.result import Limits
@@ -192,3 +192,37 @@ def test_bad_derivative_settings_name_the_field():
         SolverSettings(derivatives="finite")
     with pytest.raises(ocp.InputError, match="compile"):
         SolverSettings(compile="sometimes")
+
+
+def test_thread_count_from_the_environment(monkeypatch):
+    nlp = build_nlp(_problem("planar3"), make_transcription("radau", 3), 5)
+    derivs = interval_derivatives(nlp.interval, "never")
+    monkeypatch.setenv("REORIENT_THREADS", "1")
+    assert eval_threads() == 1 and derivs.mapped(derivs.hess, 5).class_name() == "Map"
+    monkeypatch.setenv("REORIENT_THREADS", "3")
+    assert eval_threads() == 3 and derivs.mapped(derivs.hess, 5).class_name() != "Map"
+    try:
+        set_eval_threads(2)                  # the setting wins over the environment
+        assert eval_threads() == 2
+    finally:
+        set_eval_threads(None)
+    for bad in ("0", "two", "-1"):
+        monkeypatch.setenv("REORIENT_THREADS", bad)
+        with pytest.raises(ocp.InputError, match="REORIENT_THREADS") as info:
+            eval_threads()
+        assert info.value.field == "REORIENT_THREADS" and "\n" not in str(info.value)
+
+
+def test_bad_thread_count_stops_the_command_with_one_line(tmp_path):
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "REORIENT_THREADS": "many"}
+    proc = subprocess.run([sys.executable, "-m", "ocp.cli", "solve", "planar3-flip", "--no-plots", "--out",
+                           str(tmp_path / "out")], capture_output=True, text=True, timeout=300, env=env)
+    assert proc.returncode == 2, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    errors = [line for line in lines if line.startswith("reorient: error:")]
+    assert errors == lines[-1:] and "REORIENT_THREADS" in lines[-1] and "Traceback" not in proc.stderr, proc.stderr
+    assert not (tmp_path / "out").exists()
