@@ -82,11 +82,13 @@ class IntervalDerivatives:
 
 EVAL_THREADS: int | None = None
 """Threads that evaluate interpreted interval derivatives (None: ``$REORIENT_THREADS``, else the
-cores this process may use, at most 4; :func:`eval_threads`, :func:`set_eval_threads`). Each interval's block is computed by one thread into its
-own slot, so the values are the same bit for bit with any count. Compiled derivatives stay
-serial: they take well under a millisecond an interval, where starting threads would cost more
-than it saves. Measured on solo12-righting (30 intervals, 49 capsule pairs, 60 IPOPT
-iterations, 2 cores): Hessians 3.98 -> 2.61 s, Jacobians 2.28 -> 1.79 s."""
+cores this process may use, at most 4; :func:`eval_threads`, :func:`set_eval_threads`).
+
+Each interval's block is computed by one thread into its own slot, so the values are the same
+bit for bit with any count. Compiled derivatives stay serial: they take well under a
+millisecond an interval, which leaves threads little to save. Measured on solo12-righting (30
+intervals, 49 capsule pairs, 60 IPOPT iterations, 2 cores): Hessians 3.98 -> 2.61 s, Jacobians
+2.28 -> 1.79 s. The count is read when an NLP's derivative functions are built."""
 
 
 def eval_threads() -> int:

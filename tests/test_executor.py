@@ -26,6 +26,11 @@ def _late_square(x: int) -> int:
     return x * x
 
 
+def _threads(_: int) -> int:
+    from ocp.derivatives import eval_threads
+    return eval_threads()
+
+
 @pytest.fixture(scope="module")
 def cluster():
     distributed = pytest.importorskip("distributed")
@@ -52,6 +57,12 @@ def test_results_in_task_order_with_progress(jobs):
     assert sorted(d.index for d in seen) == [0, 1, 2, 3]
     assert all(d.value == [0, 1, 4, 9][d.index] for d in seen)
     assert run_tasks(_late_square, [], jobs=jobs) == []
+
+
+def test_worker_processes_evaluate_derivatives_on_one_thread(monkeypatch):
+    monkeypatch.setenv("REORIENT_THREADS", "3")       # inherited by the workers; their setting wins
+    assert run_tasks(_threads, [0, 1, 2], jobs=2) == [1, 1, 1]
+    assert run_tasks(_threads, [0], jobs=1) == [3]   # this process keeps its own count
 
 
 @pytest.mark.parametrize("jobs", [1, 2])
