@@ -1,12 +1,13 @@
 """The on-disk cache of results that are expensive to recompute and only ever used as starts or estimates.
 
 Everything lives under :func:`ocp.compiled.cache_dir` (``$REORIENT_CACHE_DIR``, else
-``~/.cache/reorient``), one folder per kind (``gaits``, ``bounds``), one file per key: a hash of
-every input that determines the entry. Files are written under a temporary name and renamed, so
+``~/.cache/reorient``), one folder per kind (``gaits``, ``bounds``, ``loops``, ``reach``), one
+file per key: a hash of every input that determines the entry. Files are written under a temporary name and renamed, so
 parallel processes never read a half-written entry; an unreadable entry is recomputed and
 replaced; a read-only cache only costs the computation next time. Nothing read from here is
-trusted as a result: gaits are warm starts or estimates, and every plan built on them is
-verified by re-simulation.
+trusted as a result: gaits are warm starts or estimates, reach verdicts only choose which
+capsule pairs get planes, and every plan built on them is verified by re-simulation (every
+pair's clearance included).
 """
 
 from __future__ import annotations
