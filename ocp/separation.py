@@ -308,15 +308,26 @@ class WorkingPairs:
         threshold = self.threshold if threshold is None else threshold
         if len(self.checked) == 0:
             return 0, float("inf")
+        nearest = self.nearest(theta)
+        near = nearest < threshold
+        added = near & ~self.active
+        self.active |= near
+        return int(added.sum()), float(nearest[self.active].min()) if self.active.any() else float("inf")
+
+    def nearest(self, theta: np.ndarray) -> np.ndarray:
+        """The smallest clearance (m) of every checked pair (P,) along the configurations ``theta`` (M, j)."""
         from ocp.model.collision import clearances
         theta = np.atleast_2d(np.asarray(theta, float))
         nearest = np.full(len(self.checked), np.inf)
         for lo in range(0, len(theta), 2000):   # bounded memory on long motions
             nearest = np.minimum(nearest, clearances(self.robot, theta[lo:lo + 2000], self.checked).min(axis=0))
-        near = nearest < threshold
-        added = near & ~self.active
-        self.active |= near
-        return int(added.sum()), float(nearest[self.active].min()) if self.active.any() else float("inf")
+        return nearest
+
+    def near(self, theta: np.ndarray) -> np.ndarray:
+        """Mask (P,) of the working pairs within the margin plus :data:`GROWING_DISTANCE` along
+        ``theta``: those a solve that re-meshes the motion ``theta`` carries (the controller-exact
+        solve)."""
+        return self.active & (self.nearest(theta) < self.threshold) if len(self.checked) else self.active.copy()
 
     def extend(self, theta: np.ndarray) -> int:
         """Add the pairs that come within the margin plus :data:`WORKING_DISTANCE` along a warm

@@ -432,18 +432,26 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
 
     def run(n: int, start: Guess, duration: float | None, label: str, fixed: float | None = None,
             turns: np.ndarray | None = None, fractions: tuple[float, ...] = (),
-            warm: tuple[NLPSolution, WorkingSets] | None = None) -> NLPSolution:
+            warm: tuple[NLPSolution, WorkingSets] | None = None,
+            carried: np.ndarray | None = None) -> NLPSolution:
         """Solve on ``n`` intervals from ``start`` (or, with ``warm``, from that solution of an NLP on
         the same mesh with smaller working sets and its multipliers: :mod:`ocp.resolve`). The
         working sets grow with what the solution brings near; solve again on this mesh while the
-        solution breaks a new pair's margin or a torque limit of a joint without rows."""
+        solution breaks a new pair's margin or a torque limit of a joint without rows.
+
+        ``carried``: the working pairs this solve gives planes (a mask over the checked pairs;
+        default every working pair). The controller-exact solve carries only those near the plan
+        it re-meshes (:meth:`WorkingPairs.near`): on astronaut-turn 14 of 44 pairs, 29
+        iterations and 13 s where all of them took 44 and 26 s, to the same plan. A working pair
+        left out that its solution brings near counts as a new one."""
         nonlocal build_time, solve_time, iterations
         prob = problem if fixed is None else problem.replace(duration=fixed, objective=_fixed_time_objective(problem))
         if turns is None:
             turns = wrap_turns_of(start, problem.joint_start, problem.wrap)
-        sets = WorkingSets(working.active.copy(), torques.joints.copy())
-        nlp = build_nlp(prob, transcription, n, turns, pairs=working.pairs, torque_joints=torques.joints,
-                        torque_fractions=fractions)
+        carry = working.active.copy() if carried is None else carried & working.active
+        sets = WorkingSets(carry, torques.joints.copy())
+        nlp = build_nlp(prob, transcription, n, turns, pairs=working.checked.select(carry),
+                        torque_joints=torques.joints, torque_fractions=fractions)
         build_time += nlp.build_time_s
         multipliers = None
         run_settings = settings
@@ -478,13 +486,18 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             # the warm start, with the grown working sets
             say(f"{label}: no convergence from the previous solution within {run_settings.max_iter} iterations; "
                 "starting over from the warm start with the same pairs and torque rows")
-            return run(n, start, duration, f"{label} (started over)", fixed, turns, fractions)
+            return run(n, start, duration, f"{label} (started over)", fixed, turns, fractions, carried=carry)
         added = added_torques = 0
         clearance = float("inf")
+        before = working.active.copy()
         if len(working.checked) or torques.limited:
             _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
             added, clearance = working.update(th)
             added_torques = torques.extend(th, dth, ddth)
+            if carried is not None and len(working.checked):
+                # working pairs this solve left out and its solution brings near: new ones for it
+                left_out = int(np.sum(before & ~carry & working.near(th)))
+                added += left_out
         if not sol.success or not (added or added_torques):
             return sol
         clear = not added or clearance >= problem.collision_margin
@@ -511,7 +524,8 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
         # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
         # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
-        return run(n, start, duration, tag, fixed, turns, fractions, warm=(sol, sets))
+        grown = None if carried is None else carry | working.near(th) | (working.active & ~before)
+        return run(n, start, duration, tag, fixed, turns, fractions, warm=(sol, sets), carried=grown)
 
     sol, start_guess = None, guesses[0]
     k = 0
@@ -565,7 +579,7 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         result = _finish(problem, sol, settings, start_guess, history, build_time, solve_time, iterations, guess_time)
     if final.controller_exact and sol.success:
         sol, result = _controller_exact(problem, sol, result, final, run, start_guess, history,
-                                        lambda: (build_time, solve_time, iterations), guess_time)
+                                        lambda: (build_time, solve_time, iterations), guess_time, working.near)
     return _verified_as(result, problem, final)
 
 
@@ -734,8 +748,10 @@ def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int
     return math.ceil(need / per_max) * per_max, per_max
 
 
-def _controller_exact(problem, sol, result, settings, run, start_guess, history, totals, guess_time):
-    """Re-solve on a mesh aligned with the export grid (duration rounded up to whole samples)."""
+def _controller_exact(problem, sol, result, settings, run, start_guess, history, totals, guess_time, near):
+    """Re-solve on a mesh aligned with the export grid (duration rounded up to whole samples),
+    with planes for the capsule pairs ``near(theta)`` selects along the plan (the working pairs
+    near it: :meth:`ocp.separation.WorkingPairs.near`)."""
     started = time.perf_counter()
     before_totals = totals()
     rate = settings.rate_hz
@@ -756,8 +772,9 @@ def _controller_exact(problem, sol, result, settings, run, start_guess, history,
         fixed = None if problem.is_fixed_duration else duration
         # (no rows for joints without torque rows, whichever fractions)
         fractions = () if jerk else tuple(k / per for k in range(1, per))
-        aligned = run(n, _guess_from_solution(sol), duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed,
-                      fractions=fractions)
+        start = _guess_from_solution(sol)
+        aligned = run(n, start, duration, f"controller-exact mesh {n} x {per} samples", fixed=fixed,
+                      fractions=fractions, carried=near(start.theta))
         if aligned.success:
             break
     build_time, solve_time, iterations = totals()

@@ -192,3 +192,7 @@ def test_working_pairs_grow_near_and_measure_their_clearance():
     assert added == 1 and len(working) == 1
     assert clearance == pytest.approx(min(far, near), abs=1e-15)
     assert working.extend(folded) == 0    # pairs join once
+    # the pairs a re-meshing solve carries: working pairs near the motion, none when it is far
+    np.testing.assert_array_equal(working.nearest(np.vstack([straight, folded])), [min(far, near)])
+    assert working.near(folded).tolist() == [True] and working.near(straight).tolist() == [False]
+    assert not WorkingPairs(problem).near(folded).any()     # only working pairs are carried
