@@ -298,17 +298,19 @@ class WorkingPairs:
     def __len__(self) -> int:
         return int(self.active.sum())
 
-    def update(self, theta: np.ndarray, threshold: float | None = None) -> tuple[int, float]:
+    def update(self, theta: np.ndarray, threshold: float | None = None,
+               nearest: np.ndarray | None = None) -> tuple[int, float]:
         """Add the pairs that come within ``threshold`` (m; default the margin plus
         :data:`GROWING_DISTANCE`) at the configurations ``theta`` (M, j), a solution's.
 
         Returns how many were added and the smallest clearance (m) of the (grown) working set along
-        ``theta`` (``inf`` when it is empty): one distance evaluation serves both.
+        ``theta`` (``inf`` when it is empty): one distance evaluation serves both. ``nearest``:
+        :meth:`nearest` of ``theta`` when the caller has it already.
         """
         threshold = self.threshold if threshold is None else threshold
         if len(self.checked) == 0:
             return 0, float("inf")
-        nearest = self.nearest(theta)
+        nearest = self.nearest(theta) if nearest is None else nearest
         near = nearest < threshold
         added = near & ~self.active
         self.active |= near

@@ -490,14 +490,15 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         added = added_torques = 0
         clearance = float("inf")
         before = working.active.copy()
+        nearest = None            # every checked pair's clearance along the solution (one evaluation)
         if len(working.checked) or torques.limited:
             _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
-            added, clearance = working.update(th)
+            nearest = working.nearest(th) if len(working.checked) else None
+            added, clearance = working.update(th, nearest=nearest)
             added_torques = torques.extend(th, dth, ddth)
-            if carried is not None and len(working.checked):
+            if carried is not None and nearest is not None:
                 # working pairs this solve left out and its solution brings near: new ones for it
-                left_out = int(np.sum(before & ~carry & working.near(th)))
-                added += left_out
+                added += int(np.sum(before & ~carry & (nearest < working.threshold)))
         if not sol.success or not (added or added_torques):
             return sol
         clear = not added or clearance >= problem.collision_margin
@@ -513,7 +514,7 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             # give the next solve every pair this solution brings within the warm start's wider net
             # too, not only the near ones, so that it cannot pass through the next pair it did not
             # see (astronaut-turn: +2 pairs, then +7, each one more solve)
-            wider = working.update(th, working.start_threshold)[0]
+            wider = working.update(th, working.start_threshold, nearest)[0]
             added += wider
             near += f" (and {wider} more pairs within {1000 * working.start_threshold:.0f} mm)" if wider else ""
         why = "it passes through a pair" if not clear else "it breaks a torque limit"
@@ -524,7 +525,11 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         # from this solution and its multipliers (ocp/resolve.py), also when it passes a link
         # through a new pair: astronaut-turn, 133 iterations to T = 0.993 s from its first
         # solution (0.989 s); starting over took 467 (a whole solve) to 0.939 s
-        grown = None if carried is None else carry | working.near(th) | (working.active & ~before)
+        grown = None
+        if carried is not None:     # the carried pairs, those new to the working set and those near
+            grown = carry | (working.active & ~before)
+            if nearest is not None:
+                grown |= working.active & (nearest < working.threshold)
         return run(n, start, duration, tag, fixed, turns, fractions, warm=(sol, sets), carried=grown)
 
     sol, start_guess = None, guesses[0]

@@ -196,3 +196,5 @@ def test_working_pairs_grow_near_and_measure_their_clearance():
     np.testing.assert_array_equal(working.nearest(np.vstack([straight, folded])), [min(far, near)])
     assert working.near(folded).tolist() == [True] and working.near(straight).tolist() == [False]
     assert not WorkingPairs(problem).near(folded).any()     # only working pairs are carried
+    # clearances the caller computed already serve update as its own would
+    assert WorkingPairs(problem).update(folded, nearest=working.nearest(folded)) == (1, pytest.approx(near, abs=1e-15))
