@@ -462,7 +462,6 @@ class WorkingTorques:
         self.limit = np.asarray(problem.limits.torque, float)
         self.active = np.zeros(problem.n_joints, bool)
         self.fraction = BIG_TORQUE_WORKING_FRACTION if problem.n_joints >= BIG_ROBOT_JOINTS else TORQUE_WORKING_FRACTION
-        self.peak = np.zeros(problem.n_joints)   # |tau| / limit at the last samples (0 without a limit)
 
     @property
     def limited(self) -> int:
@@ -474,15 +473,22 @@ class WorkingTorques:
         """The working set (joint indices, possibly empty)."""
         return np.flatnonzero(self.active)
 
-    def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> int:
-        """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many
-        (and keeps each joint's peak ratio to its limit in ``peak``)."""
+    def peak(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> np.ndarray:
+        """Every joint's largest ``|tau| / limit`` (j,) at the samples (M, j) (0 without a limit)."""
+        finite = np.isfinite(self.limit)
+        if not finite.any():
+            return np.zeros(len(self.limit))
+        tau = joint_torques(self.robot, theta, dtheta, ddtheta)
+        return np.where(finite, np.max(np.abs(tau), axis=0) / np.where(finite, self.limit, 1.0), 0.0)
+
+    def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+               peak: np.ndarray | None = None) -> int:
+        """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many.
+        ``peak``: :meth:`peak` of the samples when the caller has it already."""
         if not self.limited:
             return 0
-        tau = joint_torques(self.robot, theta, dtheta, ddtheta)
-        finite = np.isfinite(self.limit)
-        self.peak = np.where(finite, np.max(np.abs(tau), axis=0) / np.where(finite, self.limit, 1.0), 0.0)
-        near = finite & (self.peak >= self.fraction)
+        peak = self.peak(theta, dtheta, ddtheta) if peak is None else peak
+        near = np.isfinite(self.limit) & (peak >= self.fraction)
         added = near & ~self.active
         self.active |= near
         return int(added.sum())

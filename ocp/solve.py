@@ -491,11 +491,13 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
         clearance = float("inf")
         before = working.active.copy()
         nearest = None            # every checked pair's clearance along the solution (one evaluation)
+        peak = np.zeros(problem.n_joints)    # every joint's |tau| / limit along it (0 without a limit)
         if len(working.checked) or torques.limited:
             _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
             nearest = working.nearest(th) if len(working.checked) else None
             added, clearance = working.update(th, nearest=nearest)
-            added_torques = torques.extend(th, dth, ddth)
+            peak = torques.peak(th, dth, ddth)
+            added_torques = torques.extend(th, dth, ddth, peak)
             if carried is not None and nearest is not None:
                 # working pairs this solve left out and its solution brings near: new ones for it
                 added += int(np.sum(before & ~carry & (nearest < working.threshold)))
@@ -503,7 +505,7 @@ def _solve(problem: ReorientationProblem, settings: SolverSettings, guess: str |
             return sol
         clear = not added or clearance >= problem.collision_margin
         # a joint that had no rows in this solve and went past its limit
-        broken = bool(np.any(np.delete(torques.peak, sets.torque_joints) > 1.0))
+        broken = bool(np.any(np.delete(peak, sets.torque_joints) > 1.0))
         near = _grown(added, working, added_torques, torques)
         if clear and not broken:
             # every new plane and row would be inactive here, so this solution is their optimum

@@ -173,6 +173,27 @@ def test_a_plan_that_collides_without_the_constraint_keeps_the_margin_with_it():
     assert kept.duration > free.duration                       # avoiding the fold costs time
 
 
+def test_a_working_pair_the_controller_exact_solve_leaves_out_joins_it_when_its_solution_comes_near(monkeypatch):
+    """The controller-exact solve gives planes only to the working pairs near the plan it re-meshes
+    (WorkingPairs.near). Made to carry none, its first solution has no planes for the one pair
+    that the plan keeps at the margin: that pair counts as new, the same mesh is solved again with
+    it, and the exported plan keeps the margin (measured: 3 controller-exact solves, the warm
+    re-solve from the plane-free solution stops and the safeguard starts over from the plan)."""
+    from ocp.separation import WorkingPairs
+
+    problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]),
+                                                    robot=_capsule_robot("planar3"))
+    monkeypatch.setattr(WorkingPairs, "near", lambda self, theta: np.zeros_like(self.active))
+    plan = solve(problem, SolverSettings(compile="never"), guess="loops")
+    labels = [h["label"] for h in plan.params["history"]]
+    exact = [label for label in labels if label.startswith("controller-exact")]
+    # (from that solution, or started over from the plan when IPOPT does not converge from it)
+    assert len(exact) >= 2 and exact[1] == exact[0] + " (+1 pairs)", labels
+    assert all(label.startswith(exact[1]) for label in exact[1:]), labels
+    assert plan.success, plan.verification.reasons
+    assert plan.verification.extra["min_clearance_m"] >= problem.collision_margin - 1e-6
+
+
 def test_working_pairs_grow_near_and_measure_their_clearance():
     from ocp.separation import GROWING_DISTANCE, WORKING_DISTANCE, WorkingPairs
 

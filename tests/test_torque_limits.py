@@ -57,6 +57,15 @@ def test_working_torques_take_the_joints_near_their_limits():
     assert working.extend(free.theta, free.dtheta, free.ddtheta) == 1 and working.joints.tolist() == [0]
     assert working.extend(free.theta, free.dtheta, free.ddtheta) == 0    # joints never leave, none twice
     assert 1 / 1.5 >= TORQUE_WORKING_FRACTION > 1 / 3.0
+    # the peak ratios, against the torques the result reports
+    np.testing.assert_allclose(working.peak(free.theta, free.dtheta, free.ddtheta), [1 / 1.5, 1 / 3.0], rtol=1e-9)
+    # ratios the caller computed already serve extend as its own would; a joint without a limit has 0
+    fresh = WorkingTorques(problem.replace(robot=robot, limits=limits))
+    assert fresh.extend(free.theta, free.dtheta, free.ddtheta, np.array([0.2, 0.9])) == 1 and fresh.joints.tolist() == [1]
+    one = problem.robot.with_limits(torque=np.array([np.inf, 3.0]) * peak)
+    only = WorkingTorques(problem.replace(robot=one, limits=Limits(problem.limits.position, problem.limits.velocity,
+                                                                     problem.limits.acceleration, one.torque_limits)))
+    np.testing.assert_allclose(only.peak(free.theta, free.dtheta, free.ddtheta), [0.0, 1 / 3.0], rtol=1e-9)
 
 
 @pytest.mark.parametrize("control", ["acceleration", "jerk"])
