@@ -18,7 +18,7 @@ The "actual" attitude is simulated like the offline method's: ``dbeta`` from eq.
 applied joint rates, explicit Euler at the same ``dt``. :func:`run_offline_replay` is phase 1 alone,
 without a switch: the offline rates open loop, which is what Fig. 2.27 compares with.
 
-Both return :class:`~ocp.result.Result` exported like :func:`baselines.gradient.run_gradient`'s
+Both return :class:`~ocp.plan.result.Result` exported like :func:`baselines.gradient.run_gradient`'s
 (rows at ``rate_hz`` consistent under linear rate interpolation, the attitude and ``eta`` replayed
 from them; ``params["eta_final"]`` is the method's own). Phase 1 replays the offline run's own
 steps (re-run from its parameters), not its exported rows.
@@ -37,7 +37,7 @@ from baselines.gradient import (DescentModel, GradientParams, descent_model, des
                                 initial_beta, is_planar, offset_attitude, simulate_gradient)
 from ocp.errors import InputError
 from ocp.problem import ReorientationProblem
-from ocp.result import Result
+from ocp.plan.result import Result
 from ocp.model.rotations import quat_to_matrix
 
 __all__ = ["run_adaptive", "run_offline_replay", "ETA_THRESHOLD"]

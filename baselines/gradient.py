@@ -47,7 +47,7 @@ planar3 and 130 ms for spatial4 on one core, a run that stalls early a few milli
 Exported samples (``Result``, :func:`descent_result`): the steps (rate held on each ``dt``, the
 angles Euler-integrated) are exported at the controller rate (``rate_hz``, default 125 Hz) as rows
 that a velocity-controlled motor interpolating the rates linearly follows exactly
-(:mod:`ocp.resample`): angles the integral of the rates, each row's acceleration the one up to the
+(:mod:`ocp.check.resample`): angles the integral of the rates, each row's acceleration the one up to the
 next row. The steps are first turned into linear rates on the method's own grid (the mean rate
 over each step's window), which keeps the method's speed and acceleration limits, its start and
 end angles, and its path within ``a dt^2 / 8``-ish of the steps (``params["export"]`` reports the
@@ -78,10 +78,10 @@ from ocp.model.dynamics import momentum_model
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.errors import InputError
 from ocp.problem import ReorientationProblem
-from ocp.resample import export_rows, stepped_angles
-from ocp.result import Result
+from ocp.check.resample import export_rows, stepped_angles
+from ocp.plan.result import Result
 from ocp.model.rotations import euler_xyz_from_quat, quat_from_euler_xyz, quat_multiply
-from ocp.simulate import eta_series
+from ocp.check.simulate import eta_series
 
 __all__ = ["GradientParams", "GradientRun", "GradientSearch", "TABLE_2_1", "TABLE_2_2", "TABLE_2_3",
            "FOUND_PLANAR", "FOUND_LIMITED", "FOUND_SPATIAL", "PLANAR_BOUNDS", "SPATIAL_BOUNDS",
@@ -539,7 +539,7 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
                    rate: np.ndarray, eta: np.ndarray, method: str, converged: bool, status: str,
                    message: str, params: dict, initial_quaternion: np.ndarray,
                    solve_time_s: float = 0.0, rate_hz: float = 125.0) -> Result:
-    """Package a stepped trajectory as a :class:`~ocp.result.Result` at ``rate_hz`` (module docstring).
+    """Package a stepped trajectory as a :class:`~ocp.plan.result.Result` at ``rate_hz`` (module docstring).
 
     Parameters
     ----------
@@ -581,10 +581,10 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
 
 def run_gradient(problem: ReorientationProblem, params: GradientParams,
                  initial_quaternion: np.ndarray | None = None, rate_hz: float = 125.0) -> Result:
-    """The offline method as a :class:`~ocp.result.Result` (method ``"gradient"``), exported at ``rate_hz``.
+    """The offline method as a :class:`~ocp.plan.result.Result` (method ``"gradient"``), exported at ``rate_hz``.
 
     ``converged`` is True when the run stopped at a local minimum or the time cap without a
-    numerical failure; ``status`` says which. Unverified: call :func:`ocp.verify.verify`.
+    numerical failure; ``status`` says which. Unverified: call :func:`ocp.check.verify.verify`.
     """
     start = time.perf_counter()
     run = simulate_gradient(problem, params, initial_quaternion)

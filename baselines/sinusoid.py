@@ -34,9 +34,10 @@ from scipy.optimize import brentq, minimize
 from ocp.model.dynamics import momentum_model
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.errors import InputError, ReorientError
-from ocp.periodic import cycle_integrator, twist_angle, twist_angle_sx
-from ocp.resample import export_rows
-from ocp.result import Limits, Result
+from ocp.warmstart.periodic import cycle_integrator, twist_angle, twist_angle_sx
+from ocp.check.resample import export_rows
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
 from ocp.model.robot import Robot
 from ocp.model.rotations import quat_multiply
 
@@ -275,7 +276,7 @@ def sinusoid_result(robot: Robot, params: SinusoidParams, initial_quaternion: np
                     extra_params: dict | None = None, solve_time_s: float = 0.0) -> Result:
     """A sinusoidal motion exported at ``rate_hz`` as a :class:`Result`.
 
-    The rows are consistent under linear rate interpolation (:mod:`ocp.resample`: every
+    The rows are consistent under linear rate interpolation (:mod:`ocp.check.resample`: every
     ``1 / rate_hz`` s, the motion slowed to a whole number of samples, which leaves its turn
     unchanged), and the attitude column is their replay. ``params["export"]`` says how far the
     rows are from the sinusoid and how far the sinusoid's own attitude (CVODES on the exact
@@ -324,7 +325,7 @@ def plan_sinusoid(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, 
                   max_cycles: int = 500, progress: Callable[[str], None] | None = None) -> Result:
     """Plan a turn of ``target_angle`` rad about a world axis with repeated sinusoidal cycles.
 
-    Returns an unverified :class:`Result`; call :func:`ocp.verify.verify` on it.
+    Returns an unverified :class:`Result`; call :func:`ocp.check.verify.verify` on it.
 
     Parameters
     ----------
@@ -401,7 +402,7 @@ def _land_exported(robot: Robot, amplitudes: np.ndarray, ratios: np.ndarray, the
                    target_angle: float) -> np.ndarray:
     """Amplitudes rescaled so that the exported rows, not the exact sinusoid, land on ``target_angle``.
 
-    The rows at ``rate_hz`` (linear rates, :mod:`ocp.resample`) follow a path that differs from
+    The rows at ``rate_hz`` (linear rates, :mod:`ocp.check.resample`) follow a path that differs from
     the sinusoid by about ``h^2 / 8`` of its acceleration; over the thesis's 18 cycles that alone
     costs 0.04 deg of turn. A scale within +-0.5 % (and within the amplitude bound) takes it back
     (secant steps); the best scale tried is kept.

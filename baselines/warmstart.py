@@ -13,7 +13,7 @@ import math
 import numpy as np
 
 from ocp.errors import ReorientError
-from ocp.guess import Guess, guess_from_arrays
+from ocp.warmstart.guess import Guess, guess_from_arrays
 from ocp.warmstart.registry import Request, register
 
 __all__ = ["sinusoid_guess", "gradient_guess", "adaptive_guess", "SINUSOID_SCALES"]

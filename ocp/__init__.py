@@ -19,22 +19,22 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ocp.simulate import simulate
-from ocp.solve import solve
-from ocp.verify import verify
+from ocp.check.simulate import simulate
+from ocp.solver.solve import solve
+from ocp.check.verify import verify
 
 _EXPORTS = {
     "MomentumModel": "ocp.model.dynamics", "base_angular_velocity": "ocp.model.dynamics",
     "momentum_model": "ocp.model.dynamics",
     "InputError": "ocp.errors", "ReorientError": "ocp.errors", "RobotFileError": "ocp.errors",
     "ReorientationProblem": "ocp.problem",
-    "Limits": "ocp.result", "Result": "ocp.result", "Verification": "ocp.result",
+    "Limits": "ocp.plan.result", "Result": "ocp.plan.result", "Verification": "ocp.plan.result",
     "Capsule": "ocp.model.robot", "Joint": "ocp.model.robot", "Link": "ocp.model.robot", "Robot": "ocp.model.robot",
     "builtin_robots": "ocp.model.robot", "load_robot": "ocp.model.robot", "lock_joints": "ocp.model.robot",
     "parse_robot": "ocp.model.robot", "robot_to_toml": "ocp.model.robot",
-    "builtin_scenarios": "ocp.scenario", "load_scenario": "ocp.scenario",
-    "JointMotion": "ocp.simulate", "Pointing": "ocp.simulate", "Simulation": "ocp.simulate",
-    "SolverSettings": "ocp.solve",
+    "builtin_scenarios": "ocp.problem.scenario", "load_scenario": "ocp.problem.scenario",
+    "JointMotion": "ocp.check.simulate", "Pointing": "ocp.check.simulate", "Simulation": "ocp.check.simulate",
+    "SolverSettings": "ocp.solver.solve",
 }
 
 __all__ = sorted([*_EXPORTS, "simulate", "solve", "verify"])

@@ -1,6 +1,6 @@
 """The on-disk cache of results that are expensive to recompute and only ever used as starts or estimates.
 
-Everything lives under :func:`ocp.compiled.cache_dir` (``$REORIENT_CACHE_DIR``, else
+Everything lives under :func:`ocp.transcription.compiled.cache_dir` (``$REORIENT_CACHE_DIR``, else
 ``~/.cache/reorient``), one folder per kind (``gaits``, ``bounds``, ``loops``, ``reach``), one
 file per key: a hash of every input that determines the entry. Files are written under a temporary name and renamed, so
 parallel processes never read a half-written entry; an unreadable entry is recomputed and
@@ -37,7 +37,7 @@ def cache_key(*parts: Any) -> str:
 
 def cache_path(kind: str, key: str, suffix: str) -> Path:
     """Where the entry ``key`` of ``kind`` lives (the folder may not exist yet)."""
-    from ocp.compiled import cache_dir
+    from ocp.transcription.compiled import cache_dir
     return cache_dir() / kind / f"{key}{suffix}"
 
 

@@ -5,7 +5,7 @@ from __future__ import annotations
 import casadi as ca
 import numpy as np
 
-from ocp.derivatives import assembled_options, interval_derivatives
+from ocp.transcription.derivatives import assembled_options, interval_derivatives
 
 
 def dense(m) -> np.ndarray:

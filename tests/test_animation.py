@@ -12,8 +12,8 @@ import pytest
 from PIL import Image
 
 import ocp
-from ocp.io import read_trajectory, write_result, write_robot_copy
-from ocp.simulate import JointMotion, simulate
+from ocp.plan.io import read_trajectory, write_result, write_robot_copy
+from ocp.check.simulate import JointMotion, simulate
 from ocp.viz import animation
 from ocp.viz.animation import AnimationScene, AnimationSettings, animate_plan, gif_durations_ms, view_basis
 from ocp.viz.frames import frame_times, load_plan, resimulate

@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from ocp.cli import main
-from ocp.io import SCHEMA_VERSION, read_trajectory, trajectory_header
+from ocp.plan.io import SCHEMA_VERSION, read_trajectory, trajectory_header
 
 
 def run_cli(*args: str) -> subprocess.CompletedProcess:
@@ -119,7 +119,7 @@ def test_the_planners_path_imports_no_scipy():
     loads where it is used: a loop search that is not cached, the certified bound's LP, plots)."""
     import subprocess
     import sys
-    code = ("import sys, ocp, ocp.cli, ocp.solve, ocp.io, ocp.verify, ocp.bound, ocp.gait, ocp.gaitplan, ocp.warmstart;"
+    code = ("import sys, ocp, ocp.cli, ocp.solver.solve, ocp.plan.io, ocp.check.verify, ocp.solver.bound, ocp.warmstart.gait, ocp.warmstart.gaitplan, ocp.warmstart;"
             "from ocp.warmstart import family_names; family_names();"
             "print(sorted({m.split('.')[0] for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib')}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()

@@ -16,8 +16,9 @@ import ocp
 from ocp.model.collision import (DEFAULT_MARGIN, capsule_pairs, clearance_function, clearances, collision_pairs,
                                  min_clearance, segment_distance)
 from ocp.model.tree import Capsule, Joint, Link, Robot
-from ocp.result import Limits, Result
-from ocp.verify import verify
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
+from ocp.check.verify import verify
 
 coal = pytest.importorskip("coal")
 

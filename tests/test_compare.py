@@ -55,10 +55,10 @@ def test_committed_limited_plan_verifies_where_the_gradient_stalls():
 
     import numpy as np
 
-    from ocp.io import read_trajectory
-    from ocp.result import Result
-    from ocp.scenario import load_scenario
-    from ocp.verify import verify
+    from ocp.plan.io import read_trajectory
+    from ocp.plan.result import Result
+    from ocp.problem.scenario import load_scenario
+    from ocp.check.verify import verify
 
     root = Path(__file__).resolve().parents[1] / "results" / "planar3-flip-limited"
     problem = load_scenario("planar3-flip-limited")

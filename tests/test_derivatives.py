@@ -1,11 +1,11 @@
 """Assembled and compiled NLP derivatives against CasADi's own AD of the whole NLP graph.
 
-The assembled Jacobian and Hessian (:mod:`ocp.derivatives`) are built from per-interval
+The assembled Jacobian and Hessian (:mod:`ocp.transcription.derivatives`) are built from per-interval
 blocks; CasADi's reference differentiates the full MX graph. Both are exact, so they must agree
 to rounding (1e-12 relative to the largest entry) on the same sparsity, at random points, for
 every kind of row: defects, continuity, terminal attitude, position-range rows (acceleration
 and jerk control), free and fixed duration, and every transcription. The compiled functions
-(:mod:`ocp.compiled`, C code through the C compiler) must give the interpreted numbers to 1e-12.
+(:mod:`ocp.transcription.compiled`, C code through the C compiler) must give the interpreted numbers to 1e-12.
 """
 
 from __future__ import annotations
@@ -17,13 +17,13 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp.compiled import compile_functions, find_compiler
-from ocp.derivatives import assembled_options, eval_threads, interval_derivatives, set_eval_threads
-from ocp.nlp import build_nlp
+from ocp.transcription.compiled import compile_functions, find_compiler
+from ocp.transcription.derivatives import assembled_options, eval_threads, interval_derivatives, set_eval_threads
+from ocp.transcription.nlp import build_nlp
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.solve import SolverSettings, solve
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.solver.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
 
 REL = 1e-12
@@ -156,17 +156,17 @@ def test_auto_interprets_large_hessians_and_always_still_compiles(tmp_path, monk
     nlp = build_nlp(_problem("spatial4"), make_transcription("radau", 3), 5)
     interpreted = interval_derivatives(nlp.interval, "never")
     size = interpreted.hess.n_instructions()
-    monkeypatch.setattr(sys.modules["ocp.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size - 1)
+    monkeypatch.setattr(sys.modules["ocp.transcription.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size - 1)
     auto = interval_derivatives(nlp.interval, "auto")
     assert not auto.compiled and f"{size} instructions" in auto.note
     assert not list(tmp_path.glob("reorient_*.so"))
     assert interval_derivatives(nlp.interval, "always").compiled
-    monkeypatch.setattr(sys.modules["ocp.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size)
+    monkeypatch.setattr(sys.modules["ocp.transcription.derivatives"], "COMPILE_MAX_INSTRUCTIONS", size)
     assert interval_derivatives(nlp.interval, "auto").compiled
 
 
 def test_no_compiler_auto_interprets_and_always_fails(monkeypatch):
-    import ocp.compiled as compiled
+    import ocp.transcription.compiled as compiled
     monkeypatch.setattr(compiled, "find_compiler", lambda: None)
     nlp = build_nlp(_problem("planar3"), make_transcription("radau", 3), 5)
     assert not interval_derivatives(nlp.interval, "auto").compiled

@@ -1,4 +1,4 @@
-"""``ocp.executor.run_tasks``: the same results, in task order, in one process, in local processes and
+"""``ocp.solver.executor.run_tasks``: the same results, in task order, in one process, in local processes and
 on a Dask cluster (a ``LocalCluster`` started here); multi-start and the studies give identical numbers
 (same seeds) whichever executor ran them; a bad ``--scheduler`` is a one-line error, exit code 2."""
 
@@ -13,11 +13,11 @@ import pytest
 from ocp.tools import studies
 from ocp.cli import main
 from ocp.errors import InputError
-from ocp.executor import run_tasks
-from ocp.multistart import solve_multistart
+from ocp.solver.executor import run_tasks
+from ocp.solver.multistart import solve_multistart
 from ocp.model.robot import load_robot
-from ocp.scenario import load_scenario
-from ocp.solve import SolverSettings
+from ocp.problem.scenario import load_scenario
+from ocp.solver.solve import SolverSettings
 
 
 def _late_square(x: int) -> int:
@@ -27,7 +27,7 @@ def _late_square(x: int) -> int:
 
 
 def _threads(_: int) -> int:
-    from ocp.derivatives import eval_threads
+    from ocp.transcription.derivatives import eval_threads
     return eval_threads()
 
 
@@ -111,7 +111,7 @@ def test_dask_cluster_gives_the_local_results(cluster, tmp_path, capsys):
     # A seeded Monte-Carlo study: every perturbed robot drawn here, replayed on the workers.
     planar = load_scenario("planar3-flip")
     from baselines.sinusoid import plan_sinusoid
-    from ocp.verify import verify
+    from ocp.check.verify import verify
     plan = verify(plan_sinusoid(planar.robot, planar.limits, planar.initial_quaternion, planar.turn_axis_world,
                                 np.radians(30.0), theta0=planar.joint_start, amplitudes=[-1.9971, 1.9971],
                                 omega=2.0433, ratio=2.0), pointing=planar.pointing, theta_start=planar.joint_start)

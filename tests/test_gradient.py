@@ -27,8 +27,8 @@ from baselines.gradient import (FOUND_LIMITED, FOUND_PLANAR, FOUND_SPATIAL, TABL
                                 search_gradient, simulate_gradient, stall_index)
 from ocp.errors import InputError
 from ocp.model.rotations import attitude_error_deg
-from ocp.scenario import load_scenario
-from ocp.verify import verify
+from ocp.problem.scenario import load_scenario
+from ocp.check.verify import verify
 
 RESIDUAL_TOL = 1e-10
 LIMIT_TOL = 1e-9

@@ -16,13 +16,13 @@ import pytest
 
 import ocp
 from ocp.cli import main
-from ocp.gait import GaitSettings, fastest_gait
-from ocp.gaitplan import GaitPlanSettings, align_gait_plan, plan_gait
+from ocp.warmstart.gait import GaitSettings, fastest_gait
+from ocp.warmstart.gaitplan import GaitPlanSettings, align_gait_plan, plan_gait
 from ocp.model.rotations import attitude_error_deg, quat_from_euler_xyz
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.solve import SolverSettings, aligned_mesh, solve, verified_result
-from ocp.verify import replay
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.solver.solve import SolverSettings, aligned_mesh, solve, verified_result
+from ocp.check.verify import replay
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -119,7 +119,7 @@ def test_linear_export_replays_to_the_collocation_attitude(flip_plans):
 
 def test_unaligned_plan_fails_a_linear_controller(flip_plans):
     problem, plain, exact = flip_plans
-    from ocp.verify import verify
+    from ocp.check.verify import verify
     judged = verify(plain, theta_start=problem.joint_start, interpolation="linear").verification
     assert not judged.success and judged.attitude_error_deg > 0.05
     assert plain.verification.extra["interpolation"] == "cubic" and plain.success

@@ -4,8 +4,8 @@ import json
 
 
 from ocp.cli import main
-from ocp.multistart import start_guess
-from ocp.scenario import load_scenario
+from ocp.solver.multistart import start_guess
+from ocp.problem.scenario import load_scenario
 
 
 def test_starts_differ():

@@ -13,15 +13,15 @@ import math
 import numpy as np
 import pytest
 
-from ocp.bound import certified_bound, curvature_function, gait_estimate, plan_bound
+from ocp.solver.bound import certified_bound, curvature_function, gait_estimate, plan_bound
 from ocp.cli import main
-from ocp.gait import GaitSettings, fastest_gait
+from ocp.warmstart.gait import GaitSettings, fastest_gait
 from ocp.model.chains import random_chain
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.solve import solve
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.solver.solve import solve
 
 IDEAL_LIMITED = "planar3-ideal-flip-limited"
 
@@ -94,8 +94,8 @@ def test_certified_bound_tightens_with_the_grid_and_stays_below_the_gait():
 def test_certified_bound_is_below_every_plan_and_within_the_stated_margin(scenario, margin):
     """On the exactly planar robot: the planner's plans (the gait transcription on the limited flip,
     loops on the torus of the free one, both screened starts of a 2-start multi-start) and the bound."""
-    from ocp.multistart import solve_multistart
-    from ocp.solve import SolverSettings
+    from ocp.solver.multistart import solve_multistart
+    from ocp.solver.solve import SolverSettings
 
     problem = load_scenario(scenario)
     bound = certified_bound(problem, cells=32)

@@ -10,9 +10,9 @@ import pytest
 from ocp.tools import peers
 from ocp.cli import main
 from ocp.errors import InputError
-from ocp.guess import guess_to_w
-from ocp.scenario import load_scenario
-from ocp.solve import SolverSettings, solve_nlp
+from ocp.warmstart.guess import guess_to_w
+from ocp.problem.scenario import load_scenario
+from ocp.solver.solve import SolverSettings, solve_nlp
 from ocp.warmstart import make_guesses
 
 N = 40

@@ -10,11 +10,13 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp import plots
+from ocp.viz import plots
 from ocp.model import geometry
-from ocp.result import Limits, Result
-from ocp.simulate import JointMotion, Pointing, simulate
-from ocp.verify import verify
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
+from ocp.check.simulate import JointMotion, simulate
+from ocp.problem.limits import Pointing
+from ocp.check.verify import verify
 
 PNG = b"\x89PNG\r\n\x1a\n"
 MIN_BYTES = 5_000
@@ -97,7 +99,7 @@ def test_spatial_strobe_has_two_panels(tmp_path):
 
 
 def test_core_modules_do_not_import_matplotlib():
-    code = ("import sys, ocp, ocp.model.dynamics, ocp.simulate, ocp.model.robot; "
+    code = ("import sys, ocp, ocp.model.dynamics, ocp.check.simulate, ocp.model.robot; "
             "print(sorted(m for m in sys.modules if m.split('.')[0] == 'matplotlib'))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]", out.stdout

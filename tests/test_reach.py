@@ -16,7 +16,7 @@ import numpy as np
 import ocp.model.reach as reach
 from ocp.cache import cache_key, cache_path
 from ocp.model.collision import capsule_pairs, clearances
-from ocp.scenario import load_scenario
+from ocp.problem.scenario import load_scenario
 
 
 def _solo12():

@@ -8,7 +8,7 @@ samples, and the attitude is integrated here with ``dq/dt = 1/2 q (x) [0, w1]`` 
 restarted at every sample, where the interpolated acceleration jumps).
 
 Cases (joint start at zero, the robot's own limits, free duration in [0.1, 60] s, minimum
-time, default :class:`~ocp.solve.SolverSettings`): the planar prototype turned 180 deg about z
+time, default :class:`~ocp.solver.solve.SolverSettings`): the planar prototype turned 180 deg about z
 (the scenario), and seeded random spatial chains of 4 and 5 links turned 90 deg about x. Each
 case is solved once (module-scoped fixture); most of its cost is the planner's own warm-start
 search.
@@ -27,10 +27,10 @@ from scipy.interpolate import CubicHermiteSpline
 
 import ocp
 from ocp.model.chains import random_chain
-from ocp.io import read_trajectory, write_result
+from ocp.plan.io import read_trajectory, write_result
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
-from ocp.solve import SolverSettings, solve
+from ocp.problem.limits import Limits
+from ocp.solver.solve import SolverSettings, solve
 
 pin = pytest.importorskip("pinocchio")
 from pinmodel import pin_model  # noqa: E402

@@ -1,4 +1,4 @@
-"""Baseline exports are what a velocity-controlled motor does (ocp.resample).
+"""Baseline exports are what a velocity-controlled motor does (ocp.check.resample).
 
 Every baseline exports rows at 125 Hz that are consistent under linear rate interpolation:
 uniform steps h = 1/125, angles the integral of the linearly interpolated rates
@@ -20,11 +20,11 @@ from baselines.adaptive import run_adaptive, run_offline_replay
 from baselines.gradient import FOUND_PLANAR, TABLE_2_1, TABLE_2_3, run_gradient
 from baselines.sinusoid import plan_sinusoid
 from ocp.model.rotations import attitude_error_deg
-from ocp.resample import export_rows, linear_rate_rows, stepped_angles
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.verify import limit_excess
+from ocp.check.resample import export_rows, linear_rate_rows, stepped_angles
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.check.verify import limit_excess
 
 RATE = 125.0
 CONSISTENCY_TOL = 1e-12     # rad, angles against the integral of the rates

@@ -1,4 +1,4 @@
-"""Solving again on the same mesh with grown working sets (ocp.resolve): the solution and its
+"""Solving again on the same mesh with grown working sets (ocp.solver.resolve): the solution and its
 multipliers carry over exactly, so that IPOPT restarts at the optimum instead of leaving it.
 
 * The old variables (states, stages, joint controls, the old planes) keep their values; the new
@@ -6,7 +6,7 @@ multipliers carry over exactly, so that IPOPT restarts at the optimum instead of
 * The carried multipliers satisfy the new NLP's optimality conditions to the old solution's
   accuracy: the gradient of the new Lagrangian is as small as the old one's (a wrong row or
   variable map would leave it at the size of the multipliers).
-* IPOPT started there with :data:`ocp.resolve.WARM_IPOPT` stops at the same duration in fewer
+* IPOPT started there with :data:`ocp.solver.resolve.WARM_IPOPT` stops at the same duration in fewer
   iterations than from the resampled solution without multipliers.
 """
 
@@ -17,12 +17,12 @@ import numpy as np
 
 from ocp.model.collision import capsule_pairs
 from ocp.model.rotations import quat_from_euler_xyz
-from ocp.nlp import NLP, build_nlp, point_angles
+from ocp.transcription.nlp import NLP, build_nlp, point_angles
 from ocp.problem import ReorientationProblem
-from ocp.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
-from ocp.result import Limits
-from ocp.solve import SolverSettings, _guess_from_solution, solve_nlp
-from ocp.guess import guess_to_w
+from ocp.solver.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
+from ocp.problem.limits import Limits
+from ocp.solver.solve import SolverSettings, _guess_from_solution, solve_nlp
+from ocp.warmstart.guess import guess_to_w
 from ocp.transcription import make_transcription
 from ocp.warmstart.registry import make_guesses
 
@@ -93,6 +93,6 @@ def test_a_grown_nlp_restarts_at_the_solution_with_its_multipliers():
     cold = solve_nlp(new, guess_to_w(new, _guess_from_solution(sol), sol.duration),
                      SolverSettings(compile="never", max_iter=400, ipopt={"mu_init": 1e-3}))
     assert warm.success and cold.success
-    # (measured: 11 against 17 here; 20 against over 100 on solo12-righting, see ocp/resolve.py)
+    # (measured: 11 against 17 here; 20 against over 100 on solo12-righting, see ocp/solver/resolve.py)
     assert warm.iterations < cold.iterations
     assert abs(warm.duration - sol.duration) <= 1e-6 * sol.duration

@@ -17,7 +17,7 @@ from ocp.cli import main
 from ocp.errors import InputError
 from ocp.tools.scaling import (CSV_COLUMNS, ScalingConfig, ScalingPoint, ScalingStudy, fit_points, fit_power_law,
                          run_scaling, scaling_report, write_scaling)
-from ocp.solve import SolverSettings
+from ocp.solver.solve import SolverSettings
 
 PNG = b"\x89PNG\r\n\x1a\n"
 # Plumbing, not numbers: chains whose 3- and 4-link turns solve in a few seconds on one coarse

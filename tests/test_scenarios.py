@@ -1,4 +1,4 @@
-"""Scenario TOML files (ocp/scenario.py): built-ins, the format's options and its error messages.
+"""Scenario TOML files (ocp/problem/scenario.py): built-ins, the format's options and its error messages.
 
 No solving: every test only parses and validates. Invalid cases write a small scenario under
 ``tmp_path`` and check that :func:`load_scenario` raises :class:`InputError` whose message is
@@ -18,8 +18,8 @@ from ocp.errors import InputError, RobotFileError
 from ocp.problem import ReorientationProblem
 from ocp.model.robot import builtin_robots, load_robot
 from ocp.model.rotations import quat_from_euler_xyz
-from ocp.scenario import builtin_scenarios, load_scenario, parse_scenario
-from ocp.simulate import eta_series
+from ocp.problem.scenario import builtin_scenarios, load_scenario, parse_scenario
+from ocp.check.simulate import eta_series
 
 HALF_PI = math.pi / 2
 

@@ -1,4 +1,4 @@
-"""Self-collision avoidance in the NLP (ocp.separation): the separating-plane rows.
+"""Self-collision avoidance in the NLP (ocp.transcription.separation): the separating-plane rows.
 
 * The rows are exact: the largest margin they allow for one capsule pair (a small NLP in the
   plane ``n, d``) is the exact clearance of ``segment_distance`` (independent closed form), at
@@ -17,17 +17,17 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp.derivatives import interval_derivatives, multiphase_options
+from ocp.transcription.derivatives import interval_derivatives, multiphase_options
 from ocp.model.collision import capsule_pairs, capsule_points, clearances, min_clearance, segment_distance
 from ocp.model.rotations import quat_from_euler_xyz
 from ocp.model.tree import Capsule, Link, Robot
-from ocp.nlp import build_nlp, point_angles
-from ocp.phases import MultiPhaseNLP
+from ocp.transcription.nlp import build_nlp, point_angles
+from ocp.transcription.phases import MultiPhaseNLP
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.separation import ROWS_PER_PAIR, plane_rows, separation_of
-from ocp.solve import SolverSettings, solve
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.transcription.separation import ROWS_PER_PAIR, plane_rows, separation_of
+from ocp.solver.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
 
 from adcheck import assert_assembled_equals_ad, dense  # noqa: E402
@@ -145,7 +145,7 @@ def test_plane_rows_in_the_multiphase_nlp_equal_casadi_ad():
     # a phase's block reads back its joint controls and fills the planes from the configurations
     t = np.linspace(0.0, 1.0, 50)
     theta = np.column_stack([1.5 + 0.2 * np.sin(3 * t), 0.2 + 0.1 * t, 1.5 - 0.3 * t])
-    from ocp.gait import cycle_guess
+    from ocp.warmstart.gait import cycle_guess
     block = cycle_guess(mp, a, 1.0, t, theta, np.gradient(theta, t, axis=0), np.zeros_like(theta),
                         np.tile([1.0, 0, 0, 0], (50, 1)))
     assert block.size == a.size
@@ -179,7 +179,7 @@ def test_a_working_pair_the_controller_exact_solve_leaves_out_joins_it_when_its_
     that the plan keeps at the margin: that pair counts as new, the same mesh is solved again with
     it, and the exported plan keeps the margin (measured: 3 controller-exact solves, the warm
     re-solve from the plane-free solution stops and the safeguard starts over from the plan)."""
-    from ocp.separation import WorkingPairs
+    from ocp.transcription.separation import WorkingPairs
 
     problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]),
                                                     robot=_capsule_robot("planar3"))
@@ -195,7 +195,7 @@ def test_a_working_pair_the_controller_exact_solve_leaves_out_joins_it_when_its_
 
 
 def test_working_pairs_grow_near_and_measure_their_clearance():
-    from ocp.separation import GROWING_DISTANCE, WORKING_DISTANCE, WorkingPairs
+    from ocp.transcription.separation import GROWING_DISTANCE, WORKING_DISTANCE, WorkingPairs
 
     problem = load_scenario("planar3-flip").replace(robot=_capsule_robot("planar3"))
     working = WorkingPairs(problem)

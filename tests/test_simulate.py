@@ -7,7 +7,8 @@ import pytest
 
 import ocp
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
-from ocp.simulate import JointMotion, Pointing, simulate
+from ocp.check.simulate import JointMotion, simulate
+from ocp.problem.limits import Pointing
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -116,8 +117,8 @@ def test_euler_convention_matches_thesis_q1(planar3):
 def test_thesis_joint_sign_matches_ours_on_its_3d_example():
     # Section 2.1.2.5: start shape [pi/2, 0, pi/2], attitude [0, 0, -90] deg, eta(0) = 4.
     # Our convention reproduces it; with the angles negated eta would start at 2.
-    from ocp.scenario import load_scenario
-    from ocp.simulate import eta_series
+    from ocp.problem.scenario import load_scenario
+    from ocp.check.simulate import eta_series
     problem = load_scenario("spatial4-flip")
     q0 = problem.initial_quaternion[None]
     assert eta_series(problem.robot, q0, problem.joint_start[None], problem.pointing)[0] == pytest.approx(4.0, abs=1e-12)
@@ -127,7 +128,7 @@ def test_thesis_joint_sign_matches_ours_on_its_3d_example():
 def test_auto_takes_dop853_when_cvodes_gives_up(planar3, monkeypatch):
     import sys
 
-    sim_module = sys.modules["ocp.simulate"]   # ``ocp.simulate`` the attribute is the function
+    sim_module = sys.modules["ocp.check.simulate"]   # ``ocp.simulate`` the attribute is the function
     motion, period = thesis_sinusoid(1.9971)
     t = np.linspace(0.0, period, 200)
     theta, dtheta = (np.array(v) for v in zip(*(motion(s) for s in t)))

@@ -8,9 +8,9 @@ import pytest
 import ocp
 from baselines.sinusoid import (apply_ratio_rule, cycle_turn, max_omega, plan_sinusoid,
                                 shape_cycle_period)
-from ocp.result import Limits
-from ocp.simulate import Pointing
-from ocp.verify import verify
+from ocp.problem.limits import Limits
+from ocp.problem.limits import Pointing
+from ocp.check.verify import verify
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 

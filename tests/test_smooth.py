@@ -8,12 +8,12 @@ import pytest
 
 from baselines.gradient import default_params, run_gradient
 from ocp.cli import main
-from ocp.io import read_trajectory, write_result
-from ocp.result import Limits
+from ocp.plan.io import read_trajectory, write_result
+from ocp.problem.limits import Limits
 from ocp.model.robot import load_robot
 from ocp.model.rotations import attitude_error_deg
-from ocp.scenario import load_scenario
-from ocp.smooth import deviation, smooth_trajectory
+from ocp.problem.scenario import load_scenario
+from ocp.execute.smooth import deviation, smooth_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -66,7 +66,7 @@ def test_smoothing_without_scenario_keeps_the_inputs_end_attitude():
     # accelerations jump at both ends and its end attitude is whatever two cycles give
     src = plan_sinusoid(robot, limits, np.array([1.0, 0, 0, 0]), np.array([0, 0, 1.0]), math.radians(20.0),
                         theta0=np.zeros(2), amplitudes=np.array([1.0, 1.0]), ratio=2.0, starts=1)
-    from ocp.io import TrajectoryFile
+    from ocp.plan.io import TrajectoryFile
     traj = TrajectoryFile(src.t, src.quaternion, src.theta, src.dtheta, src.ddtheta)
     result, report = smooth_trajectory(robot, traj)
     assert result.success, result.verification.reasons

@@ -9,13 +9,13 @@ import pytest
 import ocp
 from ocp.model.chains import random_chain
 from ocp.cli import main
-from ocp.io import read_trajectory
+from ocp.plan.io import read_trajectory
 from ocp.problem import ReorientationProblem
-from ocp.reachability import UnreachableError
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.solve import SolverSettings, solve
+from ocp.check.reachability import UnreachableError
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.solver.solve import SolverSettings, solve
 from ocp.model.rotations import attitude_error_deg
 
 
@@ -150,7 +150,7 @@ def test_warm_start_file_that_is_the_output_is_refused(flip, tmp_path, capsys):
 
 
 def test_two_link_chain_with_a_continuous_joint_reaches_whole_revolutions():
-    from ocp.reachability import check_reachable
+    from ocp.check.reachability import check_reachable
     robot = random_chain(2, seed=1)
     start = np.zeros(1)
     one_turn = simulate(robot, lambda t: (start + t, np.ones(1)), np.array([1.0, 0, 0, 0]),

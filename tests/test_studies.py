@@ -12,9 +12,9 @@ from baselines.sinusoid import plan_sinusoid
 from ocp.tools import studies
 from ocp.cli import main
 from ocp.model.rotations import euler_xyz_from_quat
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.verify import verify
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.check.verify import verify
 
 
 @pytest.fixture(scope="module")

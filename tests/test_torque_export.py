@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp.io import SCHEMA_VERSION, read_trajectory, trajectory_header, write_result
+from ocp.plan.io import SCHEMA_VERSION, read_trajectory, trajectory_header, write_result
 from ocp.model.inverse_dynamics import joint_torques
-from ocp.result import Limits, Result
-from ocp.simulate import JointMotion, simulate
-from ocp.verify import verify
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
+from ocp.check.simulate import JointMotion, simulate
+from ocp.check.verify import verify
 
 
 def _result(robot=None) -> Result:

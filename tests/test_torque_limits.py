@@ -7,11 +7,11 @@ import pytest
 
 import ocp
 from ocp.model.rotations import quat_from_euler_xyz
-from ocp.nlp import build_nlp
+from ocp.transcription.nlp import build_nlp
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
-from ocp.scenario import load_scenario
-from ocp.solve import SolverSettings, solve
+from ocp.problem.limits import Limits
+from ocp.problem.scenario import load_scenario
+from ocp.solver.solve import SolverSettings, solve
 from ocp.transcription import make_transcription
 
 from adcheck import assert_assembled_equals_ad  # noqa: E402
@@ -38,13 +38,13 @@ def test_plan_keeps_torque_limits():
     assert limited.duration > free.duration                      # and cost time
     np.testing.assert_array_equal(limited.limits.torque, limit)
     # the warm start stays under half the limits, so the rows come with the first solution, which
-    # takes both joints there (ocp.nlp.WorkingTorques), and the plan is solved again with them
+    # takes both joints there (ocp.transcription.nlp.WorkingTorques), and the plan is solved again with them
     labels = [h["label"] for h in limited.params["history"]]
     assert labels[-1].endswith("(+2 torque rows)") and len(labels) == len(free.params["history"]) + 1
 
 
 def test_working_torques_take_the_joints_near_their_limits():
-    from ocp.nlp import TORQUE_WORKING_FRACTION, WorkingTorques
+    from ocp.transcription.nlp import TORQUE_WORKING_FRACTION, WorkingTorques
 
     problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]))
     free = solve(problem, SETTINGS)
@@ -86,7 +86,7 @@ def test_torque_rows_derivatives_equal_casadi_ad(control):
 def test_torque_rows_inside_intervals_follow_the_constant_acceleration_motion():
     """Rows at a fraction s of an interval: the torque of theta0 + s h dtheta0 + (s h)^2 u / 2."""
     from ocp.model.inverse_dynamics import joint_torques
-    from ocp.nlp import interval_function
+    from ocp.transcription.nlp import interval_function
 
     robot = ocp.load_robot("planar3").with_limits(torque=np.array([0.05, 0.02]))
     problem = ReorientationProblem(robot=robot, initial_quaternion=np.array([1.0, 0, 0, 0]),

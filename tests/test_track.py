@@ -18,11 +18,11 @@ import ocp
 from ocp.cli import main
 from ocp.model.perturb import link_size, perturbed_robot
 from ocp.model.rotations import attitude_error_deg
-from ocp.replan import PlanRows, ReplanSettings, ShrinkingHorizon, _ClassSolver, horizon_mesh
-from ocp.scenario import load_scenario
-from ocp.simulate import JointMotion, simulate
-from ocp.solve import SolverSettings, solve
-from ocp.track import TrackSettings, plan_rows, read_plan, replan_schedule, track
+from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, _ClassSolver, horizon_mesh
+from ocp.problem.scenario import load_scenario
+from ocp.check.simulate import JointMotion, simulate
+from ocp.solver.solve import SolverSettings, solve
+from ocp.execute.track import TrackSettings, plan_rows, read_plan, replan_schedule, track
 
 TURN60 = 'robot = "planar3"\ninitial_attitude = [0, 0, 0]\ntarget_attitude = [0, 0, 60]\njoint_start = [0, 0]\n'
 
@@ -216,7 +216,7 @@ def test_track_refuses_what_it_cannot_follow(turn_dir, tmp_path, capsys):
 
 def test_robustness_study_open_and_closed_loop(turn_dir, tmp_path):
     from ocp.tools import studies
-    from ocp.io import read_trajectory
+    from ocp.plan.io import read_trajectory
 
     problem, rows, per = read_plan(turn_dir)
     traj = read_trajectory(turn_dir / "trajectory.csv")

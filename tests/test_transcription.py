@@ -30,12 +30,12 @@ import numpy as np
 import pytest
 
 import ocp
-from ocp.nlp import RANGE_MARGIN, Layout, build_nlp
+from ocp.transcription.nlp import RANGE_MARGIN, Layout, build_nlp
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits
+from ocp.problem.limits import Limits
 from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply
-from ocp.simulate import JointMotion, simulate
-from ocp.solve import NLPSolution, sample_solution
+from ocp.check.simulate import JointMotion, simulate
+from ocp.solver.solve import NLPSolution, sample_solution
 from ocp.transcription import make_transcription
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])

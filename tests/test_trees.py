@@ -364,7 +364,7 @@ def test_key_covers_the_tree_structure():
 
 def test_planar3_urdf_solves_to_the_same_duration():
     """``reorient solve planar3-flip --robot planar3.urdf`` plans what the TOML robot plans."""
-    from ocp.result import Limits
+    from ocp.problem.limits import Limits
     problem = ocp.load_scenario("planar3-flip")
     urdf = ocp.load_robot(str(URDF_DIR / "planar3.urdf"))
     settings = ocp.SolverSettings()

@@ -8,9 +8,10 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 import ocp
-from ocp.io import write_result
-from ocp.result import Limits, Result
-from ocp.simulate import JointMotion, simulate
+from ocp.plan.io import write_result
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
+from ocp.check.simulate import JointMotion, simulate
 
 
 def sinusoid_result(robot_name: str = "planar3", duration: float = 1.23, amplitude: float = 1.2) -> Result:

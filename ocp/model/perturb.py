@@ -1,6 +1,6 @@
 """Model errors: a robot with seeded random errors in its links' masses, inertias and CMs.
 
-The robustness studies and the ``perturbed`` plant of :mod:`ocp.track` play a plan on such a
+The robustness studies and the ``perturbed`` plant of :mod:`ocp.execute.track` play a plan on such a
 robot: the controller and the planner keep believing the nominal one.
 """
 

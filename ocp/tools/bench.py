@@ -2,7 +2,7 @@
 
 Each run is a fresh ``reorient solve`` process (start-up, warm start, solve, verification and
 export included), timed from outside; the table reports medians when ``--repeat`` > 1. Every run
-is a self-contained task of :func:`ocp.executor.run_tasks` (its own temporary directory, a row
+is a self-contained task of :func:`ocp.solver.executor.run_tasks` (its own temporary directory, a row
 dict back), so runs can go to ``jobs`` local processes or to the workers of a Dask cluster.
 """
 
@@ -18,7 +18,7 @@ from pathlib import Path
 from typing import Callable
 
 from ocp.errors import InputError, ReorientError
-from ocp.executor import TaskDone, raise_failure, run_tasks
+from ocp.solver.executor import TaskDone, raise_failure, run_tasks
 
 __all__ = ["run_bench", "bench_table", "machine_description", "DEFAULT_SCENARIOS"]
 
@@ -91,7 +91,7 @@ def run_bench(scenarios: list[str] | None, repeat: int, out: Path, progress: Cal
     progress : callable
         One line per finished run.
     jobs, scheduler
-        Where the runs go (:func:`ocp.executor.run_tasks`). Parallel runs on one machine share
+        Where the runs go (:func:`ocp.solver.executor.run_tasks`). Parallel runs on one machine share
         its cores, so their times are not those of runs made one at a time.
     solve_args : tuple of str
         Extra ``reorient solve`` arguments for every run (e.g. ``("--starts", "4", "--jobs", "2")``).

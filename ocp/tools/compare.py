@@ -1,6 +1,6 @@
 """``reorient compare``: every method on one scenario, verified alike, in one table and overlays.
 
-Each method's trajectory goes through the same :func:`ocp.verify.verify` (independent
+Each method's trajectory goes through the same :func:`ocp.check.verify.verify` (independent
 re-simulation of the exported samples), so the table compares like with like.
 """
 
@@ -15,10 +15,10 @@ from typing import Callable
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.io import write_result
+from ocp.plan.io import write_result
 from ocp.problem import ReorientationProblem
-from ocp.result import Result
-from ocp.verify import verify
+from ocp.plan.result import Result
+from ocp.check.verify import verify
 
 __all__ = ["METHODS", "run_method", "compare", "comparison_rows", "write_comparison_page", "page_from_directory"]
 
@@ -36,7 +36,7 @@ def run_method(problem: ReorientationProblem, method: str, seed: int = 0, progre
     """Run one method on ``problem`` and verify it; the result's ``params['compute_s']`` is its time."""
     started = time.perf_counter()
     if method == "ocp":
-        from ocp.solve import solve
+        from ocp.solver.solve import solve
         result = solve(problem, progress=progress)
     elif method == "sinusoid":
         from baselines.sinusoid import plan_sinusoid
@@ -135,7 +135,7 @@ def write_comparison_page(name: str, methods: list[str], rows: list[dict], notes
 
 
 def _overlays(problem: ReorientationProblem, results: dict[str, Result], out: Path) -> None:
-    from ocp.plots import plot_eta, plot_joint_path
+    from ocp.viz.plots import plot_eta, plot_joint_path
     series = [(m, r.verification.simulation.t, r.verification.simulation.eta) for m, r in results.items()
               if r.verification.simulation is not None and r.verification.simulation.eta is not None]
     if series:

@@ -2,8 +2,8 @@
 
 For each scenario, as a user would run them (fresh ``reorient solve`` processes, timed from
 outside, ``--no-plots``): the default plan, and a multi-start plan (``--starts K --jobs J``); then
-the lower bounds: the gait estimate (:func:`ocp.bound.gait_estimate`) and, where it applies, the
-certified bound (:func:`ocp.bound.certified_bound`). Writes ``optimality.md`` (the table, the
+the lower bounds: the gait estimate (:func:`ocp.solver.bound.gait_estimate`) and, where it applies, the
+certified bound (:func:`ocp.solver.bound.certified_bound`). Writes ``optimality.md`` (the table, the
 command, the machine) and ``optimality.png`` (durations against bounds).
 """
 
@@ -44,8 +44,8 @@ def _solve(scenario: str, extra: tuple[str, ...]) -> tuple[dict, float]:
 def run_optimality(scenarios: list[str] | None, starts: int, jobs: int, out_dir: Path,
                    progress: Callable[[str], None]) -> list[dict]:
     """Solve, bound and write ``out_dir/optimality.md`` and ``.png``; returns the rows."""
-    from ocp.bound import certified_bound, check_certified_applies, gait_estimate
-    from ocp.scenario import load_scenario
+    from ocp.solver.bound import certified_bound, check_certified_applies, gait_estimate
+    from ocp.problem.scenario import load_scenario
 
     rows = []
     for name in scenarios or DEFAULT_SCENARIOS:
@@ -104,5 +104,5 @@ def _write(rows: list[dict], out_dir: Path, starts: int, jobs: int) -> None:
     if unverified:
         text += "\nNot verified: " + ", ".join(unverified) + "\n"
     (out_dir / "optimality.md").write_text(text, encoding="utf-8")
-    from ocp.plots import plot_optimality
+    from ocp.viz.plots import plot_optimality
     plot_optimality(rows, out_dir / "optimality.png")

@@ -10,8 +10,8 @@ from the :class:`~ocp.problem.ReorientationProblem` itself (not from our NLP):
 - the objective ``time T + energy int |dtheta|^2 + acceleration int |ddtheta|^2`` with the
   problem's weights; rockit's ``integral`` uses the collocation quadrature, as ours does;
 - the start state, the end shape and rest, and the terminal attitude as the 3 equations of
-  :mod:`ocp.nlp` (vector part of ``conj(q_target) q(T)``);
-- speed, acceleration and (tightened, :data:`~ocp.nlp.RANGE_MARGIN`) position limits and the loose
+  :mod:`ocp.transcription.nlp` (vector part of ``conj(q_target) q(T)``);
+- speed, acceleration and (tightened, :data:`~ocp.transcription.nlp.RANGE_MARGIN`) position limits and the loose
   quaternion box at every mesh and collocation point, and the exact position rows between the
   points (written with ``ocp.next``);
 - ``DirectCollocation(N, degree=3, scheme="radau")`` on a uniform grid, our per-row variable
@@ -38,7 +38,7 @@ durations within 1e-13 relative). On finer meshes there are many nearby bang-ban
 the two paths can end at different ones (``results/peers.md`` gives the ratio of durations).
 
 :func:`compare_peers` times both in one process, alternating which goes first, and verifies both
-solutions with the same independent re-simulation (:func:`~ocp.verify.verify`).
+solutions with the same independent re-simulation (:func:`~ocp.check.verify.verify`).
 """
 
 from __future__ import annotations
@@ -56,11 +56,11 @@ import numpy as np
 from ocp.model.collision import capsule_pairs
 from ocp.model.dynamics import momentum_model
 from ocp.errors import InputError
-from ocp.guess import Guess, guess_to_w
-from ocp.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
+from ocp.warmstart.guess import Guess, guess_to_w
+from ocp.transcription.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
-from ocp.result import Result
-from ocp.solve import (NLPSolution, SolverSettings, coarse_nodes, describe_status, linear_solver_options,
+from ocp.plan.result import Result
+from ocp.solver.solve import (NLPSolution, SolverSettings, coarse_nodes, describe_status, linear_solver_options,
                        refined_nodes, solve_nlp, verified_result)
 from ocp.transcription import make_transcription
 from ocp.warmstart import make_guesses
@@ -130,7 +130,7 @@ def _check_supported(problem: ReorientationProblem) -> None:
 
 
 def start_point(problem: ReorientationProblem, guess: Guess, n_intervals: int) -> StartPoint:
-    """Sample ``guess`` onto the ``n_intervals`` mesh exactly as :func:`~ocp.solve.solve` would."""
+    """Sample ``guess`` onto the ``n_intervals`` mesh exactly as :func:`~ocp.solver.solve.solve` would."""
     _check_supported(problem)
     nlp = build_nlp(problem, make_transcription("radau", DEGREE), n_intervals)
     w0 = guess_to_w(nlp, guess)
@@ -139,7 +139,7 @@ def start_point(problem: ReorientationProblem, guess: Guess, n_intervals: int) -
 
 
 def default_nodes(guess: Guess, settings: SolverSettings | None = None) -> list[int]:
-    """The meshes :func:`~ocp.solve.solve` uses from ``guess``: ``[coarse]`` or ``[coarse, refined]``.
+    """The meshes :func:`~ocp.solver.solve.solve` uses from ``guess``: ``[coarse]`` or ``[coarse, refined]``.
 
     Coarse: about 4 intervals per joint stroke (``coarse_nodes``), its first IPOPT run;
     refined: the multiple of it nearest ``duration / interval_s``, its second.
@@ -163,7 +163,7 @@ class RockitOcp:
 
 
 def _ipopt_options(settings: SolverSettings) -> dict[str, Any]:
-    """The options :func:`~ocp.solve.solve_nlp` gives IPOPT (``record_time``: rockit's solve time)."""
+    """The options :func:`~ocp.solver.solve.solve_nlp` gives IPOPT (``record_time``: rockit's solve time)."""
     opts: dict[str, Any] = {"print_time": False, "record_time": True, "ipopt.max_iter": settings.max_iter,
                             "ipopt.tol": settings.tol, "ipopt.print_level": 0, "ipopt.sb": "yes"}
     opts.update(linear_solver_options(settings))   # the same linear solver and ordering as ours
@@ -226,7 +226,7 @@ def rockit_ocp(problem: ReorientationProblem, start: StartPoint, settings: Solve
         if np.isfinite(lim.acceleration[i]):
             # a control has N values: the row at t_f would repeat the last interval's
             ocp.subject_to(-lim.acceleration[i] <= (ddtheta[i] <= lim.acceleration[i]), include_last=False)
-    # between the points: the exact quadratic rows of ocp.nlp._range_rows
+    # between the points: the exact quadratic rows of ocp.transcription.nlp._range_rows
     h = ocp.T / n
     for i in range(j):
         mid = theta[i] + dtheta[i] * h / 2
@@ -297,7 +297,7 @@ class PeerRun:
     result : Result
         The solution sampled at the export rate and verified by re-simulation.
     w : ndarray, shape (n_w,)
-        The solution as a decision vector of *our* NLP (:class:`ocp.nlp.Layout`).
+        The solution as a decision vector of *our* NLP (:class:`ocp.transcription.nlp.Layout`).
     """
 
     side: str
@@ -485,7 +485,7 @@ def run_peers(scenarios: list[str] | None, repeat: int, nodes: list[int] | None,
     from importlib.metadata import PackageNotFoundError, version
 
     from ocp.tools.bench import machine_description
-    from ocp.scenario import load_scenario
+    from ocp.problem.scenario import load_scenario
     settings = SolverSettings()
     comparisons, skipped = [], []
     for name in scenarios or PEER_SCENARIOS:

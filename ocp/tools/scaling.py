@@ -9,7 +9,7 @@ This module owns the scaling study and the files it writes. Two sweeps:
 * **links**: for each number of links ``n``, the seeded random physical 3D chain
   :func:`~ocp.model.chains.random_chain` ``(n, seed)`` turned by a fixed angle (default 90 deg) about a
   fixed world axis (default x), from rest in the straight shape, with the chain's own speed and
-  acceleration limits, minimum time, solved by the default path :func:`~ocp.solve.solve` (auto
+  acceleration limits, minimum time, solved by the default path :func:`~ocp.solver.solve.solve` (auto
   warm start, coarse mesh, mesh fitted to the duration, verification).
 
 Each point is a :class:`ScalingPoint`; :func:`fit_power_law` fits ``y = c x^p`` by least
@@ -28,7 +28,7 @@ those of the run whose solution was kept (the final mesh's).
 :func:`run_scaling` computes and reports through an optional ``progress`` callback; it never
 prints. :func:`write_scaling` is the I/O leaf: ``scaling.csv`` (one table, a ``sweep`` column
 says which sweep a row belongs to; columns in :data:`CSV_COLUMNS`), ``scaling.md`` (the tables,
-the fitted slopes, the targets and the command) and ``scaling.png`` through :mod:`ocp.plots`.
+the fitted slopes, the targets and the command) and ``scaling.png`` through :mod:`ocp.viz.plots`.
 """
 
 from __future__ import annotations
@@ -48,9 +48,10 @@ from ocp.tools.bench import machine_description
 from ocp.model.chains import random_chain
 from ocp.errors import InputError, ReorientError
 from ocp.problem import ReorientationProblem
-from ocp.result import Limits, Result
+from ocp.plan.result import Result
+from ocp.problem.limits import Limits
 from ocp.model.robot import Robot
-from ocp.solve import SolverSettings, evaluation_time, solve
+from ocp.solver.solve import SolverSettings, evaluation_time, solve
 from ocp.warmstart import make_guesses
 
 __all__ = ["ScalingConfig", "ScalingPoint", "PowerFit", "ScalingStudy", "CSV_COLUMNS", "SCHEMA_VERSION",
@@ -160,7 +161,7 @@ class ScalingPoint:
     rest_s : float
         ``wall_s`` minus the three above: reachability check, sampling and verification.
     wall_s : float
-        The whole :func:`~ocp.solve.solve` call.
+        The whole :func:`~ocp.solver.solve.solve` call.
     iterations, ipopt_runs : int
         IPOPT iterations summed over the runs, and the number of runs.
     eval_s, ipopt_internal_s : float
@@ -433,7 +434,7 @@ def _verdict(p: ScalingPoint) -> str:
 
 
 def _intervals_sweep(config: ScalingConfig, say: Progress) -> tuple[list[ScalingPoint], float, str]:
-    from ocp.scenario import load_scenario
+    from ocp.problem.scenario import load_scenario
     problem = load_scenario(config.scenario)
     started = time.perf_counter()
     guess = make_guesses(problem, "auto", config.settings.seed)[0]
@@ -598,7 +599,7 @@ def write_scaling(study: ScalingStudy, out_dir: str | Path, command: str = "reor
     values without meaning for that row (a failed point's times). Times in s, booleans
     ``true``/``false``.
     """
-    from ocp.plots import plot_scaling  # local: the computations above never need matplotlib
+    from ocp.viz.plots import plot_scaling  # local: the computations above never need matplotlib
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -11,19 +11,19 @@ This module owns the computations behind ``reorient study`` and the files they w
 * :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans replayed
   open loop on perturbed robots;
 * :func:`robustness_study`: Monte-Carlo over mass, inertia and CM errors, the planner's plan
-  executed open loop and in closed loop (:mod:`ocp.track`: re-plans from measurements, with a
+  executed open loop and in closed loop (:mod:`ocp.execute.track`: re-plans from measurements, with a
   delay and measurement noise).
 
 The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
 through an optional ``progress`` callback and never print. Their grid points (and Monte-Carlo
-samples) are independent tasks of :func:`ocp.executor.run_tasks`: ``jobs`` local processes or a
+samples) are independent tasks of :func:`ocp.solver.executor.run_tasks`: ``jobs`` local processes or a
 Dask ``scheduler`` give the same numbers as one process (random draws are made here, in order).
 :func:`write_sweep` and :func:`write_monte_carlo` are the I/O leaves (CSV, and PNG through
-:mod:`ocp.plots`, imported lazily), so the computations stay importable without it.
+:mod:`ocp.viz.plots`, imported lazily), so the computations stay importable without it.
 
-Every re-simulation uses :func:`ocp.simulate.simulate` on the exported samples (C1 cubic Hermite
+Every re-simulation uses :func:`ocp.check.simulate.simulate` on the exported samples (C1 cubic Hermite
 through ``theta`` and ``dtheta``), i.e. the same reading of a trajectory as
-:func:`ocp.verify.verify`.
+:func:`ocp.check.verify.verify`.
 """
 
 from __future__ import annotations
@@ -43,13 +43,13 @@ from baselines.adaptive import run_adaptive, run_offline_replay
 from baselines.gradient import GradientParams, default_params, offset_attitude, run_gradient
 from baselines.sinusoid import cycle_turn
 from ocp.errors import InputError
-from ocp.executor import TaskDone, raise_failure, run_tasks
+from ocp.solver.executor import TaskDone, raise_failure, run_tasks
 from ocp.problem import ReorientationProblem
-from ocp.result import Result
+from ocp.plan.result import Result
 from ocp.model.perturb import perturbed_robot as model_perturbed_robot
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
-from ocp.simulate import JointMotion, eta_series, simulate
+from ocp.check.simulate import JointMotion, eta_series, simulate
 
 __all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "robustness_stem", "delay_study", "delayed_final_attitude", "initial_offset_study",
            "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "nominal_plans", "write_sweep",
@@ -148,7 +148,7 @@ def _portable(result: Result) -> Result:
 
 def _sweep(fn: Callable, tasks: list, jobs: int, scheduler: str | None,
            line: Callable[[TaskDone], str], say: Progress) -> list:
-    """Run a study's tasks (:func:`ocp.executor.run_tasks`), one progress line each; any failure is raised."""
+    """Run a study's tasks (:func:`ocp.solver.executor.run_tasks`), one progress line each; any failure is raised."""
     def report(done: TaskDone) -> None:
         if not done.failed:
             say(line(done))
@@ -268,7 +268,7 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
     progress : callable, optional
         One line per delay.
     jobs, scheduler
-        Where the delays run (:func:`ocp.executor.run_tasks`).
+        Where the delays run (:func:`ocp.solver.executor.run_tasks`).
 
     Returns
     -------
@@ -336,11 +336,11 @@ def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float]
         The adaptive method's longest random phase (s).
     replays : mapping of str to Result, optional
         Further trajectories (e.g. ``{"ocp": solve(problem)}``), each replayed open loop from
-        the offset attitude with :func:`ocp.simulate.simulate`.
+        the offset attitude with :func:`ocp.check.simulate.simulate`.
     progress : callable, optional
         One line per offset.
     jobs, scheduler
-        Where the offsets run (:func:`ocp.executor.run_tasks`); the offline run is made here, once.
+        Where the offsets run (:func:`ocp.solver.executor.run_tasks`); the offline run is made here, once.
 
     Returns
     -------
@@ -399,7 +399,7 @@ def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.
         Centre shape (default zeros).
     progress : callable, optional
     jobs, scheduler
-        Where the amplitudes run (:func:`ocp.executor.run_tasks`).
+        Where the amplitudes run (:func:`ocp.solver.executor.run_tasks`).
 
     Returns
     -------
@@ -473,7 +473,7 @@ def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result
     progress : callable, optional
         One line per sample.
     jobs, scheduler
-        Where the samples' replays run (:func:`ocp.executor.run_tasks`); every perturbed robot
+        Where the samples' replays run (:func:`ocp.solver.executor.run_tasks`); every perturbed robot
         is drawn here first, in sample order, so the numbers do not depend on it.
 
     Returns
@@ -526,7 +526,7 @@ def nominal_plans(problem: ReorientationProblem, methods: Sequence[str], seed: i
         One line per finished plan; run in this process (``jobs == 1``, no scheduler), the methods'
         own progress lines too.
     jobs, scheduler
-        Where the plans run (:func:`ocp.executor.run_tasks`).
+        Where the plans run (:func:`ocp.solver.executor.run_tasks`).
 
     Returns
     -------
@@ -593,7 +593,7 @@ class Robustness:
 
 
 def _robust_task(args: tuple) -> dict:
-    from ocp.track import track
+    from ocp.execute.track import track
 
     problem, rows, per, robot, settings = args
     run = track(problem, rows, settings, samples_per_interval=per, plant_robot=robot)
@@ -613,7 +613,7 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
 
     Sample ``k`` draws one perturbed robot (:func:`ocp.model.perturb.perturbed_robot`, factors in
     ``[1 - e, 1 + e]``, CM offsets up to ``cm_error`` of each link's size); the plan is executed on
-    it open loop (its rows followed as exported) and, with ``closed_loop``, by :func:`ocp.track.track`
+    it open loop (its rows followed as exported) and, with ``closed_loop``, by :func:`ocp.execute.track.track`
     (re-plans at ``replan_hz`` from measurements ``delay_s`` old, attitude noise ``noise_deg`` seeded
     ``seed + k``). Every robot is drawn here first, in sample order, so the numbers do not depend on
     the executor.
@@ -623,7 +623,7 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     problem : ReorientationProblem
     plan : Result
         The planner's plan on the nominal robot, exported for linear rate interpolation (the
-        default of :func:`ocp.solve.solve`).
+        default of :func:`ocp.solver.solve.solve`).
     relative_error, cm_error : float
         ``e`` in ``[0, 1)``; ``cm_error`` defaults to ``e``.
     samples : int
@@ -632,16 +632,16 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     closed_loop : bool
         Also run the closed loop (else open loop only).
     delay_s, noise_deg, replan_hz : float
-        See :class:`ocp.track.TrackSettings`.
+        See :class:`ocp.execute.track.TrackSettings`.
     corrections, correct_above_deg
-        Correction manoeuvres after the plan's end (:class:`ocp.track.TrackSettings`); with any,
+        Correction manoeuvres after the plan's end (:class:`ocp.execute.track.TrackSettings`); with any,
         ``errors`` also has ``"closed loop + corrections"``.
     progress : callable, optional
         One line per sample.
     jobs, scheduler
-        Where the samples run (:func:`ocp.executor.run_tasks`).
+        Where the samples run (:func:`ocp.solver.executor.run_tasks`).
     """
-    from ocp.track import TrackSettings, plan_rows
+    from ocp.execute.track import TrackSettings, plan_rows
 
     cm_error = relative_error if cm_error is None else cm_error
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
@@ -697,7 +697,7 @@ def _fmt(value: float) -> str:
 
 def write_sweep(sweep: Sweep, out: str | Path, stem: str) -> tuple[Path, Path]:
     """Write ``OUT/STEM.csv`` (``x`` then every series) and ``OUT/STEM.png``; return both paths."""
-    from ocp.plots import plot_sweep  # local: the computations above never need matplotlib
+    from ocp.viz.plots import plot_sweep  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -713,7 +713,7 @@ def write_sweep(sweep: Sweep, out: str | Path, stem: str) -> tuple[Path, Path]:
 
 def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters") -> tuple[Path, Path, Path]:
     """Write ``STEM.csv`` (sample, method, error_deg), ``STEM_summary.csv`` and a box/strip ``STEM.png``."""
-    from ocp.plots import plot_monte_carlo  # local: the computations above never need matplotlib
+    from ocp.viz.plots import plot_monte_carlo  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
@@ -745,7 +745,7 @@ def robustness_stem(study: Robustness) -> str:
 def write_robustness(study: Robustness, out: str | Path, stem: str | None = None) -> tuple[Path, Path, Path]:
     """Write ``STEM.csv`` (one row per sample), ``STEM_summary.csv`` (per loop: median, 90th percentile,
     max; re-plan times) and ``STEM.png``; ``STEM`` defaults to :func:`robustness_stem`."""
-    from ocp.plots import plot_robustness  # local: the computations above never need matplotlib
+    from ocp.viz.plots import plot_robustness  # local: the computations above never need matplotlib
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)

@@ -53,10 +53,10 @@ def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callab
     repeat : int
         Rounds; every round runs every variant once, in order.
     """
-    from ocp.guess import guess_to_w, wrap_turns_of
-    from ocp.nlp import build_nlp
-    from ocp.scenario import load_scenario
-    from ocp.solve import SolverSettings, evaluation_time, pick_linear_solver, solve_nlp
+    from ocp.warmstart.guess import guess_to_w, wrap_turns_of
+    from ocp.transcription.nlp import build_nlp
+    from ocp.problem.scenario import load_scenario
+    from ocp.solver.solve import SolverSettings, evaluation_time, pick_linear_solver, solve_nlp
     from ocp.warmstart import make_guesses
     from ocp.transcription import make_transcription
 

@@ -1,8 +1,8 @@
 """Seeing and sharing a plan: animations, the self-contained viewer page, exports for robot software.
 
 A leaf of the package: nothing in the planner imports it. Its modules read a plan directory
-(``trajectory.csv``, ``summary.json``, ``robot.toml``; see :mod:`ocp.io`) or a
-:class:`~ocp.result.Result`, re-simulate the motion with the independent simulator and draw or
+(``trajectory.csv``, ``summary.json``, ``robot.toml``; see :mod:`ocp.plan.io`) or a
+:class:`~ocp.plan.result.Result`, re-simulate the motion with the independent simulator and draw or
 write what it finds:
 
 * :mod:`ocp.viz.frames`: the plan, its re-simulated motion and each frame's world geometry

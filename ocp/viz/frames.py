@@ -1,7 +1,7 @@
 """A plan, its re-simulated motion, and the world geometry of every drawn frame (numpy only).
 
 Everything drawn (animation frames, the viewer page) comes from :func:`resimulate`, which
-integrates the attitude again with :func:`ocp.simulate.simulate` from the exported joint samples
+integrates the attitude again with :func:`ocp.check.simulate.simulate` from the exported joint samples
 (C1 cubic Hermite through ``theta`` and ``dtheta``), starting at the summary's initial attitude.
 The CSV's own quaternion columns are not used for drawing: they are what the method predicted,
 the re-simulation is what the joint motion does.
@@ -23,12 +23,12 @@ from typing import Any, Iterable
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.io import TrajectoryFile, load_plan_robot, read_trajectory, summary_dict
+from ocp.plan.io import TrajectoryFile, load_plan_robot, read_trajectory, summary_dict
 from ocp.model.dynamics import momentum_model
 from ocp.model.geometry import link_polylines
 from ocp.model.robot import Robot, load_robot
 from ocp.model.rotations import attitude_error_deg, axis_angle, quat_conjugate, quat_multiply, quat_to_matrix
-from ocp.result import Result
+from ocp.plan.result import Result
 
 __all__ = ["Plan", "Motion", "FrameGeometry", "load_plan", "plan_from_result", "frame_times", "resimulate",
            "frame_geometry", "link_capsules", "turn_axis", "trail_axis"]
@@ -124,7 +124,7 @@ def load_plan(directory: str | Path, robot: str | Path | Robot | None = None, la
 
 
 def plan_from_result(result: Result, label: str | None = None, extra: dict[str, Any] | None = None) -> Plan:
-    """The :class:`Plan` of an in-memory result (its summary as :func:`ocp.io.summary_dict` writes it)."""
+    """The :class:`Plan` of an in-memory result (its summary as :func:`ocp.plan.io.summary_dict` writes it)."""
     arrays = {"t": result.t - result.t[0], "quaternion": result.quaternion, "theta": result.theta,
               "dtheta": result.dtheta, "ddtheta": result.ddtheta}
     if "torque" in {f.name for f in dataclasses.fields(TrajectoryFile)}:  # files that carry joint torques
@@ -171,7 +171,7 @@ class Motion:
 
 def resimulate(plan: Plan, times: Iterable[float]) -> Motion:
     """Integrate the plan's joint samples again with the independent simulator, output at ``times``."""
-    from ocp.simulate import JointMotion, simulate
+    from ocp.check.simulate import JointMotion, simulate
 
     times = np.asarray(times, float)
     traj = plan.trajectory

@@ -1,6 +1,6 @@
 """Warm starts: one registry (:mod:`ocp.warmstart.registry`) and one module per family.
 
-Families: ``loops`` (:mod:`ocp.warmstart.loops`), ``gait`` (:mod:`ocp.warmstart.gait`), ``file``
+Families: ``loops`` (:mod:`ocp.warmstart.loops`), ``gait`` (:mod:`ocp.warmstart.repeated_gait`), ``file``
 (:mod:`ocp.warmstart.file`), and the thesis's methods ``sinusoid``, ``gradient``, ``adaptive``
 (:mod:`baselines.warmstart`). ``auto`` is a policy over them (:func:`auto_family`).
 """

@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from ocp.errors import InputError
-from ocp.guess import Guess, guess_from_arrays
-from ocp.io import read_trajectory
+from ocp.warmstart.guess import Guess, guess_from_arrays
+from ocp.plan.io import read_trajectory
 from ocp.warmstart.registry import Request, register
 
 __all__ = ["file_guess"]

@@ -31,15 +31,15 @@ from functools import lru_cache
 import casadi as ca
 import numpy as np
 
-from ocp.compiled import maybe_compiled
+from ocp.transcription.compiled import maybe_compiled
 from ocp.errors import ReorientError
-from ocp.guess import Guess, guess_from_arrays
+from ocp.warmstart.guess import Guess, guess_from_arrays
 from ocp.model.collision import CapsulePairs, capsule_pairs, capsule_points, segment_distance
 from ocp.model.dynamics import momentum_model
 from ocp.model.robot import Robot
 from ocp.model.rotations import quat_multiply, quat_to_matrix
-from ocp.periodic import cycle_integrator, cycle_rk4, twist_angle, twist_angle_sx
-from ocp.result import Limits
+from ocp.warmstart.periodic import cycle_integrator, cycle_rk4, twist_angle, twist_angle_sx
+from ocp.problem.limits import Limits
 from ocp.warmstart.registry import Request, register
 
 __all__ = ["FourierLoop", "search_loop", "plan_loops", "loops_guess", "searched_loop"]
@@ -152,7 +152,7 @@ def _loop_motion(theta0: np.ndarray, harmonics: int):
 
 def _loop_function(robot: Robot, theta0: np.ndarray, harmonics: int, grid: int = 0,
                    tol: float = SEARCH_TOL) -> ca.Function:
-    """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.periodic.cycle_integrator`)."""
+    """Attitude after ``loops`` loops of ``p = [vec(a), vec(b)]`` (see :func:`ocp.warmstart.periodic.cycle_integrator`)."""
     return cycle_integrator(robot, _loop_motion(theta0, harmonics), 2 * harmonics * robot.n_joints, 2 * math.pi,
                             grid=grid, tol=tol)
 

@@ -1,14 +1,14 @@
 """The one registry of warm-start families, and the planner's single call for its guesses.
 
-A *family* builds an initial trajectory (a :class:`~ocp.guess.Guess`) for a problem from a
+A *family* builds an initial trajectory (a :class:`~ocp.warmstart.guess.Guess`) for a problem from a
 :class:`Request`: which way round to turn, a seed, and a variant number (what the variant
 changes is the family's own business: more loops, another amplitude, one more gait cycle).
 Each family is one module that registers itself with :func:`register`; the registry imports
 the modules listed in :data:`PROVIDERS` the first time a family is looked up, so the planner
 asks for a family by name and never imports the module that provides it.
 
-``make_guesses(problem, strategy)`` is what :func:`ocp.solve.solve` calls: a family name, a
-path to a ``trajectory.csv``, an existing :class:`~ocp.guess.Guess`, or ``"auto"``.
+``make_guesses(problem, strategy)`` is what :func:`ocp.solver.solve.solve` calls: a family name, a
+path to a ``trajectory.csv``, an existing :class:`~ocp.warmstart.guess.Guess`, or ``"auto"``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ from typing import Callable
 import numpy as np
 
 from ocp.errors import InputError, ReorientError
-from ocp.guess import Guess
+from ocp.warmstart.guess import Guess
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 
 __all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "ways_round", "auto_family",
@@ -32,7 +32,7 @@ Progress = Callable[[str], None]
 
 # Modules that register families when imported (the thesis's methods live in baselines/, which
 # builds on ocp: its adapter registers itself like any other provider).
-PROVIDERS = ("ocp.warmstart.loops", "ocp.warmstart.gait", "ocp.warmstart.file", "baselines.warmstart")
+PROVIDERS = ("ocp.warmstart.loops", "ocp.warmstart.repeated_gait", "ocp.warmstart.file", "baselines.warmstart")
 
 
 @dataclass(frozen=True)
@@ -185,7 +185,7 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     problem : ReorientationProblem
     strategy : str, path or Guess
         ``auto`` (:func:`auto_family`), a family name (:func:`family_names`), a path to a
-        ``trajectory.csv`` (the ``file`` family), or a :class:`~ocp.guess.Guess` (used as is).
+        ``trajectory.csv`` (the ``file`` family), or a :class:`~ocp.warmstart.guess.Guess` (used as is).
     seed : int
     progress : callable, optional
 

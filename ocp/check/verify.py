@@ -1,0 +1,179 @@
+"""Verification: re-simulate an exported joint trajectory and measure what a user relies on."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from ocp.errors import InputError
+from ocp.model.collision import DEFAULT_MARGIN, min_clearance
+from ocp.model.inverse_dynamics import joint_torques
+from ocp.plan.result import Result, Verification
+from ocp.problem.limits import Limits
+from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply
+from ocp.check.simulate import INTERPOLATIONS, JointMotion, simulate
+from ocp.problem.limits import Pointing
+
+__all__ = ["verify", "limit_excess", "shape_error", "split_error", "replay", "DEFAULT_TOLERANCE_DEG",
+           "LIMIT_TOLERANCE"]
+
+DEFAULT_TOLERANCE_DEG = 0.01
+LIMIT_TOLERANCE = 1e-6
+
+
+def limit_excess(limits: Limits, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+                 torque: np.ndarray | None = None) -> dict[str, float]:
+    """Worst relative excess over each kind of limit; 0 when it holds. Arrays (N, j).
+
+    ``torque`` (N, j) is checked against ``limits.torque``; without it the torque entry is 0.
+    """
+    lo, hi = limits.position[:, 0], limits.position[:, 1]
+    width = np.where(np.isfinite(hi - lo), hi - lo, 1.0)
+    over = np.maximum(theta - hi, lo - theta) / width
+    pos = float(np.max(over[:, np.isfinite(lo) | np.isfinite(hi)], initial=0.0))
+
+    def ratio(values: np.ndarray, bound: np.ndarray) -> float:
+        finite = np.isfinite(bound)
+        if not np.any(finite):
+            return 0.0
+        return float(np.max(np.abs(values[:, finite]) / bound[finite] - 1.0, initial=0.0))
+
+    return {"position": max(pos, 0.0), "velocity": max(ratio(dtheta, limits.velocity), 0.0),
+            "acceleration": max(ratio(ddtheta, limits.acceleration), 0.0),
+            "torque": 0.0 if torque is None else max(ratio(torque, limits.torque), 0.0)}
+
+
+def shape_error(theta_end: np.ndarray, theta_start: np.ndarray, wrap: np.ndarray | None = None) -> float:
+    """Max ``|theta_end - theta_start|`` (rad); modulo 2 pi on joints flagged in ``wrap``."""
+    d = np.asarray(theta_end, float) - np.asarray(theta_start, float)
+    if wrap is not None:
+        w = np.asarray(wrap, bool)
+        d = np.where(w, (d + np.pi) % (2 * np.pi) - np.pi, d)
+    return float(np.max(np.abs(d), initial=0.0))
+
+
+def split_error(q_end: np.ndarray, q_target: np.ndarray, axis) -> dict[str, float]:
+    """Split the attitude error ``R_end R_target^T`` into a twist about world ``axis`` and a tilt.
+
+    Returns ``turn_error_deg`` (signed twist) and ``tilt_error_deg`` (the swing's angle).
+    """
+    u = np.asarray(axis, float) / np.linalg.norm(axis)
+    err = quat_multiply(q_end, quat_conjugate(q_target))
+    if err[0] < 0:
+        err = -err
+    twist = 2.0 * np.arctan2(float(np.dot(err[1:], u)), float(err[0]))
+    twist_q = np.concatenate([[np.cos(twist / 2)], np.sin(twist / 2) * u])
+    swing = quat_multiply(err, quat_conjugate(twist_q))
+    tilt = 2.0 * np.arctan2(np.linalg.norm(swing[1:]), abs(swing[0]))
+    return {"turn_error_deg": float(np.degrees(twist)), "tilt_error_deg": float(np.degrees(tilt))}
+
+
+def replay(result: Result, interpolation: str, t_eval: np.ndarray | None = None,
+           pointing: Pointing | None = None):
+    """The exported samples of ``result`` replayed as a controller using ``interpolation`` would
+    move the joints (:meth:`ocp.check.simulate.JointMotion.from_interpolation`), from
+    ``result.initial_quaternion``: ``(motion, Simulation)``; ``t_eval`` defaults to the first and
+    last sample times."""
+    motion = JointMotion.from_interpolation(interpolation, result.t, result.theta, result.dtheta, result.ddtheta)
+    t_eval = result.t[[0, -1]] if t_eval is None else t_eval
+    return motion, simulate(result.robot, motion, result.initial_quaternion, t_eval=t_eval, pointing=pointing)
+
+
+def verify(result: Result, pointing: Pointing | None = None, theta_start: np.ndarray | None = None,
+           wrap: np.ndarray | None = None, tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
+           limit_tolerance: float = LIMIT_TOLERANCE, shape_tolerance: float = 1e-6,
+           turn_axis=None, clearance_margin: float = DEFAULT_MARGIN, interpolation: str = "linear") -> Result:
+    """Re-simulate ``result``'s sampled joint motion and attach a :class:`Verification`.
+
+    The joint motion is rebuilt from the exported samples only, the way the robot's controller
+    reads them (``interpolation``, :data:`ocp.check.simulate.INTERPOLATIONS`): ``linear`` (the default,
+    a velocity-controlled motor: rates linear between samples, angles their integral), ``cubic``
+    (C1 Hermite through angles and rates) or ``quintic`` (C2 Hermite through angles, rates and
+    accelerations). It is integrated from ``result.initial_quaternion`` by the independent
+    simulator (rtol 1e-11); the final attitude and shape errors are those of that replay. The
+    other two readings are replayed too, and their final attitude errors reported in
+    ``extra['replay_error_deg']`` (by name; the linear one also as ``linear_rate_error_deg``,
+    with its shape error ``linear_rate_shape_error``), so that a plan made for one controller
+    says what another would make of it. The joint torques of the samples (``result.torque``,
+    computed here by the zero-momentum inverse dynamics when the method did not) are checked
+    against ``result.limits.torque``.
+
+    Parameters
+    ----------
+    result : Result
+    pointing : Pointing, optional
+        For ``eta_final``.
+    theta_start : ndarray, shape (j,), optional
+        The shape the motion must return to (default: ``result.theta[0]``).
+    wrap : ndarray of bool, shape (j,), optional
+        Joints whose final angle may differ from the start by a multiple of 2 pi.
+    tolerance_deg : float
+        Largest final attitude error counted as success.
+    limit_tolerance : float
+        Largest relative limit excess counted as success.
+    shape_tolerance : float
+        Largest final shape error (rad) counted as success.
+    turn_axis : array_like, shape (3,), optional
+        World axis of the requested turn: the attitude error is then also split into its part
+        about that axis (``turn_error_deg``, signed) and the rest (``tilt_error_deg``).
+    clearance_margin : float
+        For robots with capsules: the smallest distance (m) between checked capsules counted as
+        success. The exact capsule distances are evaluated at the exported samples and three
+        points inside every interval (``extra['min_clearance_m']``, and the pair and time).
+    interpolation : {"linear", "cubic", "quintic"}
+        What the robot's controller does between samples (``extra['interpolation']``).
+
+    Returns
+    -------
+    Result
+        A copy with ``verification`` and ``torque`` set.
+    """
+    if interpolation not in INTERPOLATIONS:
+        raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {interpolation!r})", field="interpolation")
+    if result.torque is None:
+        result = dataclasses.replace(result, torque=joint_torques(result.robot, result.theta, result.dtheta,
+                                                                  result.ddtheta))
+    motion, sim = replay(result, interpolation, result.t, pointing)
+    q_end = sim.final_quaternion
+    err = float(attitude_error_deg(q_end, result.target_quaternion))
+    start = result.theta[0] if theta_start is None else np.asarray(theta_start, float)
+    replayed_end = np.asarray(motion(result.t[-1])[0], float).ravel()
+    shape = max(shape_error(result.theta[-1], start, wrap), shape_error(result.theta[0], start, wrap),
+                shape_error(replayed_end, start, wrap))
+    excess = limit_excess(result.limits, result.theta, result.dtheta, result.ddtheta, result.torque)
+    worst = max(excess.values())
+    drift = float(np.max(np.linalg.norm(sim.angular_momentum, axis=1)))
+    reasons = []
+    if not err <= tolerance_deg:
+        reasons.append(f"final attitude off by {err:.4g} deg (tolerance {tolerance_deg:g})")
+    if worst > limit_tolerance:
+        kind = max(excess, key=excess.get)
+        reasons.append(f"{kind} limit exceeded by {100 * excess[kind]:.3g}%")
+    if shape > shape_tolerance:
+        reasons.append(f"final shape off by {shape:.3g} rad")
+    extra: dict = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
+    extra["interpolation"] = interpolation
+    # What the other controllers would make of the same samples.
+    errors, ends = {interpolation: err}, {interpolation: replayed_end}
+    for other in INTERPOLATIONS:
+        if other != interpolation:
+            other_motion, other_sim = replay(result, other)
+            errors[other] = float(attitude_error_deg(other_sim.final_quaternion, result.target_quaternion))
+            ends[other] = np.asarray(other_motion(result.t[-1])[0], float).ravel()
+    extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS}
+    extra["linear_rate_error_deg"] = errors["linear"]
+    extra["linear_rate_shape_error"] = shape_error(ends["linear"], start, wrap)
+    report = min_clearance(result.robot, result.t, result.theta, result.dtheta)
+    if report.pairs:
+        extra.update(min_clearance_m=report.min_clearance_m, min_clearance_links=list(report.links),
+                     min_clearance_time_s=report.time, clearance_margin_m=clearance_margin)
+        if report.min_clearance_m < clearance_margin:
+            reasons.append(f"links {report.links[0]} and {report.links[1]} come within {1000 * report.min_clearance_m:.3g} "
+                           f"mm at t = {report.time:.3f} s (margin {1000 * clearance_margin:g} mm)")
+    ver = Verification(success=not reasons, attitude_error_deg=err, shape_error=shape,
+                       momentum_drift=drift, max_limit_excess=worst, limit_excess=excess,
+                       eta_final=None if sim.eta is None else float(sim.eta[-1]),
+                       final_quaternion=q_end, tolerance_deg=tolerance_deg, reasons=tuple(reasons),
+                       extra=extra, simulation=sim)
+    return dataclasses.replace(result, verification=ver)

@@ -1,0 +1,49 @@
+"""The ``reorient`` command line. Thin: parses, calls the library, prints, writes files.
+
+One module per command group (:mod:`ocp.cli.plan`, :mod:`ocp.cli.baseline`, :mod:`ocp.cli.execute`,
+:mod:`ocp.cli.study`, :mod:`ocp.cli.robot`, :mod:`ocp.cli.viz`, :mod:`ocp.cli.bench`); each registers
+its subcommands with ``add_parsers(sub)`` and imports the library where a command runs, so that
+``--help`` stays fast. Shared argument types and output helpers live in :mod:`ocp.cli.common`.
+
+Exit codes: 0 verified success; 1 solver/search failure or failed verification (files are still
+written, with ``success: false`` and the reason); 2 bad input (one line on stderr, no traceback).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from typing import Sequence
+
+from ocp.cli import baseline, bench, execute, plan, robot, study, viz
+from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser
+from ocp.errors import InputError, ReorientError
+
+__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``reorient`` parser, with every command group's subcommands."""
+    parser = Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
+    sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
+    for group in (baseline, plan, execute, study, robot, viz, bench):
+        group.add_parsers(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of the ``reorient`` console script."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+        return int(args.handler(args))
+    except InputError as exc:
+        print(f"reorient: error: {exc}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    except ReorientError as exc:
+        print(f"reorient: failed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print("reorient: interrupted", file=sys.stderr)
+        return 130
+

@@ -1,0 +1,182 @@
+"""``baseline sinusoid|gradient|adaptive`` and ``compare``: the thesis's methods and the side-by-side table."""
+
+from __future__ import annotations
+
+import argparse
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, floats, positive, print_summary, progress,
+                            rotate, standard_figures, write_exports)
+from ocp.errors import InputError
+
+
+def add_parsers(sub) -> None:
+    """Register this module's commands on the ``reorient`` subparsers ``sub``."""
+    base = sub.add_parser("baseline", help="run one of the thesis's methods")
+    methods = base.add_subparsers(dest="method", required=True, parser_class=Parser)
+    sin = methods.add_parser("sinusoid", help="repeated sinusoidal joint cycles (thesis section 2.2)")
+    sin.add_argument("--robot", default="planar3", help="built-in robot name or robot TOML file (default planar3)")
+    sin.add_argument("--amplitude", type=floats, help="amplitude(s) A_i in rad, one for all joints or one per joint "
+                                                       "(default: searched, eq. 2.24)")
+    sin.add_argument("--omega", type=positive, help="joint-1 frequency w_1 in rad/s (default: fastest the limits allow)")
+    sin.add_argument("--ratio", type=positive, help="frequency ratio s_1 = w_1/w_2, rounded by eq. 2.22 "
+                                                     "(default: best of 2 and 1/2)")
+    sin.add_argument("--joint-limit", type=positive, metavar="DEG",
+                     help="symmetric joint range limit about the start shape, deg (default: the robot's)")
+    sin.add_argument("--target-angle", type=float, default=180.0, metavar="DEG", help="turn to make, deg (default 180)")
+    sin.add_argument("--axis", choices=sorted(AXES), default="z", help="world axis of the turn (default z)")
+    sin.add_argument("--starts", type=int, default=4, help="random SLSQP starts per ratio (default 4)")
+    sin.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
+    sin.add_argument("--rate", type=positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    sin.add_argument("--tolerance", type=positive, default=0.01, metavar="DEG",
+                     help="final attitude error counted as success (default 0.01)")
+    sin.add_argument("--export", action="append", choices=("ros", "npz"), default=[], help=EXPORT_HELP)
+    sin.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    sin.add_argument("--out", required=True, type=Path, help="output directory")
+    sin.set_defaults(handler=_run_sinusoid)
+
+    for name, text in (("gradient", "offline gradient projection on the potential eta (thesis 2.1.2)"),
+                       ("adaptive", "offline start, then random targets with attitude feedback (thesis 2.1.3)")):
+        grad = methods.add_parser(name, help=text)
+        grad.add_argument("scenario", help="built-in scenario name or scenario TOML file")
+        for param in ("gamma1", "gamma2", "xi", "alpha"):
+            grad.add_argument(f"--{param}", type=float, help=f"{param} (default: the thesis's table for the "
+                                                             "built-in scenarios, else our search's)")
+        grad.add_argument("--search-budget", type=int, default=0, metavar="N",
+                          help="run the parameter search of Fig. 2.7 with up to N random starts first")
+        grad.add_argument("--seed", type=int, default=0, help="seed of the search and of the random targets")
+        grad.add_argument("--psi-offset", type=float, default=0.0, metavar="RAD",
+                          help="start turned by this angle about z (the disturbance of Fig. 2.27)")
+        if name == "adaptive":
+            grad.add_argument("--t-lim", type=positive, default=10.0, metavar="S",
+                              help="longest random-target phase (default 10 s)")
+        grad.add_argument("--rate", type=positive, default=125.0, metavar="HZ",
+                          help="export sample rate (default 125)")
+        grad.add_argument("--tolerance", type=positive, default=0.01, metavar="DEG",
+                          help="final attitude error counted as success (default 0.01)")
+        grad.add_argument("--export", action="append", choices=("ros", "npz"), default=[], help=EXPORT_HELP)
+        grad.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+        grad.add_argument("--out", required=True, type=Path, help="output directory")
+        grad.set_defaults(handler=_run_gradient)
+
+    cmp_ = sub.add_parser("compare", help="run every method on a scenario, verified alike, into one table")
+    cmp_.add_argument("scenario", help="built-in scenario name or scenario TOML file")
+    cmp_.add_argument("--methods", default="ocp,sinusoid,gradient,gradient-search,adaptive",
+                      help="comma-separated subset of ocp, sinusoid, gradient (thesis table), "
+                           "gradient-search (our search's parameters), adaptive")
+    cmp_.add_argument("--seed", type=int, default=0, help="seed of the randomised methods")
+    cmp_.add_argument("--out", required=True, type=Path, help="output directory")
+    cmp_.add_argument("--page-only", action="store_true",
+                      help="only rewrite --out/comparison.html from the files an earlier run left there")
+    cmp_.set_defaults(handler=_run_compare)
+
+
+def _run_compare(args: argparse.Namespace) -> int:
+    from ocp.problem.scenario import load_scenario
+    from ocp.tools.compare import METHODS, compare
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in METHODS]
+    if unknown or not methods:
+        raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(METHODS)}")
+    problem = load_scenario(args.scenario)
+    if args.page_only:
+        from ocp.tools.compare import page_from_directory
+        print(f"  wrote {page_from_directory(args.out, problem.name)}")
+        return EXIT_OK
+    rows = compare(problem, args.out, methods, args.seed, progress=progress)
+    print((args.out / "comparison.md").read_text(encoding="utf-8"))
+    return EXIT_OK if any(r["success"] for r in rows) else EXIT_FAILED
+
+
+_THESIS_TABLES = {"planar3-flip": "thesis Table 2.1", "planar3-flip-limited": "thesis Table 2.2",
+                  "spatial4-flip": "thesis Table 2.3"}
+
+
+def _run_sinusoid(args: argparse.Namespace) -> int:
+    from baselines.sinusoid import plan_sinusoid
+    from ocp.check.verify import verify
+    from ocp.model.robot import load_robot
+    from ocp.plan.io import write_result
+    from ocp.problem.limits import Limits, Pointing
+
+    robot = load_robot(args.robot)
+    if args.starts < 1:
+        raise InputError("--starts must be >= 1")
+    limits = Limits.from_robot(robot)
+    theta0 = np.zeros(robot.n_joints)
+    if args.joint_limit is not None:
+        half = math.radians(args.joint_limit)
+        limits = limits.with_position(np.column_stack([theta0 - half, theta0 + half]))
+    amplitudes = None
+    if args.amplitude is not None:
+        if len(args.amplitude) not in (1, robot.n_joints):
+            raise InputError(f"--amplitude needs 1 or {robot.n_joints} values (got {len(args.amplitude)})")
+        amplitudes = np.broadcast_to(np.array(args.amplitude), (robot.n_joints,)).copy()
+    axis = np.array(AXES[args.axis])
+    q0 = np.array([1.0, 0.0, 0.0, 0.0])
+    print(f"reorient baseline sinusoid: {robot.name}, turn {args.target_angle:g} deg about {args.axis}",
+          file=sys.stderr)
+    started = time.perf_counter()
+    result = plan_sinusoid(robot, limits, q0, axis, math.radians(args.target_angle), theta0=theta0,
+                           amplitudes=amplitudes, omega=args.omega, ratio=args.ratio, starts=args.starts,
+                           seed=args.seed, rate_hz=args.rate, progress=progress)
+    pointing = Pointing.uniform(robot.n_links, body=(0.0, 1.0, 0.0),
+                                target=rotate((0.0, 1.0, 0.0), axis, math.radians(args.target_angle)))
+    result = verify(result, pointing=pointing, theta_start=theta0, tolerance_deg=args.tolerance, turn_axis=axis)
+    summary = write_result(args.out, result, extra={"wall_time_s": time.perf_counter() - started})
+    figures = standard_figures(result, args.out, pointing, args.no_plots)
+    print_summary(result, summary, args.out, figures)
+    write_exports(args.out, args.export)
+    return EXIT_OK if result.success else EXIT_FAILED
+
+
+def _run_gradient(args: argparse.Namespace) -> int:
+    import dataclasses
+
+    from baselines import gradient
+    from ocp.check.verify import verify
+    from ocp.plan.io import write_result
+    from ocp.problem.scenario import load_scenario
+
+    started = time.perf_counter()
+    problem = load_scenario(args.scenario)
+    if args.search_budget < 0:
+        raise InputError("--search-budget must be >= 0")
+    base = gradient.default_params(problem)
+    source = _THESIS_TABLES.get(problem.name, "our search's defaults")
+    print(f"reorient baseline {args.method}: {problem.name} on {problem.robot.name}", file=sys.stderr)
+    search = None
+    if args.search_budget:
+        search = gradient.search_gradient(problem, budget=args.search_budget, seed=args.seed, base=base,
+                                          progress=progress)
+        base, source = search.params, f"search ({search.runs} runs, seed {args.seed})"
+    overrides = {k: getattr(args, k) for k in ("gamma1", "gamma2", "xi", "alpha") if getattr(args, k) is not None}
+    params = dataclasses.replace(base, **overrides) if overrides else base
+    q0 = gradient.offset_attitude(problem.initial_quaternion, args.psi_offset)
+    if args.method == "adaptive":
+        from baselines.adaptive import run_adaptive
+        result = run_adaptive(problem, params, t_lim=args.t_lim, seed=args.seed, initial_psi_offset=args.psi_offset,
+                              rate_hz=args.rate)
+    else:
+        result = gradient.run_gradient(problem, params, initial_quaternion=q0, rate_hz=args.rate)
+    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start,
+                    tolerance_deg=args.tolerance, turn_axis=problem.turn_axis_world,
+                    clearance_margin=problem.collision_margin)
+    extra = {"scenario": problem.name, "parameters_from": source, "wall_time_s": time.perf_counter() - started,
+             "eta_final": result.verification.eta_final}
+    if search is not None:
+        extra["search"] = {"eta": search.eta, "runs": search.runs, "elapsed_s": search.elapsed_s,
+                           "feasible": search.feasible}
+    summary = write_result(args.out, result, extra=extra)
+    figures = standard_figures(result, args.out, problem.pointing, args.no_plots, joint_path="Joint paths")
+    print_summary(result, summary, args.out, figures)
+    write_exports(args.out, args.export)
+    print(f"  parameters ({source}): " + ", ".join(f"{k} {getattr(params, k):.5g}"
+                                                  for k in ("gamma1", "gamma2", "xi", "alpha")))
+    return EXIT_OK if result.success else EXIT_FAILED
+

@@ -1,0 +1,228 @@
+"""The reorientation problem, declared once and handed to a transcription.
+
+A :class:`ReorientationProblem` says *what* is wanted: turn link 1 from one attitude to another
+with zero angular momentum, starting and ending at rest in the same joint shape (or starting from
+a given joint state, as a re-plan from a measured state does), within joint
+position, speed and acceleration (and optionally jerk) limits, minimising a weighted sum of
+objective terms. It knows nothing of file formats (see :mod:`ocp.problem.scenario`) or of the
+discretisation (see :mod:`ocp.transcription`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Literal, Mapping
+
+import numpy as np
+
+from ocp.errors import InputError
+from ocp.model.collision import DEFAULT_MARGIN
+from ocp.model.robot import Robot
+from ocp.problem.limits import Limits
+from ocp.problem.limits import Pointing
+
+__all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder", "BIG_ROBOT_JOINTS"]
+
+OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk")
+ControlOrder = Literal["acceleration", "jerk"]
+
+BIG_ROBOT_JOINTS = 6
+"""Robots with this many joints or more are *big*: an IPOPT iteration costs 0.2-2 s on them
+(solo12, the astronaut), so the planner gives them fewer and cheaper solves than the small robots
+its defaults were tuned on: one way round (:func:`ocp.warmstart.make_guesses`); IPOPT's adaptive
+barrier, a coarser first mesh and no refinement before the controller-exact solve
+(:data:`ocp.solver.solve.BIG_COARSE_MIN`); torque rows only once a limit is broken
+(:data:`ocp.transcription.nlp.BIG_TORQUE_WORKING_FRACTION`); a scaled fixed-duration regulariser."""
+
+
+@dataclass(frozen=True, eq=False)
+class ReorientationProblem:
+    """A zero-momentum reorientation to plan.
+
+    Attributes
+    ----------
+    robot : Robot
+    initial_quaternion, target_quaternion : ndarray, shape (4,)
+        Attitudes of link 1, unit, scalar first.
+    joint_start : ndarray, shape (j,)
+        Start shape (rad); the final shape equals it (modulo 2 pi on ``wrap`` joints).
+    limits : Limits
+        Position, speed, acceleration and torque limits (``inf`` where free).
+    duration : float or (float, float)
+        Fixed duration, or bounds ``(lo, hi)`` of a free duration (s).
+    objective : mapping of str to float
+        Weights of the terms ``time`` (T), ``energy`` (integral of |dtheta|^2),
+        ``acceleration`` (integral of |ddtheta|^2), ``jerk`` (integral of |dddtheta|^2,
+        jerk control only).
+    control : {"acceleration", "jerk"}
+        What the optimiser chooses piecewise constant: joint accelerations, or jerks (smoother
+        motor commands; accelerations become states, zero at both ends).
+    jerk_limit : ndarray, shape (j,), or None
+        |jerk| bound with jerk control (rad/s^3).
+    wrap : ndarray of bool, shape (j,)
+        Continuous joints whose final angle may differ from the start by a multiple of 2 pi.
+    pointing : Pointing or None
+        The thesis's eta vectors, for reports and baselines.
+    name : str
+    initial_joints, initial_rates : ndarray, shape (j,), or None
+        The joint angles (rad) and rates (rad/s) the motion starts from, when it does not start
+        at rest in ``joint_start`` (a re-plan from a measured state, :mod:`ocp.execute.track`); it still
+        ends at rest in ``joint_start``. None: ``joint_start`` and zero.
+    collision_margin : float
+        Smallest distance (m) kept between checked capsules (robots with capsules only), in the
+        NLP and in verification; 0 allows touching.
+    """
+
+    robot: Robot
+    initial_quaternion: np.ndarray
+    target_quaternion: np.ndarray
+    joint_start: np.ndarray
+    limits: Limits
+    duration: float | tuple[float, float] = (0.1, 200.0)
+    objective: Mapping[str, float] = field(default_factory=lambda: {"time": 1.0})
+    control: ControlOrder = "acceleration"
+    jerk_limit: np.ndarray | None = None
+    wrap: np.ndarray | None = None
+    pointing: Pointing | None = None
+    name: str = "problem"
+    initial_joints: np.ndarray | None = None
+    initial_rates: np.ndarray | None = None
+    collision_margin: float = DEFAULT_MARGIN
+
+    def __post_init__(self) -> None:
+        j = self.robot.n_joints
+        set_ = object.__setattr__  # frozen: normalise fields once, here
+        set_(self, "initial_quaternion", _unit_quaternion(self.initial_quaternion, "initial_quaternion"))
+        set_(self, "target_quaternion", _unit_quaternion(self.target_quaternion, "target_quaternion"))
+        start = np.asarray(self.joint_start, float).ravel()
+        if start.shape != (j,) or not np.all(np.isfinite(start)):
+            raise InputError(f"needs {j} finite angles (rad), one per joint (got {start.tolist()})",
+                             field="joint_start")
+        set_(self, "joint_start", start)
+        lim = self.limits
+        if (lim.position.shape != (j, 2) or lim.velocity.shape != (j,) or lim.acceleration.shape != (j,)
+                or lim.torque.shape != (j,)):
+            raise InputError(f"limits must have one entry per joint ({j})", field="joint_limits")
+        if np.any(lim.position[:, 0] >= lim.position[:, 1]):
+            raise InputError("each joint range needs lo < hi", field="joint_limits")
+        outside = (start < lim.position[:, 0]) | (start > lim.position[:, 1])
+        if np.any(outside):
+            k = int(np.argmax(outside)) + 1
+            raise InputError(f"joint {k} starts at {start[k - 1]:.4g} rad, outside its limits "
+                             f"{lim.position[k - 1].tolist()}; move joint_start or widen the limits",
+                             field="joint_start")
+        if np.any(~(lim.velocity > 0)) or np.any(~(lim.acceleration > 0)) or np.any(~(lim.torque > 0)):
+            raise InputError("speed, acceleration and torque limits must be > 0", field="joint_limits")
+        if isinstance(self.duration, (int, float)):
+            if not (math.isfinite(self.duration) and self.duration > 0):
+                raise InputError(f"a fixed duration must be a positive number of seconds (got {self.duration})",
+                                 field="duration")
+            set_(self, "duration", float(self.duration))
+        else:
+            lo, hi = (float(v) for v in self.duration)
+            if not (0 < lo < hi and math.isfinite(hi)):
+                raise InputError(f"duration bounds need 0 < lo < hi < inf (got [{lo}, {hi}])", field="duration")
+            set_(self, "duration", (lo, hi))
+        weights = dict(self.objective)
+        if not weights:
+            raise InputError(f"give at least one of {', '.join(OBJECTIVE_TERMS)}", field="objective")
+        for key, value in weights.items():
+            if key not in OBJECTIVE_TERMS:
+                raise InputError(f"unknown term {key!r}; use {', '.join(OBJECTIVE_TERMS)}", field="objective")
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise InputError(f"weight of {key!r} must be a number >= 0 (got {value!r})", field="objective")
+        if "jerk" in weights and self.control != "jerk":
+            raise InputError("the jerk term needs control = \"jerk\"", field="objective")
+        if self.is_fixed_duration and weights.get("time", 0.0) > 0 and len(weights) == 1:
+            raise InputError("objective \"time\" needs a free duration: give duration = [lo, hi]",
+                             field="objective")
+        set_(self, "objective", weights)
+        if self.control not in ("acceleration", "jerk"):
+            raise InputError(f"must be \"acceleration\" or \"jerk\" (got {self.control!r})", field="control")
+        if self.jerk_limit is not None:
+            jl = np.broadcast_to(np.asarray(self.jerk_limit, float), (j,)).copy()
+            if np.any(~(jl > 0)):
+                raise InputError("jerk limits must be > 0 rad/s^3", field="jerk_limit")
+            if self.control != "jerk":
+                raise InputError("a jerk limit needs control = \"jerk\"", field="jerk_limit")
+            set_(self, "jerk_limit", jl)
+        wrap = np.zeros(j, bool) if self.wrap is None else np.broadcast_to(np.asarray(self.wrap, bool), (j,)).copy()
+        finite = np.isfinite(self.limits.position).any(axis=1)
+        if np.any(wrap & finite):
+            k = int(np.argmax(wrap & finite)) + 1
+            raise InputError(f"joint {k} has position limits, so it cannot wrap by 2 pi", field="wrap")
+        set_(self, "wrap", wrap)
+        for name, bound in (("initial_joints", None), ("initial_rates", lim.velocity)):
+            value = getattr(self, name)
+            if value is None:
+                continue
+            value = np.asarray(value, float).ravel()
+            if value.shape != (j,) or not np.all(np.isfinite(value)):
+                raise InputError(f"needs {j} finite values, one per joint (got {value.tolist()})", field=name)
+            if bound is None:
+                bad = (value < lim.position[:, 0]) | (value > lim.position[:, 1])
+                what = "outside its position limits"
+            else:
+                bad = np.abs(value) > bound
+                what = "above its speed limit"
+            if np.any(bad):
+                k = int(np.argmax(bad)) + 1
+                raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
+                                 "the limits", field=name)
+            set_(self, name, value)
+
+    @property
+    def start_joints(self) -> np.ndarray:
+        """Joint angles (j,) at the start: ``initial_joints``, else ``joint_start``."""
+        return self.joint_start if self.initial_joints is None else self.initial_joints
+
+    @property
+    def start_rates(self) -> np.ndarray:
+        """Joint rates (j,) at the start: ``initial_rates``, else zero."""
+        return np.zeros(self.n_joints) if self.initial_rates is None else self.initial_rates
+        margin = self.collision_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
+                             field="collision_margin")
+        set_(self, "collision_margin", float(margin))
+
+    @property
+    def n_joints(self) -> int:
+        return self.robot.n_joints
+
+    @property
+    def is_fixed_duration(self) -> bool:
+        return isinstance(self.duration, float)
+
+    @property
+    def duration_bounds(self) -> tuple[float, float]:
+        return (self.duration, self.duration) if isinstance(self.duration, float) else self.duration
+
+    @property
+    def turn_angle(self) -> float:
+        """Angle (rad) of the rotation from the initial to the target attitude."""
+        from ocp.model.rotations import attitude_error_deg
+        return math.radians(float(attitude_error_deg(self.target_quaternion, self.initial_quaternion)))
+
+    @property
+    def turn_axis_world(self) -> np.ndarray:
+        """Unit world axis of the rotation from the initial to the target attitude."""
+        from ocp.model.rotations import quat_conjugate, quat_multiply
+        rel = quat_multiply(self.target_quaternion, quat_conjugate(self.initial_quaternion))
+        v = rel[1:] * (1.0 if rel[0] >= 0 else -1.0)
+        n = np.linalg.norm(v)
+        return np.array([0.0, 0.0, 1.0]) if n < 1e-15 else v / n
+
+    def replace(self, **changes) -> "ReorientationProblem":
+        """A copy with some fields changed (validated again)."""
+        values = {f: getattr(self, f) for f in self.__dataclass_fields__}
+        values.update(changes)
+        return ReorientationProblem(**values)
+
+
+def _unit_quaternion(q, name: str) -> np.ndarray:
+    q = np.asarray(q, float).ravel()
+    if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-12:
+        raise InputError(f"must be a quaternion [w, x, y, z] (got {q.tolist()})", field=name)
+    return q / np.linalg.norm(q)

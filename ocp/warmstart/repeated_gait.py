@@ -1,0 +1,71 @@
+"""The ``gait`` warm-start family: repetitions of the fastest gait, solved as a gait transcription.
+
+The fastest gait (:func:`ocp.warmstart.gait.cached_gait`, without the off-axis constraint: the transcription
+lands the attitude itself) is repeated to make the turn, entered from the start shape at rest and
+left back to it (:func:`ocp.warmstart.gaitplan.plan_gait`, which also pairs the gait with its mirror image
+when the gait tilts). One way round only, the shorter: the cycle is the same loop either way, and
+the way round from the same start costs a second solve for no better plan (measured on
+``planar3-flip-limited``: 24.45 s one way, 45.4 s after 449 iterations the other). The guess carries the solved plan: a verified candidate answer in its own
+right, and a start that already lands the attitude for the rest-to-rest NLP. Variant ``v`` moves
+``v`` cycles from the first repeated cycle to the second (or adds ``v`` cycles to a single one).
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+from ocp.errors import InputError, ReorientError
+from ocp.warmstart.gait import cached_gait
+from ocp.warmstart.gaitplan import GaitPlanSettings, plan_gait
+from ocp.warmstart.guess import Guess
+from ocp.transcription.separation import checked_pairs
+from ocp.warmstart.registry import Request, register
+
+__all__ = ["gait_guess", "gait_cycles", "prefers_gait", "AUTO_GAIT_CYCLES"]
+
+AUTO_GAIT_LOOPS = 8
+"""``auto`` takes the gait family for turns that need at least this many of the ``loops`` family's
+searched loops (a cheap count: that search runs anyway, the gait search only when it is chosen).
+Measured (default settings): planar3-flip-limited needs 40 loops, gait 24.45 s against loops
+36.01 s; planar3-flip and spatial4-flip 2.1 and 2.0 (loops: 2.999 s and 4.546 s); the random
+chains of ``reorient bench --scaling`` at most 4.8."""
+
+
+def gait_cycles(problem) -> float:
+    """How many cycles of the problem's fastest gait the turn takes (cached gait search)."""
+    return problem.turn_angle / cached_gait(problem, constrain_axis=False).turn
+
+
+def prefers_gait(problem) -> bool:
+    """Whether ``auto`` should use the gait family: acceleration control, and a turn of many cycles.
+
+    Not for robots with capsule pairs to keep apart: deciding needs the fastest-gait search
+    (six starts of a periodic NLP), whose separating planes cover every checked pair (the
+    rest-to-rest planner keeps only the pairs that come near, :class:`ocp.transcription.separation.WorkingPairs`).
+    Measured on solo12's first run: about 10 minutes without any planes, and unfinished after 19
+    minutes with planes on its 120 capsule pairs. The loops family (whose loops keep the capsules
+    apart) is ``auto`` there; ``--warm-start gait`` still works.
+    """
+    from ocp.warmstart.loops import searched_loop
+
+    if problem.control != "acceleration":
+        return False
+    if len(checked_pairs(problem.robot, problem.limits.position, problem.collision_margin)):
+        return False
+    try:
+        loop = searched_loop(problem)
+    except (InputError, ReorientError):
+        return False
+    return problem.turn_angle / abs(loop.turn_per_loop) >= AUTO_GAIT_LOOPS
+
+
+@register("gait", "repetitions of the fastest gait, solved as a gait transcription (ocp/warmstart/gaitplan.py)",
+          both_ways=False, prefer=prefers_gait)
+def gait_guess(request: Request) -> Guess:
+    """The gait plan turning ``request.turn`` (a :class:`ReorientError` when the turn is under two cycles)."""
+    problem = request.problem
+    gait = cached_gait(problem, constrain_axis=False, progress=request.progress)
+    plan = plan_gait(problem, gait, request.turn, GaitPlanSettings(shift=request.variant), progress=request.progress)
+    if not plan.success:
+        raise ReorientError(f"the gait transcription did not converge ({plan.status})")
+    return replace(plan.to_guess(), plan=plan)
