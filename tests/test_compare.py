@@ -58,7 +58,7 @@ def test_committed_limited_plan_verifies_where_the_gradient_stalls():
     from ocp.plan.io import read_trajectory
     from ocp.plan.result import Result
     from ocp.problem.scenario import load_scenario
-    from ocp.check.verify import verify
+    from ocp.check.verify import VerifySettings, verify
 
     root = Path(__file__).resolve().parents[1] / "results" / "planar3-flip-limited"
     problem = load_scenario("planar3-flip-limited")
@@ -71,8 +71,7 @@ def test_committed_limited_plan_verifies_where_the_gradient_stalls():
     # aligned with the controller by default were verified with the C1 Hermite replay)
     import json
     recorded = json.loads((root / "ocp" / "summary.json").read_text())["verification"].get("interpolation", "cubic")
-    ver = verify(plan, pointing=problem.pointing, theta_start=problem.joint_start,
-                 interpolation=recorded).verification
+    ver = verify(plan, problem, VerifySettings(interpolation=recorded)).verification
     assert ver.success and ver.attitude_error_deg <= 0.01
     assert np.max(np.abs(traj.theta)) <= np.pi / 2 * (1 + 1e-6)
     rows = {r["method"]: r for r in csv.DictReader((root / "comparison.csv").open())}

@@ -114,7 +114,7 @@ def test_dask_cluster_gives_the_local_results(cluster, tmp_path, capsys):
     from ocp.check.verify import verify
     plan = verify(plan_sinusoid(planar.robot, planar.limits, planar.initial_quaternion, planar.turn_axis_world,
                                 np.radians(30.0), theta0=planar.joint_start, amplitudes=[-1.9971, 1.9971],
-                                omega=2.0433, ratio=2.0), pointing=planar.pointing, theta_start=planar.joint_start)
+                                omega=2.0433, ratio=2.0), planar)
     local = studies.parameters_study(planar, {"sinusoid": plan}, relative_error=0.05, samples=3, seed=1)
     remote = studies.parameters_study(planar, {"sinusoid": plan}, relative_error=0.05, samples=3, seed=1,
                                       scheduler=cluster)

@@ -185,7 +185,7 @@ def test_found_planar_beats_the_thesis(planar, found_planar):
     assert found_planar.eta[-1] == pytest.approx(0.0506, abs=0.002)
     assert found_planar.eta[-1] < 0.0649
     assert np.max(np.abs(found_planar.dtheta[-1])) < 1e-3  # ends at rest (the thesis's nlcon)
-    checked = verify(found_planar, pointing=planar.pointing, theta_start=planar.joint_start, turn_axis=[0, 0, 1])
+    checked = verify(found_planar, planar)
     ver = checked.verification
     assert ver.eta_final == pytest.approx(found_planar.eta[-1], abs=0.005)
     assert ver.max_limit_excess <= 1e-6
@@ -309,7 +309,7 @@ def test_adaptive_beats_offline_beyond_an_offset(planar, found_planar):
     # Seeded: the same seed gives the same run.
     again = run_adaptive(planar, found_planar, t_lim=10.0, seed=0, initial_psi_offset=1.0)
     np.testing.assert_array_equal(again.theta, adaptive.theta)
-    checked = verify(adaptive, pointing=planar.pointing, theta_start=planar.joint_start).verification
+    checked = verify(adaptive, planar).verification
     assert checked.eta_final == pytest.approx(adaptive.eta[-1], abs=0.01)
     assert checked.max_limit_excess <= 1e-6
 

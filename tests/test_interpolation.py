@@ -119,8 +119,8 @@ def test_linear_export_replays_to_the_collocation_attitude(flip_plans):
 
 def test_unaligned_plan_fails_a_linear_controller(flip_plans):
     problem, plain, exact = flip_plans
-    from ocp.check.verify import verify
-    judged = verify(plain, theta_start=problem.joint_start, interpolation="linear").verification
+    from ocp.check.verify import VerifySettings, verify
+    judged = verify(plain, problem, VerifySettings(interpolation="linear")).verification
     assert not judged.success and judged.attitude_error_deg > 0.05
     assert plain.verification.extra["interpolation"] == "cubic" and plain.success
 

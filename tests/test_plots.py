@@ -13,9 +13,8 @@ import ocp
 from ocp.viz import plots
 from ocp.model import geometry
 from ocp.plan.result import Result
-from ocp.problem.limits import Limits
+from ocp.problem import Limits, Pointing, ReorientationProblem
 from ocp.check.simulate import JointMotion, simulate
-from ocp.problem.limits import Pointing
 from ocp.check.verify import verify
 
 PNG = b"\x89PNG\r\n\x1a\n"
@@ -69,7 +68,10 @@ def test_figure_set_with_pointing(result, tmp_path):
 
 
 def test_figure_set_from_verification(result, tmp_path):
-    checked = verify(result, pointing=Pointing.uniform(3))
+    problem = ReorientationProblem(robot=result.robot, initial_quaternion=result.initial_quaternion,
+                                   target_quaternion=result.target_quaternion, joint_start=result.theta[0],
+                                   limits=result.limits, pointing=Pointing.uniform(3))
+    checked = verify(result, problem)
     assert checked.verification.simulation.eta is not None
     paths = plots.save_figure_set(checked, tmp_path)
     _assert_pngs(paths, tmp_path, ALL_FILES)

@@ -8,8 +8,7 @@ import pytest
 import ocp
 from baselines.sinusoid import (apply_ratio_rule, cycle_turn, max_omega, plan_sinusoid,
                                 shape_cycle_period)
-from ocp.problem.limits import Limits
-from ocp.problem.limits import Pointing
+from ocp.problem import Limits, Pointing, ReorientationProblem
 from ocp.check.verify import verify
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
@@ -57,7 +56,9 @@ def test_max_omega_respects_limits():
 @pytest.fixture(scope="module")
 def planned(planar3):
     res = plan_sinusoid(planar3, Limits.from_robot(planar3), IDENTITY, [0, 0, 1], math.pi, starts=2, seed=1)
-    return verify(res, pointing=Pointing.uniform(3), theta_start=np.zeros(2), turn_axis=[0, 0, 1])
+    problem = ReorientationProblem(robot=planar3, initial_quaternion=IDENTITY, target_quaternion=res.target_quaternion,
+                                   joint_start=np.zeros(2), limits=Limits.from_robot(planar3), pointing=Pointing.uniform(3))
+    return verify(res, problem)
 
 
 def test_search_finds_thesis_optimum_and_hits_turn_exactly(planned):

@@ -35,7 +35,7 @@ def sinusoid(planar):
                          np.radians(30.0), theta0=planar.joint_start, amplitudes=[-1.9971, 1.9971],
                          omega=2.0433, ratio=2.0)
     assert plan.params["cycles"] == 3
-    return verify(plan, pointing=planar.pointing, theta_start=planar.joint_start)
+    return verify(plan, planar)
 
 
 def test_amplitude_study_reproduces_fig_2_33(planar):

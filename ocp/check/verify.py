@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -10,12 +11,14 @@ from ocp.errors import InputError
 from ocp.model.collision import DEFAULT_MARGIN, min_clearance
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.plan.result import Result, Verification
+from ocp.problem import ReorientationProblem
 from ocp.problem.limits import Limits
 from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply
+from ocp.model.rotations import turn_axis as rotation_turn_axis
 from ocp.check.simulate import INTERPOLATIONS, JointMotion, simulate
 from ocp.problem.limits import Pointing
 
-__all__ = ["verify", "limit_excess", "shape_error", "split_error", "replay", "DEFAULT_TOLERANCE_DEG",
+__all__ = ["verify", "VerifySettings", "limit_excess", "shape_error", "split_error", "replay", "DEFAULT_TOLERANCE_DEG",
            "LIMIT_TOLERANCE"]
 
 DEFAULT_TOLERANCE_DEG = 0.01
@@ -80,14 +83,41 @@ def replay(result: Result, interpolation: str, t_eval: np.ndarray | None = None,
     return motion, simulate(result.robot, motion, result.initial_quaternion, t_eval=t_eval, pointing=pointing)
 
 
-def verify(result: Result, pointing: Pointing | None = None, theta_start: np.ndarray | None = None,
-           wrap: np.ndarray | None = None, tolerance_deg: float = DEFAULT_TOLERANCE_DEG,
-           limit_tolerance: float = LIMIT_TOLERANCE, shape_tolerance: float = 1e-6,
-           turn_axis=None, clearance_margin: float = DEFAULT_MARGIN, interpolation: str = "linear") -> Result:
+@dataclass(frozen=True)
+class VerifySettings:
+    """How a plan is judged (what it must reach comes from its problem).
+
+    Attributes
+    ----------
+    tolerance_deg : float
+        Largest final attitude error counted as success.
+    interpolation : {"linear", "cubic", "quintic"}
+        What the robot's controller does between samples (:data:`ocp.check.simulate.INTERPOLATIONS`).
+    limit_tolerance : float
+        Largest relative limit excess counted as success.
+    shape_tolerance : float
+        Largest final shape error (rad) counted as success.
+    """
+
+    tolerance_deg: float = DEFAULT_TOLERANCE_DEG
+    interpolation: str = "linear"
+    limit_tolerance: float = LIMIT_TOLERANCE
+    shape_tolerance: float = 1e-6
+
+    def __post_init__(self) -> None:
+        if self.interpolation not in INTERPOLATIONS:
+            raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {self.interpolation!r})",
+                             field="interpolation")
+        if not self.tolerance_deg > 0:
+            raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
+
+
+def verify(result: Result, problem: ReorientationProblem | None = None,
+           settings: VerifySettings | None = None) -> Result:
     """Re-simulate ``result``'s sampled joint motion and attach a :class:`Verification`.
 
     The joint motion is rebuilt from the exported samples only, the way the robot's controller
-    reads them (``interpolation``, :data:`ocp.check.simulate.INTERPOLATIONS`): ``linear`` (the default,
+    reads them (``settings.interpolation``, :data:`ocp.check.simulate.INTERPOLATIONS`): ``linear`` (the default,
     a velocity-controlled motor: rates linear between samples, angles their integral), ``cubic``
     (C1 Hermite through angles and rates) or ``quintic`` (C2 Hermite through angles, rates and
     accelerations). It is integrated from ``result.initial_quaternion`` by the independent
@@ -99,38 +129,37 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
     computed here by the zero-momentum inverse dynamics when the method did not) are checked
     against ``result.limits.torque``.
 
+    What the plan must reach comes from ``problem``, as one object, so that no caller can drop a
+    requirement: the shape to return to (``joint_start``, modulo 2 pi on ``wrap`` joints), the
+    pointing vectors (``eta_final``), the turn axis (the attitude error is split into its part
+    about that axis, ``turn_error_deg``, signed, and the rest, ``tilt_error_deg``), and, for robots
+    with capsules, the clearance ``collision_margin``: the exact capsule distances are evaluated at
+    the exported samples and three points inside every interval (``extra['min_clearance_m']``, and
+    the pair and time).
+
     Parameters
     ----------
     result : Result
-    pointing : Pointing, optional
-        For ``eta_final``.
-    theta_start : ndarray, shape (j,), optional
-        The shape the motion must return to (default: ``result.theta[0]``).
-    wrap : ndarray of bool, shape (j,), optional
-        Joints whose final angle may differ from the start by a multiple of 2 pi.
-    tolerance_deg : float
-        Largest final attitude error counted as success.
-    limit_tolerance : float
-        Largest relative limit excess counted as success.
-    shape_tolerance : float
-        Largest final shape error (rad) counted as success.
-    turn_axis : array_like, shape (3,), optional
-        World axis of the requested turn: the attitude error is then also split into its part
-        about that axis (``turn_error_deg``, signed) and the rest (``tilt_error_deg``).
-    clearance_margin : float
-        For robots with capsules: the smallest distance (m) between checked capsules counted as
-        success. The exact capsule distances are evaluated at the exported samples and three
-        points inside every interval (``extra['min_clearance_m']``, and the pair and time).
-    interpolation : {"linear", "cubic", "quintic"}
-        What the robot's controller does between samples (``extra['interpolation']``).
+    problem : ReorientationProblem, optional
+        The problem the plan answers. None judges the result against itself: its first sample's
+        shape, its own initial and target attitudes, no pointing vectors and the default clearance
+        margin (for trajectories that have no problem, such as a test's hand-made motion).
+    settings : VerifySettings, optional
 
     Returns
     -------
     Result
         A copy with ``verification`` and ``torque`` set.
     """
-    if interpolation not in INTERPOLATIONS:
-        raise InputError(f"must be one of {', '.join(INTERPOLATIONS)} (got {interpolation!r})", field="interpolation")
+    settings = settings or VerifySettings()
+    interpolation, tolerance_deg = settings.interpolation, settings.tolerance_deg
+    limit_tolerance, shape_tolerance = settings.limit_tolerance, settings.shape_tolerance
+    if problem is None:
+        pointing, theta_start, wrap, clearance_margin = None, None, None, DEFAULT_MARGIN
+        turn_axis = rotation_turn_axis(result.initial_quaternion, result.target_quaternion)
+    else:
+        pointing, theta_start, wrap = problem.pointing, problem.joint_start, problem.wrap
+        turn_axis, clearance_margin = problem.turn_axis_world, problem.collision_margin
     if result.torque is None:
         result = dataclasses.replace(result, torque=joint_torques(result.robot, result.theta, result.dtheta,
                                                                   result.ddtheta))
@@ -177,3 +206,4 @@ def verify(result: Result, pointing: Pointing | None = None, theta_start: np.nda
                        final_quaternion=q_end, tolerance_deg=tolerance_deg, reasons=tuple(reasons),
                        extra=extra, simulation=sim)
     return dataclasses.replace(result, verification=ver)
+

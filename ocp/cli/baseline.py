@@ -99,10 +99,10 @@ _THESIS_TABLES = {"planar3-flip": "thesis Table 2.1", "planar3-flip-limited": "t
 
 def _run_sinusoid(args: argparse.Namespace) -> int:
     from baselines.sinusoid import plan_sinusoid
-    from ocp.check.verify import verify
+    from ocp.check.verify import VerifySettings, verify
     from ocp.model.robot import load_robot
     from ocp.plan.io import write_result
-    from ocp.problem.limits import Limits, Pointing
+    from ocp.problem import Limits, Pointing, ReorientationProblem
 
     robot = load_robot(args.robot)
     if args.starts < 1:
@@ -127,7 +127,10 @@ def _run_sinusoid(args: argparse.Namespace) -> int:
                            seed=args.seed, rate_hz=args.rate, progress=progress)
     pointing = Pointing.uniform(robot.n_links, body=(0.0, 1.0, 0.0),
                                 target=rotate((0.0, 1.0, 0.0), axis, math.radians(args.target_angle)))
-    result = verify(result, pointing=pointing, theta_start=theta0, tolerance_deg=args.tolerance, turn_axis=axis)
+    problem = ReorientationProblem(robot=robot, initial_quaternion=q0, target_quaternion=result.target_quaternion,
+                                   joint_start=theta0, limits=limits, pointing=pointing,
+                                   name=f"sinusoid-{args.target_angle:g}-{args.axis}")
+    result = verify(result, problem, VerifySettings(tolerance_deg=args.tolerance))
     summary = write_result(args.out, result, extra={"wall_time_s": time.perf_counter() - started})
     figures = standard_figures(result, args.out, pointing, args.no_plots)
     print_summary(result, summary, args.out, figures)
@@ -139,7 +142,7 @@ def _run_gradient(args: argparse.Namespace) -> int:
     import dataclasses
 
     from baselines import gradient
-    from ocp.check.verify import verify
+    from ocp.check.verify import VerifySettings, verify
     from ocp.plan.io import write_result
     from ocp.problem.scenario import load_scenario
 
@@ -164,9 +167,7 @@ def _run_gradient(args: argparse.Namespace) -> int:
                               rate_hz=args.rate)
     else:
         result = gradient.run_gradient(problem, params, initial_quaternion=q0, rate_hz=args.rate)
-    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start,
-                    tolerance_deg=args.tolerance, turn_axis=problem.turn_axis_world,
-                    clearance_margin=problem.collision_margin)
+    result = verify(result, problem, VerifySettings(tolerance_deg=args.tolerance))
     extra = {"scenario": problem.name, "parameters_from": source, "wall_time_s": time.perf_counter() - started,
              "eta_final": result.verification.eta_final}
     if search is not None:

@@ -259,10 +259,7 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     # --- verify against the true limits, report ----------------------------------------------
     result = dataclasses.replace(result, limits=limits, method="smooth",
                                  params={**result.params, "smoothing_runs": runs})
-    result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                    tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
-                    interpolation=settings.interpolation,
-                    clearance_margin=problem.collision_margin)
+    result = verify(result, problem, settings.verify_settings)
     dev = deviation(traj.t, traj.theta, result.t, result.theta)
     dt = np.diff(result.t)
     jerk_used = np.max(np.abs(np.diff(result.ddtheta, axis=0)) / dt[:, None], axis=0) if len(dt) else np.zeros(robot.n_joints)

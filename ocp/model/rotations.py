@@ -144,3 +144,12 @@ def quat_from_rotvec(v) -> np.ndarray:
         k = np.where(angle > 1e-8, np.sin(half) / np.where(angle > 0, angle, 1.0), 0.5 - angle ** 2 / 48.0)
     q = np.hstack([np.cos(half)[:, None], w * k[:, None]])
     return q[0] if v.ndim == 1 else q
+
+
+def turn_axis(q_start, q_end) -> np.ndarray:
+    """Unit world axis (3,) of the rotation from ``q_start`` to ``q_end``, the shorter way (z when
+    they coincide)."""
+    rel = quat_multiply(np.asarray(q_end, float), quat_conjugate(np.asarray(q_start, float)))
+    v = rel[1:] * (1.0 if rel[0] >= 0 else -1.0)
+    n = float(np.linalg.norm(v))
+    return np.array([0.0, 0.0, 1.0]) if n < 1e-15 else v / n

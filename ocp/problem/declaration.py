@@ -171,6 +171,11 @@ class ReorientationProblem:
                 raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
                                  "the limits", field=name)
             set_(self, name, value)
+        margin = self.collision_margin
+        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
+                             field="collision_margin")
+        set_(self, "collision_margin", float(margin))
 
     @property
     def start_joints(self) -> np.ndarray:
@@ -181,11 +186,6 @@ class ReorientationProblem:
     def start_rates(self) -> np.ndarray:
         """Joint rates (j,) at the start: ``initial_rates``, else zero."""
         return np.zeros(self.n_joints) if self.initial_rates is None else self.initial_rates
-        margin = self.collision_margin
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
-            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
-                             field="collision_margin")
-        set_(self, "collision_margin", float(margin))
 
     @property
     def n_joints(self) -> int:
@@ -208,11 +208,8 @@ class ReorientationProblem:
     @property
     def turn_axis_world(self) -> np.ndarray:
         """Unit world axis of the rotation from the initial to the target attitude."""
-        from ocp.model.rotations import quat_conjugate, quat_multiply
-        rel = quat_multiply(self.target_quaternion, quat_conjugate(self.initial_quaternion))
-        v = rel[1:] * (1.0 if rel[0] >= 0 else -1.0)
-        n = np.linalg.norm(v)
-        return np.array([0.0, 0.0, 1.0]) if n < 1e-15 else v / n
+        from ocp.model.rotations import turn_axis
+        return turn_axis(self.initial_quaternion, self.target_quaternion)
 
     def replace(self, **changes) -> "ReorientationProblem":
         """A copy with some fields changed (validated again)."""

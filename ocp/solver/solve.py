@@ -31,7 +31,7 @@ from ocp.plan.result import Result
 from ocp.transcription.separation import WorkingPairs
 from ocp.check.simulate import INTERPOLATIONS
 from ocp.transcription import make_transcription
-from ocp.check.verify import DEFAULT_TOLERANCE_DEG, verify
+from ocp.check.verify import DEFAULT_TOLERANCE_DEG, VerifySettings, verify
 from ocp.warmstart import make_guesses
 
 __all__ = ["SolverSettings", "solve", "solve_nlp", "screen", "Screening", "sample_solution", "verified_result", "coarse_nodes",
@@ -155,6 +155,11 @@ class SolverSettings:
     linear_solver: str = "auto"
     refine_mu_init: float | None = 1e-3
     polish: str = "auto"
+
+    @property
+    def verify_settings(self) -> VerifySettings:
+        """How verification judges the plans of these settings (tolerance, controller interpolation)."""
+        return VerifySettings(tolerance_deg=self.tolerance_deg, interpolation=self.interpolation)
 
     def __post_init__(self) -> None:
         make_transcription(self.transcription, self.degree)  # validates both
@@ -595,9 +600,7 @@ def _verified_as(result: Result, problem: ReorientationProblem, settings: Solver
     if result.verification is not None and result.verification.extra.get("interpolation") == settings.interpolation:
         return result
     result.params["interpolation"] = settings.interpolation
-    return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
-                  interpolation=settings.interpolation)
+    return verify(result, problem, settings.verify_settings)
 
 
 @dataclass(frozen=True)
@@ -881,7 +884,4 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
                     limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time_s,
                     solve_time_s=solve_time_s, objective=objective, interpolant=interpolant,
                     torque=joint_torques(problem.robot, th, dth, ddth))
-    return verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                  tolerance_deg=settings.tolerance_deg, turn_axis=problem.turn_axis_world,
-                  interpolation=settings.interpolation,
-                  clearance_margin=problem.collision_margin)
+    return verify(result, problem, settings.verify_settings)

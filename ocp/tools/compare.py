@@ -53,8 +53,7 @@ def run_method(problem: ReorientationProblem, method: str, seed: int = 0, progre
     else:
         raise InputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}", field="methods")
     if method != "ocp":  # solve() verifies its own result
-        result = verify(result, pointing=problem.pointing, theta_start=problem.joint_start, wrap=problem.wrap,
-                        turn_axis=problem.turn_axis_world, clearance_margin=problem.collision_margin)
+        result = verify(result, problem)
     result.params["compute_s"] = time.perf_counter() - started
     return result
 

@@ -27,7 +27,7 @@ from ocp.plan.io import TrajectoryFile, load_plan_robot, read_trajectory, summar
 from ocp.model.dynamics import momentum_model
 from ocp.model.geometry import link_polylines
 from ocp.model.robot import Robot, load_robot
-from ocp.model.rotations import attitude_error_deg, axis_angle, quat_conjugate, quat_multiply, quat_to_matrix
+from ocp.model.rotations import attitude_error_deg, quat_to_matrix, turn_axis
 from ocp.plan.result import Result
 
 __all__ = ["Plan", "Motion", "FrameGeometry", "load_plan", "plan_from_result", "frame_times", "resimulate",
@@ -233,14 +233,6 @@ def frame_geometry(robot: Robot, quaternion, theta) -> FrameGeometry:
             r_world, cm = r1 @ rot[:, i, :], r1 @ rho[:, i]
             capsules.append((cm + r_world @ a, cm + r_world @ b, radius, i))
     return FrameGeometry(polylines=polylines, capsules=tuple(capsules), body_origin=r1 @ rho[:, 0], body_axes=r1)
-
-
-def turn_axis(q_start, q_end) -> np.ndarray:
-    """World axis (3,) of the rotation from ``q_start`` to ``q_end`` (z when they coincide)."""
-    rel = quat_multiply(np.asarray(q_end, float), quat_conjugate(q_start))
-    vec = axis_angle(rel)[0]
-    norm = float(np.linalg.norm(vec))
-    return vec / norm if norm > 1e-9 else np.array([0.0, 0.0, 1.0])
 
 
 def trail_axis(plan: Plan) -> int:
