@@ -48,6 +48,7 @@ from ocp.model.rotations import normalize_quat, quat_conjugate, quat_multiply
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
 from ocp.transcription.nlp import NLP, Layout, dynamics_function, interval_function, scales, terminal_attitude, variable_bounds
 from ocp.problem import ReorientationProblem
+from ocp.solver.ipopt import Ipopt, ipopt_options
 from ocp.transcription import make_transcription
 
 __all__ = ["ReplanSettings", "PlanRows", "Replan", "ShrinkingHorizon", "horizon_mesh", "fixed_time_weights",
@@ -314,15 +315,15 @@ class _ClassSolver:
         if soft:
             cost = cost + settings.soft_weight * ca.sumsqr(terminal)
             self.lbg[n_eq:n_eq + 3], self.ubg[n_eq:n_eq + 3] = -np.inf, np.inf
-        opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                                "ipopt.max_iter": settings.soft_max_iter if soft else settings.max_iter,
-                                "ipopt.tol": settings.tol, "ipopt.mu_init": 1e-2 if soft else settings.mu_init,
-                                "ipopt.linear_solver": "mumps"}
+        extra: dict[str, Any] = {"mu_init": 1e-2 if soft else settings.mu_init}
         if settings.warm_duals and not soft:
-            opts.update({f"ipopt.{key}": 1e-9 for key in (
+            extra.update({key: 1e-9 for key in (
                 "warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
                 "warm_start_slack_bound_frac", "warm_start_mult_bound_push")})
-            opts["ipopt.warm_start_init_point"] = "yes"
+            extra["warm_start_init_point"] = "yes"
+        # MUMPS with its default ordering: the horizon's durations are fixed, no dense column
+        opts = ipopt_options(settings.soft_max_iter if soft else settings.max_iter, settings.tol, False, "mumps",
+                             {"mumps_pivot_order": 7, **extra})
         nlp = {"x": w, "p": h, "f": cost, "g": g}
         if settings.derivatives == "assembled":
             fixed = problem.replace(duration=1.0, objective=weights)   # the weights the assembly uses
@@ -339,7 +340,7 @@ class _ClassSolver:
         else:
             opts["expand"] = True
             self.derivatives = "CasADi AD of the expanded NLP"
-        self.solver = ca.nlpsol(f"replan{n}{'soft' if soft else ''}", "ipopt", nlp, opts)
+        self.solver = Ipopt(f"replan{n}{'soft' if soft else ''}", nlp, opts, {"derivatives": self.derivatives})
         self.n_rows = (dfc.numel() // n, continuity.numel() // n, rows.numel() // n)
         self.dynamics = f
         self.build_time_s = time.perf_counter() - started
@@ -441,30 +442,23 @@ class ShrinkingHorizon:
         solve_started = time.perf_counter()
         status, iterations, ok = "not tried", 0, False
         if exact:
-            sol = cls.solver(**args)
-            stats = cls.solver.stats()
-            status = str(stats.get("return_status", "unknown"))
-            iterations = int(stats.get("iter_count", 0))
-            ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
+            run = cls.solver(**args)
+            status, iterations, ok = run.status, run.iterations, run.success
         landed = ok
         if ok:
-            self._last = (centres, np.asarray(sol["lam_g"]).ravel(), np.asarray(sol["lam_x"]).ravel(), cls)
+            self._last = (centres, run.lam_g, run.lam_x, cls)
         elif self.settings.soft_weight > 0:
             soft, more = self.solver(n, soft=True)
             build += more
-            sol = soft.solver(x0=w0, p=h, lbx=lbx, ubx=ubx, lbg=soft.lbg, ubg=soft.ubg)
-            stats = soft.solver.stats()
-            status = f"best effort ({status}): {stats.get('return_status', 'unknown')}"
-            iterations += int(stats.get("iter_count", 0))
+            run = soft.solver(w0, lbx, ubx, soft.lbg, soft.ubg, p=h)
+            status = f"best effort ({status}): {run.status}"
+            iterations += run.iterations
             # any motion that keeps the dynamics and limits will do: it only needs to come closer
-            g = np.asarray(sol["g"]).ravel()
-            x = np.asarray(sol["x"]).ravel()
-            violation = max(float(np.max(np.maximum(soft.lbg - g, g - soft.ubg), initial=0.0)),
-                            float(np.max(np.maximum(lbx - x, x - ubx), initial=0.0)))
-            ok = str(stats.get("return_status")) in ("Solve_Succeeded", "Solved_To_Acceptable_Level") or \
-                violation <= FEASIBLE
+            violation = max(float(np.max(np.maximum(soft.lbg - run.g, run.g - soft.ubg), initial=0.0)),
+                            float(np.max(np.maximum(lbx - run.x, run.x - ubx), initial=0.0)))
+            ok = run.success or violation <= FEASIBLE
         solve_time = time.perf_counter() - solve_started
-        rows = self._rows(cls, np.asarray(sol["x"]).ravel(), tick, per) if ok else None
+        rows = self._rows(cls, run.x, tick, per) if ok else None
         return Replan(rows, ok, status, iterations, n, ticks, solve_time, time.perf_counter() - started, build,
                       landed)
 

@@ -23,7 +23,7 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
-__all__ = ["Ipopt", "IpoptRun", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
+__all__ = ["Ipopt", "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
            "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
 
 Progress = Callable[[str], None]
@@ -205,6 +205,10 @@ class Ipopt:
         self.function = ca.nlpsol(name, "ipopt", problem, self.options)
         self.notes = {"linear_solver": str(self.options.get("ipopt.linear_solver", "mumps")), **(notes or {})}
 
+    def get_function(self, name: str) -> ca.Function:
+        """One of the solver's own functions (``nlp_jac_g``, ``nlp_hess_l``, ...), for checks."""
+        return self.function.get_function(name)
+
     def __call__(self, x0: np.ndarray, lbx, ubx, lbg, ubg, p=None, lam_x0: np.ndarray | None = None,
                  lam_g0: np.ndarray | None = None) -> IpoptRun:
         """Run from ``x0`` within the bounds (and from the multipliers, when given: pair them with
@@ -224,3 +228,41 @@ class Ipopt:
                         g=np.asarray(sol["g"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(), f=float(sol["f"]),
                         status=str(stats.get("return_status", "unknown")), iterations=int(stats.get("iter_count", 0)),
                         solve_time_s=elapsed, stats=keep)
+
+
+class PhaseSolver:
+    """An IPOPT solver of a :class:`~ocp.transcription.phases.MultiPhaseNLP` and its bounds; call it with a
+    start (:func:`phase_solver` builds it)."""
+
+    def __init__(self, ipopt: Ipopt, lbw: np.ndarray, ubw: np.ndarray, lbg: np.ndarray, ubg: np.ndarray) -> None:
+        self.ipopt, self.lbw, self.ubw, self.lbg, self.ubg = ipopt, lbw, ubw, lbg, ubg
+
+    def __call__(self, w0: np.ndarray, lam_g0: np.ndarray | None = None, lam_x0: np.ndarray | None = None,
+                 parameter: float | np.ndarray | None = None):
+        """Run from ``w0`` (clipped into the bounds): a :class:`~ocp.transcription.phases.PhaseSolution`."""
+        from ocp.transcription.phases import PhaseSolution
+
+        run = self.ipopt(np.clip(w0, self.lbw, self.ubw), self.lbw, self.ubw, self.lbg, self.ubg, p=parameter,
+                         lam_x0=lam_x0, lam_g0=lam_g0)
+        return PhaseSolution(run.x, run.lam_g, run.lam_x, run.f, run.success, run.status, run.iterations,
+                             run.solve_time_s, run.stats)
+
+
+def phase_solver(nlp, objective, options: Mapping[str, Any] | None = None, parameter=None,
+                 interval_weights: Mapping[str, tuple[float, float, float]] | None = None,
+                 derivatives: str = "assembled", compile: str = "auto") -> PhaseSolver:
+    """An IPOPT solver of the multi-phase NLP ``nlp``, built once and run from many starts.
+
+    ``objective``, ``parameter``, ``interval_weights``, ``derivatives`` and ``compile`` are those of
+    :meth:`ocp.transcription.phases.MultiPhaseNLP.nlp_problem`; ``options`` are extra nlpsol options
+    (``ipopt.``-prefixed), over :func:`ipopt_options`' defaults (quiet, ``tol`` 1e-8, 3000 iterations,
+    MUMPS with its QAMD ordering: each phase's duration is a dense column).
+    """
+    problem, derivative_options, notes = nlp.nlp_problem(objective, parameter, dict(interval_weights or {}),
+                                                         derivatives, compile)
+    opts = ipopt_options()
+    opts.update(derivative_options)
+    opts.update(options or {})
+    lbw, ubw = nlp.bounds
+    lbg, ubg = nlp.constraint_bounds
+    return PhaseSolver(Ipopt("multiphase", problem, opts, notes), lbw, ubw, lbg, ubg)

@@ -11,16 +11,15 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
 from pathlib import Path
 from typing import Any, Callable, Mapping
 
-import casadi as ca
 import numpy as np
 
-from ocp.transcription.compiled import should_compile
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
-from ocp.errors import InputError, ReorientError
+from ocp.errors import InputError
+from ocp.solver.ipopt import (Ipopt, ProgressCallback, describe_status, evaluation_time, ipopt_options,
+                              linear_solver_options, pick_linear_solver)
 from ocp.warmstart.guess import Guess, guess_from_arrays, guess_to_w, wrap_turns_of
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.transcription.nlp import NLP, WorkingTorques, build_nlp, sample_mesh
@@ -216,135 +215,28 @@ class NLPSolution:
         return dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
 
 
-_STATUS_WORDS = {
-    "Solve_Succeeded": "IPOPT converged",
-    "Solved_To_Acceptable_Level": "IPOPT converged to its acceptable tolerance",
-    "Infeasible_Problem_Detected": "no motion meets the target within these limits and duration bounds "
-                                   "(IPOPT found the constraints locally infeasible); widen the limits or the duration",
-    "Maximum_Iterations_Exceeded": "IPOPT stopped at its iteration limit before converging; try another warm start "
-                                   "or more iterations",
-    "Restoration_Failed": "IPOPT could not restore feasibility from this start; try another warm start",
-    "Maximum_CpuTime_Exceeded": "IPOPT ran out of time",
-    "Search_Direction_Becomes_Too_Small": "IPOPT stalled (search direction too small)",
-    "Error_In_Step_Computation": "IPOPT's linear algebra failed (singular KKT system)",
-    "Invalid_Number_Detected": "a NaN or Inf appeared in the model evaluation",
-}
-
-
-def describe_status(status: str) -> str:
-    """One human line for an IPOPT return status."""
-    return _STATUS_WORDS.get(status, f"IPOPT stopped with status {status}")
-
-
-class _ProgressCallback(ca.Callback):
-    """Prints a compact line per iteration (iteration, objective, infeasibility, elapsed)."""
-
-    def __init__(self, nx: int, ng: int, n_eq: int, report: Progress, label: str) -> None:
-        ca.Callback.__init__(self)
-        self.nx, self.ng, self.n_eq = nx, ng, n_eq
-        self.report, self.label = report, label
-        self.iteration = -1
-        self.started = time.perf_counter()
-        self.construct("progress", {})
-
-    def get_n_in(self) -> int:
-        return ca.nlpsol_n_out()
-
-    def get_n_out(self) -> int:
-        return 1
-
-    def get_name_in(self, i: int) -> str:
-        return ca.nlpsol_out(i)
-
-    def get_name_out(self, i: int) -> str:
-        return "ret"
-
-    def get_sparsity_in(self, i: int) -> ca.Sparsity:
-        name = ca.nlpsol_out(i)
-        if name == "f":
-            return ca.Sparsity.scalar()
-        if name in ("x", "lam_x"):
-            return ca.Sparsity.dense(self.nx)
-        if name in ("g", "lam_g"):
-            return ca.Sparsity.dense(self.ng)
-        return ca.Sparsity(0, 0)
-
-    def eval(self, arg):
-        self.iteration += 1
-        if self.iteration % 10 == 0:
-            g = np.asarray(arg[ca.nlpsol_out().index("g")]).ravel()
-            infeas = float(np.max(np.abs(g[:self.n_eq]), initial=0.0))
-            self.report(f"{self.label} iter {self.iteration:4d}  objective {float(arg[ca.nlpsol_out().index('f')]):.6g}"
-                        f"  infeasibility {infeas:.1e}  {time.perf_counter() - self.started:.1f} s")
-        return [0]
-
-
 def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,
               label: str = "", multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> NLPSolution:
-    """Run IPOPT on ``nlp`` from ``w0`` (and from the multipliers ``(lam_x, lam_g)`` when given:
-    pair them with ``warm_start_init_point``, :data:`ocp.solver.resolve.WARM_IPOPT`)."""
-    opts: dict[str, Any] = {"print_time": False, "ipopt.max_iter": settings.max_iter, "ipopt.tol": settings.tol,
-                            "ipopt.print_level": 5 if settings.verbose else 0, "ipopt.sb": "yes"}
-    callback = None
-    n_eq = int(np.sum(nlp.lbg == nlp.ubg))
+    """Run IPOPT (:mod:`ocp.solver.ipopt`) on ``nlp`` from ``w0`` (and from the multipliers
+    ``(lam_x, lam_g)`` when given: pair them with ``warm_start_init_point``, :data:`ocp.solver.resolve.WARM_IPOPT`)."""
+    opts = ipopt_options(settings.max_iter, settings.tol, settings.verbose, settings.linear_solver)
     if progress is not None and not settings.verbose:
-        callback = _ProgressCallback(nlp.layout.size, len(nlp.lbg), n_eq, progress, label)
-        opts["iteration_callback"] = callback
+        n_eq = int(np.sum(nlp.lbg == nlp.ubg))
+        opts["iteration_callback"] = ProgressCallback(nlp.layout.size, len(nlp.lbg), n_eq, progress, label)
     setup_started = time.perf_counter()
-    opts.update(linear_solver_options(settings))
-    derivative_note, derivative_source = "CasADi AD of the NLP graph", "CasADi AD"
+    notes = {"derivatives": "CasADi AD of the NLP graph", "derivatives_source": "CasADi AD"}
     if settings.derivatives == "assembled":
         derivs = cached_interval_derivatives(nlp.interval, settings.compile)
         opts.update(assembled_options(nlp, nlp.interval, derivs))
-        derivative_note, derivative_source = f"assembled per interval, {derivs.note}", derivs.source
+        notes = {"derivatives": f"assembled per interval, {derivs.note}", "derivatives_source": derivs.source}
     opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
-    solver = ca.nlpsol("reorient", "ipopt", nlp.nlp, opts)
-    started = time.perf_counter()
-    setup = started - setup_started
-    start = {} if multipliers is None else {"lam_x0": multipliers[0], "lam_g0": multipliers[1]}
-    sol = solver(x0=w0, lbx=nlp.lbx, ubx=nlp.ubx, lbg=nlp.lbg, ubg=nlp.ubg, **start)
-    elapsed = time.perf_counter() - started
-    stats = solver.stats()
-    status = stats.get("return_status", "unknown")
-    ok = status in ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-    keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool)) and k.startswith(("t_", "n_", "iter", "return", "success"))}
-    keep["derivatives"] = derivative_note
-    keep["derivatives_source"] = derivative_source
-    keep["linear_solver"] = opts["ipopt.linear_solver"]
-    return NLPSolution(nlp=nlp, w=np.asarray(sol["x"]).ravel(), success=ok, status=status,
-                       iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep,
-                       setup_time_s=setup, lam_x=np.asarray(sol["lam_x"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel())
-
-
-def evaluation_time(stats: Mapping[str, Any]) -> float:
-    """Seconds IPOPT spent in our function evaluations (its ``t_wall_nlp_*`` statistics)."""
-    return float(sum(v for k, v in stats.items() if k.startswith("t_wall_nlp") and isinstance(v, (int, float))))
-
-
-def linear_solver_options(settings: SolverSettings) -> dict[str, Any]:
-    """IPOPT's linear-solver options (``ipopt.``-prefixed) for ``settings``.
-
-    MUMPS gets its QAMD ordering (quasi-dense row detection): the free duration is a dense
-    column of the KKT matrix. Measured against MUMPS's automatic choice: planar3-flip at
-    N = 800, 55 vs 127 iterations and 163 vs 291 ms per iteration; planar3-flip-limited, 31.9
-    vs 50.4 s of solve. ``settings.ipopt`` may override either option.
-    """
-    solver = pick_linear_solver(settings.linear_solver)
-    opts: dict[str, Any] = {"ipopt.linear_solver": solver}
-    if solver == "mumps":
-        opts["ipopt.mumps_pivot_order"] = 6
-    return opts
-
-
-@lru_cache(maxsize=8)
-def pick_linear_solver(requested: str = "auto") -> str:
-    """IPOPT ``linear_solver``: ``requested`` unless ``auto``; then MA57 if HSL is installed, else MUMPS."""
-    if requested != "auto":
-        return requested
-    import ctypes.util
-    if any(ctypes.util.find_library(name) for name in ("hsl", "coinhsl")):
-        return "ma57"
-    return "mumps"
+    solver = Ipopt("reorient", nlp.nlp, opts, notes)
+    setup = time.perf_counter() - setup_started
+    lam_x0, lam_g0 = (None, None) if multipliers is None else multipliers
+    run = solver(w0, nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg, lam_x0=lam_x0, lam_g0=lam_g0)
+    return NLPSolution(nlp=nlp, w=run.x, success=run.success, status=run.status, iterations=run.iterations,
+                       solve_time_s=run.solve_time_s, stats=run.stats, setup_time_s=setup, lam_x=run.lam_x,
+                       lam_g=run.lam_g)
 
 
 def export_grid(duration: float, rate_hz: float) -> np.ndarray:

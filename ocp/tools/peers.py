@@ -60,8 +60,8 @@ from ocp.warmstart.guess import Guess, guess_to_w
 from ocp.transcription.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
-from ocp.solver.solve import (NLPSolution, SolverSettings, coarse_nodes, describe_status, linear_solver_options,
-                       refined_nodes, solve_nlp, verified_result)
+from ocp.solver.ipopt import describe_status, ipopt_options
+from ocp.solver.solve import NLPSolution, SolverSettings, coarse_nodes, refined_nodes, solve_nlp, verified_result
 from ocp.transcription import make_transcription
 from ocp.warmstart import make_guesses
 
@@ -164,10 +164,9 @@ class RockitOcp:
 
 def _ipopt_options(settings: SolverSettings) -> dict[str, Any]:
     """The options :func:`~ocp.solver.solve.solve_nlp` gives IPOPT (``record_time``: rockit's solve time)."""
-    opts: dict[str, Any] = {"print_time": False, "record_time": True, "ipopt.max_iter": settings.max_iter,
-                            "ipopt.tol": settings.tol, "ipopt.print_level": 0, "ipopt.sb": "yes"}
-    opts.update(linear_solver_options(settings))   # the same linear solver and ordering as ours
-    opts.update({f"ipopt.{k}": v for k, v in settings.ipopt.items()})
+    # the same options, linear solver and ordering as ours (ocp.solver.ipopt)
+    opts = ipopt_options(settings.max_iter, settings.tol, False, settings.linear_solver, settings.ipopt)
+    opts["record_time"] = True
     return opts
 
 

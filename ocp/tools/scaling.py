@@ -51,7 +51,8 @@ from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
 from ocp.problem.limits import Limits
 from ocp.model.robot import Robot
-from ocp.solver.solve import SolverSettings, evaluation_time, solve
+from ocp.solver.ipopt import evaluation_time
+from ocp.solver.solve import SolverSettings, solve
 from ocp.warmstart import make_guesses
 
 __all__ = ["ScalingConfig", "ScalingPoint", "PowerFit", "ScalingStudy", "CSV_COLUMNS", "SCHEMA_VERSION",

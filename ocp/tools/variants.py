@@ -56,7 +56,8 @@ def run_variants(scenarios: list[str], nodes: int, repeat: int, progress: Callab
     from ocp.warmstart.guess import guess_to_w, wrap_turns_of
     from ocp.transcription.nlp import build_nlp
     from ocp.problem.scenario import load_scenario
-    from ocp.solver.solve import SolverSettings, evaluation_time, pick_linear_solver, solve_nlp
+    from ocp.solver.ipopt import evaluation_time, pick_linear_solver
+    from ocp.solver.solve import SolverSettings, solve_nlp
     from ocp.warmstart import make_guesses
     from ocp.transcription import make_transcription
 

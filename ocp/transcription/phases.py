@@ -25,7 +25,6 @@ attitude rate ``dq/dt = q (x) w(theta, dtheta) / 2`` is left-invariant.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,7 +36,7 @@ from ocp.problem import ReorientationProblem
 from ocp.transcription.separation import Separation
 from ocp.transcription import Transcription
 
-__all__ = ["Phase", "MultiPhaseNLP", "PhaseSolution", "PhaseSolver", "IDENTITY"]
+__all__ = ["Phase", "MultiPhaseNLP", "PhaseSolution", "IDENTITY"]
 
 IDENTITY = np.array([1.0, 0.0, 0.0, 0.0])
 
@@ -136,44 +135,6 @@ class PhaseSolution:
     iterations: int
     solve_time_s: float
     stats: dict = field(default_factory=dict)
-
-
-@dataclass(frozen=True)
-class PhaseSolver:
-    """A built IPOPT solver of a :class:`MultiPhaseNLP` and its bounds; call it with a start."""
-
-    solver: Any
-    lbw: np.ndarray
-    ubw: np.ndarray
-    lbg: np.ndarray
-    ubg: np.ndarray
-    derivatives: str = ""
-    derivatives_source: str = "CasADi AD"
-    linear_solver: str = "mumps"
-
-    def __call__(self, w0: np.ndarray, lam_g0: np.ndarray | None = None, lam_x0: np.ndarray | None = None,
-                 parameter: float | np.ndarray | None = None) -> PhaseSolution:
-        args = dict(x0=np.clip(w0, self.lbw, self.ubw), lbx=self.lbw, ubx=self.ubw, lbg=self.lbg, ubg=self.ubg)
-        if parameter is not None:
-            args["p"] = parameter
-        if lam_g0 is not None:
-            args["lam_g0"] = lam_g0
-        if lam_x0 is not None:
-            args["lam_x0"] = lam_x0
-        started = time.perf_counter()
-        sol = self.solver(**args)
-        elapsed = time.perf_counter() - started
-        stats = self.solver.stats()
-        status = stats.get("return_status", "unknown")
-        keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))
-                and k.startswith(("t_", "n_", "iter", "return", "success"))}
-        keep["derivatives"] = self.derivatives
-        keep["derivatives_source"] = self.derivatives_source
-        keep["linear_solver"] = self.linear_solver
-        return PhaseSolution(np.asarray(sol["x"]).ravel(), np.asarray(sol["lam_g"]).ravel(),
-                             np.asarray(sol["lam_x"]).ravel(), float(sol["f"]),
-                             status in ("Solve_Succeeded", "Solved_To_Acceptable_Level"), status,
-                             int(stats.get("iter_count", 0)), elapsed, keep)
 
 
 class MultiPhaseNLP:
@@ -341,32 +302,29 @@ class MultiPhaseNLP:
         """The decision vector from each phase's scaled block (:meth:`Phase.pack`) and the extras."""
         return np.concatenate(list(blocks) + [np.asarray(extra, float)])
 
-    # -- solving -----------------------------------------------------------------------------------
+    # -- handing it to a solver --------------------------------------------------------------------
 
-    def solver(self, objective, options: dict[str, Any] | None = None, parameter=None,
-               interval_weights: dict[str, tuple[float, float, float]] | None = None,
-               derivatives: str = "assembled", compile: str = "auto") -> "PhaseSolver":
-        """An IPOPT solver of this NLP, built once and run from many starts.
+    def nlp_problem(self, objective, parameter=None, interval_weights: dict[str, tuple[float, float, float]] | None = None,
+                    derivatives: str = "assembled", compile: str = "auto") -> tuple[dict, dict[str, Any], dict[str, str]]:
+        """What a solver needs: ``(problem, derivative options, notes)``.
+
+        ``problem`` is the ``{"x", "f", "g"[, "p"]}`` dict of ``casadi.nlpsol``, the derivative options
+        are its ``jac_g``/``hess_lag`` (assembled from the per-interval blocks, compiled and cached as
+        for the rest-to-rest NLP, :mod:`ocp.transcription.derivatives`) or ``expand`` (CasADi's AD of the
+        whole expanded NLP), and the notes say which (``derivatives``, ``derivatives_source``). The
+        solver itself is built by :func:`ocp.solver.ipopt.phase_solver`.
 
         Parameters
         ----------
         objective : casadi.MX
             An expression of the decision symbols (durations, states, extra variables) that does
             not involve the phases' quadrature terms; those enter through ``interval_weights``.
-        options : dict, optional
-            nlpsol options (``ipopt.``-prefixed ones for IPOPT).
         parameter : casadi.MX, optional
             A symbol the objective or the extra constraints depend on, given at each call.
         interval_weights : dict, optional
             Phase name -> weights of its ``(energy, acceleration, jerk)`` terms in the objective.
         derivatives : {"assembled", "casadi"}
-            ``assembled`` (default): the phases' rows from the per-interval derivative blocks
-            (compiled and cached as for the rest-to-rest NLP, :mod:`ocp.transcription.derivatives`), the few
-            other rows by CasADi; ``casadi``: CasADi's AD of the whole (expanded) NLP.
         compile : {"auto", "always", "never"}
-
-        MUMPS gets its QAMD ordering (each phase's duration is a dense column), as in
-        :func:`ocp.solver.solve.linear_solver_options`.
         """
         from ocp.transcription.derivatives import cached_interval_derivatives, multiphase_options
 
@@ -376,28 +334,22 @@ class MultiPhaseNLP:
             we, wa, wj = weights.get(phase.name, (0.0, 0.0, 0.0))
             f = f + we * phase.energy + wa * phase.acceleration + wj * phase.jerk
         self._parameter = parameter
-        opts: dict[str, Any] = {"print_time": False, "ipopt.print_level": 0, "ipopt.sb": "yes",
-                                "ipopt.tol": 1e-8, "ipopt.max_iter": 3000, "ipopt.mumps_pivot_order": 6}
-        note, source = "CasADi AD of the expanded NLP", "CasADi AD"
+        notes = {"derivatives": "CasADi AD of the expanded NLP", "derivatives_source": "CasADi AD"}
         if derivatives == "assembled":
             derivs = cached_interval_derivatives(self.interval, compile)
-            opts.update(multiphase_options(self, derivs, objective, weights))
-            note, source = f"assembled per interval, {derivs.note}", derivs.source
+            options = multiphase_options(self, derivs, objective, weights)
+            notes = {"derivatives": f"assembled per interval, {derivs.note}", "derivatives_source": derivs.source}
         else:
-            opts["expand"] = True
-        opts.update(options or {})
-        g = ca.vertcat(*self._g)
-        problem = {"x": self.w, "f": f, "g": g}
+            options = {"expand": True}
+        problem = {"x": self.w, "f": f, "g": ca.vertcat(*self._g)}
         if parameter is not None:
             problem["p"] = parameter
-        solver = ca.nlpsol("multiphase", "ipopt", problem, opts)
-        lbw, ubw = self.bounds
-        return PhaseSolver(solver, lbw, ubw, np.concatenate(self._lbg), np.concatenate(self._ubg), note, source,
-                           str(opts.get("ipopt.linear_solver", "mumps")))   # MUMPS, with its QAMD ordering set above
+        return problem, options, notes
 
-    def solve(self, objective, w0: np.ndarray, options: dict[str, Any] | None = None) -> PhaseSolution:
-        """IPOPT from ``w0`` (clipped into the bounds); ``options`` are nlpsol options (``ipopt.``-prefixed)."""
-        return self.solver(objective, options)(w0)
+    @property
+    def constraint_bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """``(lbg, ubg)`` of every row added so far."""
+        return np.concatenate(self._lbg), np.concatenate(self._ubg)
 
     # -- reading back ------------------------------------------------------------------------------
 

@@ -37,6 +37,7 @@ import numpy as np
 
 from ocp.errors import InputError, ReorientError
 from ocp.model.dynamics import momentum_model
+from ocp.solver.ipopt import phase_solver
 from ocp.transcription.phases import IDENTITY, MultiPhaseNLP, Phase
 from ocp.problem import ReorientationProblem
 from ocp.check.reachability import planar_axis
@@ -392,7 +393,7 @@ def _gait_solver(problem: ReorientationProblem, u: np.ndarray, settings: GaitSet
         nlp.add_constraint(ca.vertcat(ca.dot(qn[1:4], ca.DM(e1)), ca.dot(qn[1:4], ca.DM(e2))))
     direction = ca.MX.sym("direction")
     twist = 2.0 * ca.atan2(direction * ca.dot(qn[1:4], ca.DM(u)), qn[0])
-    solver = nlp.solver(-twist / phase.duration, {"ipopt.max_iter": settings.max_iter}, parameter=direction)
+    solver = phase_solver(nlp, -twist / phase.duration, {"ipopt.max_iter": settings.max_iter}, parameter=direction)
     return nlp, phase, solver, direction
 
 

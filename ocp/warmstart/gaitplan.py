@@ -42,6 +42,7 @@ from ocp.warmstart.gait import Gait, _body_attitude, cycle_guess
 from ocp.warmstart.guess import Guess, guess_from_arrays
 from ocp.model.rotations import quat_conjugate, quat_multiply
 from ocp.transcription.nlp import terminal_attitude
+from ocp.solver.ipopt import phase_solver
 from ocp.transcription.phases import MultiPhaseNLP, Phase, PhaseSolution
 from ocp.problem import ReorientationProblem
 from ocp.transcription import make_transcription
@@ -314,8 +315,8 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
                         for seg in segments}
     description = " + ".join(f"{seg.repeat} x {seg.phase.name.rstrip('0123456789')}" if seg.repeat > 1
                              else seg.phase.name.rstrip("0123456789") for seg in segments)
-    solver = nlp.solver(objective, {"ipopt.max_iter": settings.max_iter}, interval_weights=interval_weights,
-                        compile=compile)
+    solver = phase_solver(nlp, objective, {"ipopt.max_iter": settings.max_iter}, interval_weights=interval_weights,
+                          compile=compile)
     build = time.perf_counter() - started
     say(f"gait plan: {description}, {sum(s.phase.n for s in segments)} intervals")
     sol = solver(nlp.pack(blocks))
@@ -433,8 +434,8 @@ def _align_with(plan: GaitPlan, counts: list[int], rate_hz: float, progress: Pro
         weights = {k: v for k, v in problem.objective.items() if k != "time" and v > 0} or {"acceleration": ALIGN_WEIGHT}
     interval_weights = {seg.phase.name: tuple(seg.repeat * weights.get(k, 0.0) for k in ("energy", "acceleration", "jerk"))
                         for seg in segments}
-    solver = nlp.solver(ca.MX(0.0), {"ipopt.max_iter": max_iter, "ipopt.mu_init": 1e-3, **(options or {})},
-                        interval_weights=interval_weights, compile=compile)
+    solver = phase_solver(nlp, ca.MX(0.0), {"ipopt.max_iter": max_iter, "ipopt.mu_init": 1e-3, **(options or {})},
+                          interval_weights=interval_weights, compile=compile)
     build = time.perf_counter() - started
     say(f"controller-exact gait plan: {sum(s.phase.n for s in segments)} intervals of one sample")
     sol = solver(nlp.pack(blocks))

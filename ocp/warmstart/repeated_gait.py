@@ -21,7 +21,7 @@ from ocp.warmstart.guess import Guess
 from ocp.transcription.separation import checked_pairs
 from ocp.warmstart.registry import Request, register
 
-__all__ = ["gait_guess", "gait_cycles", "prefers_gait", "AUTO_GAIT_CYCLES"]
+__all__ = ["gait_guess", "gait_cycles", "prefers_gait", "AUTO_GAIT_LOOPS"]
 
 AUTO_GAIT_LOOPS = 8
 """``auto`` takes the gait family for turns that need at least this many of the ``loops`` family's
