@@ -21,7 +21,8 @@ from ocp.transcription.nlp import NLP, build_nlp, point_angles
 from ocp.problem import ReorientationProblem
 from ocp.solver.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
 from ocp.problem.limits import Limits
-from ocp.solver.solve import SolverSettings, _guess_from_solution, solve_nlp
+from ocp.solver.nlpsolve import guess_from_solution
+from ocp.solver.solve import SolverSettings, solve_nlp
 from ocp.warmstart.guess import guess_to_w
 from ocp.transcription import make_transcription
 from ocp.warmstart.registry import make_guesses
@@ -90,7 +91,7 @@ def test_a_grown_nlp_restarts_at_the_solution_with_its_multipliers():
 
     warm = solve_nlp(new, start.w, SolverSettings(compile="never", max_iter=400, ipopt=WARM_IPOPT), None, "",
                      (start.lam_x, start.lam_g))
-    cold = solve_nlp(new, guess_to_w(new, _guess_from_solution(sol), sol.duration),
+    cold = solve_nlp(new, guess_to_w(new, guess_from_solution(sol), sol.duration),
                      SolverSettings(compile="never", max_iter=400, ipopt={"mu_init": 1e-3}))
     assert warm.success and cold.success
     # (measured: 11 against 17 here; 20 against over 100 on solo12-righting, see ocp/solver/resolve.py)

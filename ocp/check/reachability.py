@@ -6,13 +6,14 @@ import math
 
 import numpy as np
 
+from ocp.model.collision import capsule_pairs, clearances
 from ocp.model.dynamics import momentum_model
 from ocp.errors import InputError
 from ocp.problem import ReorientationProblem
 from ocp.model.rotations import attitude_error_deg, quat_conjugate, quat_multiply, quat_to_matrix
 from ocp.check.simulate import simulate
 
-__all__ = ["UnreachableError", "check_reachable", "planar_axis"]
+__all__ = ["UnreachableError", "check_reachable", "check_shapes_clear", "planar_axis"]
 
 
 class UnreachableError(InputError):
@@ -65,6 +66,29 @@ def check_reachable(problem: ReorientationProblem, tolerance_deg: float = 0.01) 
                 f"{np.round(world, 6).tolist()}); the target needs a {tilt:.3g} deg tilt out of that plane",
                 field="target_attitude")
     _check_duration(problem, turn_deg)
+
+
+def check_shapes_clear(problem: ReorientationProblem) -> None:
+    """Raise :class:`UnreachableError` naming the pair and its clearance when the shape the motion starts
+    from, or the one it ends in, brings two checked capsules within the collision margin: no motion
+    that starts or ends there keeps the margin."""
+    robot = problem.robot
+    pairs = capsule_pairs(robot)
+    if len(pairs) == 0:
+        return
+    shapes = [("start", problem.start_joints, "joint_start"), ("end", problem.joint_start, "joint_start")]
+    for which, theta, name in shapes:
+        clear = clearances(robot, theta, pairs)[0]
+        k = int(np.argmin(clear))
+        if clear[k] < problem.collision_margin:
+            a, b = (robot.links[int(i)].name for i in pairs.links[k])
+            what = "overlap by" if clear[k] < 0 else "are"
+            size = abs(clear[k]) * 1000
+            raise UnreachableError(
+                f"the {which} shape puts links {a} and {b} inside the collision margin: their capsules {what} "
+                f"{size:.3g} mm{'' if clear[k] < 0 else ' apart'} (margin {1000 * problem.collision_margin:g} mm); "
+                f"move {name}, lower collision_margin, or allow the pair (allowed_collisions = [[\"{a}\", \"{b}\"]])",
+                field=name)
 
 
 def _check_single_joint(problem: ReorientationProblem, turn_deg: float, tolerance_deg: float) -> None:

@@ -32,7 +32,7 @@ BIG_ROBOT_JOINTS = 6
 (solo12, the astronaut), so the planner gives them fewer and cheaper solves than the small robots
 its defaults were tuned on: one way round (:func:`ocp.warmstart.make_guesses`); IPOPT's adaptive
 barrier, a coarser first mesh and no refinement before the controller-exact solve
-(:data:`ocp.solver.solve.BIG_COARSE_MIN`); torque rows only once a limit is broken
+(:data:`ocp.solver.mesh.BIG_COARSE_MIN`); torque rows only once a limit is broken
 (:data:`ocp.transcription.nlp.BIG_TORQUE_WORKING_FRACTION`); a scaled fixed-duration regulariser."""
 
 

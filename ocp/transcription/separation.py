@@ -48,9 +48,11 @@ and of its rows (length ``9 P G``), per gap and pair in the same order: the four
 gap's first configuration, the four at its second, then ``1 - |n|^2``.
 
 The rows hold at the collocation points; between them the exported motion may come a little
-closer. :data:`NLP_EXTRA_MARGIN` is added to the problem's margin inside the NLP so that
-verification, which re-checks the exact distances at the export rate and between samples, finds
-the plan at least ``collision_margin`` clear.
+closer. The NLP keeps a slightly larger margin than the problem's (:func:`nlp_margin`), as the
+joint ranges are tightened by :data:`ocp.transcription.nlp.RANGE_MARGIN`, so that verification,
+which re-checks the exact distances at the export rate and between samples, finds the plan at
+least ``collision_margin`` clear. Measured: a planar3 with capsules on links 1 and 3, a 75 deg turn
+and a 20 mm margin planned at exactly 20 mm ended 19.989 mm apart between two collocation points.
 """
 
 from __future__ import annotations
@@ -65,13 +67,21 @@ from ocp.model.dynamics import momentum_model
 from ocp.model.reach import reachable_pairs
 from ocp.model.tree import Robot
 
-__all__ = ["Separation", "WorkingPairs", "separation_of", "checked_pairs", "plane_rows", "NLP_EXTRA_MARGIN",
+__all__ = ["Separation", "WorkingPairs", "separation_of", "checked_pairs", "plane_rows", "NLP_EXTRA_MARGIN", "NLP_EXTRA_FRACTION", "nlp_margin",
            "ROWS_PER_PAIR", "WORKING_DISTANCE", "GROWING_DISTANCE"]
 
 WORKING_DISTANCE = 0.20  # m beyond the margin: pairs closer than this along a warm start get planes (WorkingPairs)
 GROWING_DISTANCE = 0.05  # m beyond the margin: pairs closer than this along a solution join them (WorkingPairs)
 ROWS_PER_PAIR = 9   # per pair and plane: four at each end of its gap, |n| <= 1
-NLP_EXTRA_MARGIN = 0.0   # m, see the module docstring
+NLP_EXTRA_MARGIN = 1e-4   # m: the least extra clearance the NLP keeps (nlp_margin)
+NLP_EXTRA_FRACTION = 0.01  # of the margin: the extra clearance the NLP keeps beyond it, if more (nlp_margin)
+
+
+def nlp_margin(margin: float) -> float:
+    """The clearance (m) the NLP keeps for a problem margin ``margin``: ``margin`` plus the larger of
+    :data:`NLP_EXTRA_MARGIN` and :data:`NLP_EXTRA_FRACTION` of it (module docstring); 0 stays 0 plus
+    the least extra."""
+    return float(margin) + max(NLP_EXTRA_MARGIN, NLP_EXTRA_FRACTION * float(margin))
 
 
 def plane_rows(a0, a1, b0, b1, n, d, radius_a, radius_b, margin):
@@ -114,7 +124,7 @@ class Separation:
         The checked capsule pairs (``P``).
     margin : float
         Distance (m) the rows keep between capsules (the problem's margin plus
-        :data:`NLP_EXTRA_MARGIN`).
+        :func:`nlp_margin`).
     n_points : int
         Collocation points per interval (``ns + 1``).
     offset_bound : float
@@ -238,14 +248,14 @@ class Separation:
 
 def checked_pairs(robot: Robot, position_limits: np.ndarray, margin: float) -> CapsulePairs:
     """The capsule pairs that need planes: those of :func:`~ocp.model.collision.capsule_pairs` that
-    the joint ranges can bring within ``margin`` (plus :data:`NLP_EXTRA_MARGIN`), or that
+    the joint ranges can bring within ``margin`` (as the NLP keeps it, :func:`nlp_margin`), or that
     :func:`ocp.model.reach.reachable_pairs` cannot prove never do. The others hold the margin in
     every shape the NLP allows, so their rows could never be active (verification still checks
     every pair)."""
     pairs = capsule_pairs(robot)
     if len(pairs) == 0:
         return pairs
-    return pairs.select(reachable_pairs(robot, position_limits, margin + NLP_EXTRA_MARGIN).keep)
+    return pairs.select(reachable_pairs(robot, position_limits, nlp_margin(margin)).keep)
 
 
 def separation_of(robot: Robot, margin: float, n_points: int, pairs: CapsulePairs | None = None,
@@ -256,7 +266,7 @@ def separation_of(robot: Robot, margin: float, n_points: int, pairs: CapsulePair
     pairs = capsule_pairs(robot) if pairs is None else pairs
     if len(pairs) == 0:
         return None
-    return Separation(robot, pairs, float(margin) + NLP_EXTRA_MARGIN, int(n_points), _reach(robot), bool(end_is_point))
+    return Separation(robot, pairs, nlp_margin(margin), int(n_points), _reach(robot), bool(end_is_point))
 
 
 class WorkingPairs:
