@@ -30,7 +30,7 @@ start (multi-start takes loops instead). Measured: planar3-flip 18 cycles at 100
 12 at 100 % but 227 at 85 % (19x, a 2740 s start)."""
 
 
-@register("sinusoid", "the thesis's repeated sinusoids (section 2.2, baselines/sinusoid.py)")
+@register("sinusoid", "the thesis's repeated sinusoids (section 2.2, baselines/sinusoid.py)", fallback=1)
 def sinusoid_guess(request: Request) -> Guess:
     """Sinusoids turning ``request.turn``; :class:`ReorientError` when none turns the robot that way."""
     from baselines.sinusoid import plan_sinusoid  # the methods load when asked for, not when registered

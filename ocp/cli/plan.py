@@ -104,7 +104,8 @@ def add_parsers(sub) -> None:
 
 
 def _run_solve(args: argparse.Namespace) -> int:
-    from ocp.plan.io import write_result
+    from ocp.check.reachability import UnreachableError
+    from ocp.plan.io import write_refusal, write_result
     from ocp.solver.solve import SolverSettings, check_controller_exact, solve
     from ocp.warmstart import family_names
 
@@ -136,7 +137,11 @@ def _run_solve(args: argparse.Namespace) -> int:
         result, _ = solve_multistart(problem, settings, starts=args.starts, jobs=args.jobs, progress=progress,
                                      scheduler=args.scheduler)
     else:
-        result = solve(problem, settings, guess=warm, progress=progress)
+        try:
+            result = solve(problem, settings, guess=warm, progress=progress)
+        except UnreachableError as exc:   # answered before solving: the directory says why, exit 2
+            write_refusal(out, problem, exc, extra={"wall_time_s": time.perf_counter() - started})
+            raise
     summary = write_result(out, result, extra={"scenario": problem.name, "wall_time_s": time.perf_counter() - started})
     figures = standard_figures(result, out, problem.pointing, args.no_plots, joint_path=f"Joint path: {problem.name}",
                        problem=problem)

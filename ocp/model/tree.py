@@ -301,20 +301,26 @@ class Robot:
         return np.array([np.inf if joint.max_torque is None else joint.max_torque
                          for joint in self.joints], dtype=float)
 
-    def key(self) -> tuple[float, ...]:
-        """Every physical parameter and the tree structure, flattened: the identity used by caches."""
+    def key(self, geometry: bool = True) -> tuple[float, ...]:
+        """Every physical parameter and the tree structure, flattened: the identity used by caches.
+
+        ``geometry=False`` leaves out the collision capsules: the identity of the dynamics alone, for
+        caches of results that ignore self-collision (the fastest gait of a lower bound)."""
         values: list[float] = [float(self.n_links)]
         for link in self.links:
             values.append(link.mass)
             values.extend(link.inertia.ravel())
+            if not geometry:
+                continue
             values.append(float(len(link.capsules)))
             for cap in link.capsules:
                 values.extend((*cap.a, *cap.b, cap.radius))
         for joint in self.joints:
             values.extend((float(joint.parent), *joint.axis, *joint.at_parent, *joint.at_child))
-        values.append(float(len(self.allowed_collisions)))
-        for pair in self.allowed_collisions:
-            values.extend(map(float, pair))
+        if geometry:
+            values.append(float(len(self.allowed_collisions)))
+            for pair in self.allowed_collisions:
+                values.extend(map(float, pair))
         return tuple(map(float, values))
 
     def __eq__(self, other: object) -> bool:

@@ -31,7 +31,7 @@ from ocp.plan.result import Result
 
 __all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory",
            "TrajectoryFile", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
-           "write_robot_copy", "load_plan_robot"]
+           "write_robot_copy", "load_plan_robot", "write_refusal"]
 
 SCHEMA_VERSION = 2
 
@@ -267,3 +267,24 @@ def load_plan_robot(plan_dir: str | Path, summary: dict[str, Any]) -> Robot:
         return load_robot(summary["robot"])
     raise InputError("names no robot file that can be found (robot_file, robot_source, robot); "
                      "give the robot with --robot", source=str(plan_dir / "summary.json"), field="robot_file")
+
+
+def write_refusal(out_dir: str | Path, problem, error: Exception, extra: dict[str, Any] | None = None) -> dict[str, Any]:
+    """Write ``summary.json`` (and ``robot.toml``) of a request refused before solving, with the reason.
+
+    ``success`` is false, ``status`` is ``refused``, ``message`` is the one-line reason (the one the
+    command prints) and ``field`` the input it names; there is no trajectory. Returns what was written.
+    """
+    out = Path(out_dir)
+    if out.exists() and not out.is_dir():
+        raise InputError("exists and is not a directory; choose another --out", source=str(out))
+    out.mkdir(parents=True, exist_ok=True)
+    copy = write_robot_copy(out, problem.robot)
+    data = _clean({"schema_version": SCHEMA_VERSION, "method": "ocp", "robot": problem.robot.name,
+                   "scenario": problem.name, "success": False, "converged": False, "status": "refused",
+                   "message": str(error), "field": getattr(error, "field", None), "duration": None,
+                   "initial_quaternion": problem.initial_quaternion, "target_quaternion": problem.target_quaternion,
+                   "limits": problem.limits.to_dict(), "robot_file": copy, "robot_source": problem.robot.source,
+                   **(extra or {})})
+    (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
+    return data

@@ -385,9 +385,14 @@ def plan_bound(problem: ReorientationProblem, duration: float, progress: Progres
         estimate = problem.turn_angle / gait.rate
         seconds = min(estimate, duration)
         note = ("gait estimate: angle / fastest turn rate of a closed loop found by a local search"
+                + ("; the loops ignore self-collision (still a bound, a looser one)" if _has_capsules(problem) else "")
                 + ("" if estimate <= duration else "; this plan beats the gait found, so it is the estimate"))
         kind = ESTIMATE
     else:
         kind = CERTIFIED
     return {"lower_bound_s": seconds, "lower_bound_kind": kind, "optimality_gap": duration / seconds - 1.0,
             "lower_bound_note": note}
+
+
+def _has_capsules(problem: ReorientationProblem) -> bool:
+    return any(link.capsules for link in problem.robot.links)

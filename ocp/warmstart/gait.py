@@ -431,7 +431,8 @@ def _cache_key(problem: ReorientationProblem, u: np.ndarray, settings: GaitSetti
     from ocp.cache import cache_key
 
     lim = problem.limits
-    return cache_key(problem.robot.key(), lim.position.ravel(), lim.velocity, lim.acceleration, problem.joint_start,
+    # the search ignores self-collision: a robot's gait does not depend on its capsules
+    return cache_key(problem.robot.key(geometry=False), lim.position.ravel(), lim.velocity, lim.acceleration, problem.joint_start,
                      np.round(u, 12), repr((CACHE_VERSION, settings, constrain_axis)))
 
 

@@ -413,39 +413,55 @@ def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axi
 
 LOOP_CACHE_VERSION = 1
 
+WIDER_SEARCH = ((1, 12), (2, 12))
+"""``(harmonics, starts)`` of the wider searches (``Request.effort`` 1), in order, when the usual one
+(one harmonic, 4 starts) finds no loop turning the body toward the target: more random starts, then
+figure-eights too."""
+
 
 @lru_cache(maxsize=16)
 def _cached_search(robot: Robot, limits_key: bytes, theta0: tuple, axis_body: tuple, seed: int,
-                   margin: float | None = None) -> FourierLoop:
+                   margin: float | None = None, harmonics: int = 1, starts: int = 4) -> FourierLoop:
     """:func:`search_loop` toward positive turns (capsules ``margin`` apart when given), memoised in
     the process and on disk (:mod:`ocp.cache`): the other way round reuses it reversed, and a later
     run skips the search (it is deterministic)."""
     from ocp.cache import cache_key, load_json, save_json
 
     j = robot.n_joints
-    key = cache_key(robot.key(), np.frombuffer(limits_key), theta0, axis_body, repr((LOOP_CACHE_VERSION, seed, margin)))
+    search = (LOOP_CACHE_VERSION, seed, margin) + (() if (harmonics, starts) == (1, 4) else (harmonics, starts))
+    key = cache_key(robot.key(), np.frombuffer(limits_key), theta0, axis_body, repr(search))
     entry = load_json("loops", key)
     if entry is not None:
         return FourierLoop(np.array(entry["theta0"]), np.array(entry["a"]), np.array(entry["b"]), entry["omega"], 1,
                            entry["turn_per_loop"])
     lim = np.frombuffer(limits_key)
     limits = Limits(lim[:2 * j].reshape(j, 2).copy(), lim[2 * j:3 * j].copy(), lim[3 * j:].copy())
-    loop = search_loop(robot, limits, np.array(theta0), np.array(axis_body), 1.0, seed=seed, margin=margin)
+    loop = search_loop(robot, limits, np.array(theta0), np.array(axis_body), 1.0, harmonics, starts, seed, margin)
     save_json("loops", key, {"theta0": loop.theta0.tolist(), "a": loop.a.tolist(), "b": loop.b.tolist(),
                              "omega": loop.omega, "turn_per_loop": loop.turn_per_loop})
     return loop
 
 
-def searched_loop(problem, seed: int = 0) -> FourierLoop:
-    """The loop the ``loops`` family repeats for ``problem`` (one search, memoised)."""
+def searched_loop(problem, seed: int = 0, effort: int = 0) -> FourierLoop:
+    """The loop the ``loops`` family repeats for ``problem`` (one search, memoised); with ``effort`` 1,
+    the first of the :data:`WIDER_SEARCH` searches that finds one."""
     lim = problem.limits
     key = np.concatenate([lim.position.ravel(), lim.velocity, lim.acceleration]).tobytes()
     axis_body = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
-    return _cached_search(problem.robot, key, tuple(problem.joint_start), tuple(axis_body), seed,
-                          problem.collision_margin)
+    args = (problem.robot, key, tuple(problem.joint_start), tuple(axis_body), seed, problem.collision_margin)
+    if effort <= 0:
+        return _cached_search(*args)
+    for harmonics, starts in WIDER_SEARCH:
+        try:
+            return _cached_search(*args, harmonics, starts)
+        except ReorientError:
+            continue
+    raise ReorientError("no closed joint loop turns the body toward the target (also searched "
+                        + ", ".join(f"{starts} starts of {h} harmonic{'s' if h > 1 else ''}" for h, starts in WIDER_SEARCH)
+                        + ")")
 
 
-@register("loops", "repeated elliptic joint loops with the fastest turn rate (ocp/warmstart/loops.py)")
+@register("loops", "repeated elliptic joint loops with the fastest turn rate (ocp/warmstart/loops.py)", fallback=0)
 def loops_guess(request: Request) -> Guess:
     """Loops turning ``request.turn``; variant ``v`` adds ``v`` more, smaller loops.
 
@@ -454,7 +470,7 @@ def loops_guess(request: Request) -> Guess:
     """
     problem, turn = request.problem, request.turn
     lim = problem.limits
-    loop = searched_loop(problem, request.seed)
+    loop = searched_loop(problem, request.seed, request.effort)
     _, repeated, t, q, th, dth, ddth = plan_loops(problem.robot, lim, problem.initial_quaternion,
                                                   problem.turn_axis_world, turn, problem.joint_start,
                                                   seed=request.seed, loop=loop, extra_loops=request.variant)

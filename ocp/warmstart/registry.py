@@ -49,6 +49,9 @@ class Request:
         Seed of any randomised search.
     variant : int
         0 for the family's best guess; 1, 2, ... for different starts of a multi-start run.
+    effort : int
+        0 for the family's usual search; 1 for a wider one, asked for when the usual search found
+        nothing (:func:`make_guesses`: more starts, more harmonics; a family may ignore it).
     path : Path or None
         The trajectory file, for the ``file`` family.
     progress : callable or None
@@ -59,6 +62,7 @@ class Request:
     turn: float
     seed: int = 0
     variant: int = 0
+    effort: int = 0
     path: Path | None = None
     progress: Progress | None = None
 
@@ -79,6 +83,9 @@ class Family:
         Whether the guess depends on :attr:`Request.turn` (False: one guess whichever way).
     prefer : callable or None
         ``prefer(problem) -> bool``: whether ``auto`` should use this family for ``problem``.
+    fallback : int or None
+        Rank among the families ``auto`` falls back to when its choice finds nothing (lower first;
+        None: never a fallback, e.g. a file, or a method that takes minutes).
     """
 
     name: str
@@ -86,6 +93,7 @@ class Family:
     description: str
     both_ways: bool = True
     prefer: Callable[[ReorientationProblem], bool] | None = None
+    fallback: int | None = None
 
 
 _FAMILIES: dict[str, Family] = {}
@@ -93,10 +101,11 @@ _loaded = False
 
 
 def register(name: str, description: str, both_ways: bool = True,
-             prefer: Callable[[ReorientationProblem], bool] | None = None) -> Callable[[Callable[[Request], Guess]], Callable]:
+             prefer: Callable[[ReorientationProblem], bool] | None = None,
+             fallback: int | None = None) -> Callable[[Callable[[Request], Guess]], Callable]:
     """Decorator: register ``build(request) -> Guess`` as the family ``name`` (see :class:`Family`)."""
     def decorate(build: Callable[[Request], Guess]) -> Callable[[Request], Guess]:
-        _FAMILIES[name] = Family(name, build, description, both_ways, prefer)
+        _FAMILIES[name] = Family(name, build, description, both_ways, prefer, fallback)
         return build
     return decorate
 
@@ -209,21 +218,43 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
     elif name not in family_names():
         name, path = "file", Path(name)
     fam = family(name)
+    one_way = strategy == "auto" and (name == "loops" and parallel or problem.n_joints >= BIG_ROBOT_JOINTS)
+    found, failures = _build(fam, problem, seeds, one_way, 0, path, progress)
+    if not found and name != "file":
+        # nothing from the usual search: a wider search of the same family, then (with auto) the other
+        # families that offer themselves as fallbacks, in their rank order, until one turns the body
+        others = [f for f in _FAMILIES.values() if f.fallback is not None and f.name != name] if strategy == "auto" else []
+        for fallback, effort in [(fam, 1)] + [(f, 0) for f in sorted(others, key=lambda f: f.fallback)]:
+            found, more = _build(fallback, problem, seeds, one_way, effort, path, progress)
+            failures += more
+            if found:
+                if progress is not None:
+                    progress(f"warm start: {name} found nothing ({'; '.join(failures[:1])}); "
+                             f"{fallback.name}{' with a wider search' if fallback is fam else ''} did")
+                break
+    if not found:
+        raise ReorientError(f"the {name} warm start found nothing turning the body toward the target "
+                            f"({'; '.join(dict.fromkeys(failures))}); give a warm start trajectory "
+                            "(--warm-start FILE.csv)")
+    found.sort(key=lambda g: g.duration)
+    return found
+
+
+def _build(fam: Family, problem: ReorientationProblem, seeds: list[int], one_way: bool, effort: int,
+           path: Path | None, progress: Progress | None) -> tuple[list[Guess], list[str]]:
+    """``fam``'s guesses for every seed and way round (the shorter only with ``one_way``), and the
+    reasons of the requests that found nothing."""
     turns = ways_round(problem) if fam.both_ways else [problem.turn_angle]
-    if strategy == "auto" and (name == "loops" and parallel or problem.n_joints >= BIG_ROBOT_JOINTS):
+    if one_way:
         turns = sorted(turns, key=abs)[:1]
     found: list[Guess] = []
     failures = []
     for s in seeds:
         for turn in turns:
             try:
-                found.append(fam.build(Request(problem, turn, s, 0, path, progress)))
+                found.append(fam.build(Request(problem, turn, s, 0, effort, path, progress)))
             except ReorientError as exc:
                 if isinstance(exc, InputError):
                     raise
                 failures.append(str(exc))
-    if not found:
-        raise ReorientError(f"the {name} warm start found nothing turning the body toward the target "
-                            f"({'; '.join(failures)}); give a warm start trajectory (--warm-start FILE.csv)")
-    found.sort(key=lambda g: g.duration)
-    return found
+    return found, failures
