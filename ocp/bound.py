@@ -55,7 +55,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import Callable
 
 import casadi as ca
@@ -336,20 +336,24 @@ def lower_bound(problem: ReorientationProblem, progress: Progress | None = None,
     return _cached_certified(problem, cells, progress)
 
 
+def _bound_of(entry: dict) -> Bound:
+    """The certified bound of a cache entry (KeyError, TypeError or ValueError when it is not one)."""
+    seconds, rate, angle = (float(entry[name]) for name in ("seconds", "rate", "angle"))
+    if not isinstance(entry["detail"], dict) or math.isnan(seconds) or math.isnan(rate) or not math.isfinite(angle):
+        raise ValueError("not a bound")
+    return Bound(seconds=seconds, kind=CERTIFIED, rate=rate, angle=angle, detail=dict(entry["detail"]))
+
+
 def _cached_certified(problem: ReorientationProblem, cells: int, progress: Progress | None) -> Bound:
-    from ocp.cache import cache_key, load_json, save_json
+    from ocp.cache import cache_key, cached_json
 
     lim = problem.limits
     key = cache_key(problem.robot.key(), lim.position.ravel(), lim.velocity, problem.joint_start,
-                    problem.initial_quaternion, problem.target_quaternion, repr(("certified", 1, cells)))
-    entry = load_json("bounds", key)
-    if entry is not None:
-        return Bound(seconds=entry["seconds"], kind=CERTIFIED, rate=entry["rate"], angle=entry["angle"],
-                     detail={**entry["detail"], "cached": True})
-    bound = certified_bound(problem, cells=cells, progress=progress)
-    save_json("bounds", key, {"seconds": bound.seconds, "rate": bound.rate, "angle": bound.angle,
-                              "detail": bound.detail})
-    return bound
+                    problem.initial_quaternion, problem.target_quaternion, repr(("certified", 2, cells)))
+    bound, computed = cached_json(
+        "bounds", key, lambda: certified_bound(problem, cells=cells, progress=progress),
+        lambda b: {"seconds": b.seconds, "rate": b.rate, "angle": b.angle, "detail": b.detail}, _bound_of)
+    return bound if computed else replace(bound, detail={**bound.detail, "cached": True})
 
 
 SUMMARY_GAIT_MAX_JOINTS = 3

@@ -22,7 +22,10 @@ iterations, plans equal to only ~1e-5); Dask's workers run single-threaded BLAS 
 Pinning makes a task's result the same on every executor and on machines with any number of
 cores, and avoids oversubscribing the cores with ``jobs`` processes times BLAS threads. For the
 same reason local worker processes evaluate interpreted NLP derivatives on one thread
-(:data:`ocp.derivatives.EVAL_THREADS`; their values do not depend on the thread count).
+(:data:`ocp.derivatives.EVAL_THREADS`; their values do not depend on the thread count). What
+tasks read from the on-disk cache (searched loops, gaits, reach verdicts) is computed the same
+way by whichever process computes it, and used as read back (:mod:`ocp.cache`), so a result does
+not depend on which process, task or earlier run wrote an entry either.
 """
 
 from __future__ import annotations
@@ -71,10 +74,9 @@ class TaskDone:
 
 def _call(fn: Callable[[T], R], task: T) -> R | ReorientError:
     """Run one task where it lands, BLAS single-threaded; a deliberate failure is returned, not raised."""
-    import scipy.linalg  # noqa: F401  (loads scipy's BLAS, so that it is pinned too)
-    from threadpoolctl import threadpool_limits
+    from ocp.cache import one_blas_thread
 
-    with threadpool_limits(limits=1, user_api="blas"):
+    with one_blas_thread():
         try:
             return fn(task)
         except ReorientError as exc:

@@ -26,8 +26,8 @@ reports the re-simulated turn and off-axis angle.
 
 from __future__ import annotations
 
+import json
 import math
-import os
 import time
 from dataclasses import dataclass, field, replace
 from typing import Callable
@@ -423,7 +423,8 @@ def _package(problem, nlp: MultiPhaseNLP, phase: Phase, w: np.ndarray, sign: flo
                 elapsed_s=elapsed)
 
 
-CACHE_VERSION = 1  # bump when the search or the Gait fields change: old cache entries are then ignored
+CACHE_VERSION = 2  # bump when the search or the Gait fields change: old cache entries are then ignored
+# 2: searched with BLAS on one thread (ocp.cache); version 1 entries depend on the process that wrote them
 
 
 def _cache_key(problem: ReorientationProblem, u: np.ndarray, settings: GaitSettings, constrain_axis) -> str:
@@ -434,6 +435,35 @@ def _cache_key(problem: ReorientationProblem, u: np.ndarray, settings: GaitSetti
                      np.round(u, 12), repr((CACHE_VERSION, settings, constrain_axis)))
 
 
+def _gait_bytes(gait: Gait) -> bytes:
+    from ocp.cache import npz_bytes
+
+    meta = {"period": gait.period, "turn": gait.turn, "off_axis_deg": gait.off_axis_deg,
+            "axis_constrained": gait.axis_constrained, "intervals": gait.intervals, "degree": gait.degree,
+            "resimulated": gait.resimulated, "starts": list(gait.starts), "elapsed_s": gait.elapsed_s}
+    return npz_bytes(meta=json.dumps(meta), axis_body=gait.axis_body, holonomy=gait.holonomy, t=gait.t,
+                     theta=gait.theta, dtheta=gait.dtheta, ddtheta=gait.ddtheta, quaternion=gait.quaternion)
+
+
+def _gait_of(data: bytes, joints: int) -> Gait:
+    """The gait of a cache entry (one of :data:`ocp.cache.DAMAGED` when it is not one for ``joints`` joints)."""
+    from ocp.cache import npz_arrays
+
+    arrays = npz_arrays(data)
+    meta = json.loads(str(arrays["meta"]))
+    t = arrays["t"]
+    shapes = {"axis_body": (3,), "holonomy": (4,), "t": (len(t),), "quaternion": (len(t), 4),
+              **{name: (len(t), joints) for name in ("theta", "dtheta", "ddtheta")}}
+    if len(t) < 2 or any(arrays[name].shape != shape or arrays[name].dtype != float for name, shape in shapes.items()):
+        raise ValueError("not a gait of this robot")
+    return Gait(axis_body=arrays["axis_body"], period=float(meta["period"]), turn=float(meta["turn"]),
+                holonomy=arrays["holonomy"], off_axis_deg=float(meta["off_axis_deg"]),
+                axis_constrained=bool(meta["axis_constrained"]), t=t, theta=arrays["theta"],
+                dtheta=arrays["dtheta"], ddtheta=arrays["ddtheta"], quaternion=arrays["quaternion"],
+                intervals=int(meta["intervals"]), degree=int(meta["degree"]), resimulated=dict(meta["resimulated"]),
+                starts=tuple(meta["starts"]), elapsed_s=float(meta["elapsed_s"]))
+
+
 def cached_gait(problem: ReorientationProblem, axis_body: np.ndarray | None = None,
                 settings: GaitSettings | None = None, constrain_axis: bool | None = None,
                 progress: Progress | None = None, search: bool = True) -> Gait | None:
@@ -442,42 +472,17 @@ def cached_gait(problem: ReorientationProblem, axis_body: np.ndarray | None = No
     The key is a hash of the robot's parameters, the limits, the start shape, the axis and the
     settings. A cached gait is only ever a warm start or an estimate: every plan built on it is
     verified by re-simulation as usual. Delete the ``gaits`` folder of the cache to search again.
-    ``search=False``: None instead of a new search when the gait is not cached.
+    ``search=False``: None instead of a new search when the gait is not cached. A new search is
+    used as read back from its entry; a gait read from the cache has ``elapsed_s = 0``.
     """
-    import json
-
-    from ocp.cache import cache_path
+    from ocp.cache import cached
     from ocp.model.rotations import quat_to_matrix
 
     settings = settings or GaitSettings()
     if axis_body is None:
         axis_body = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
     u = np.asarray(axis_body, float) / np.linalg.norm(axis_body)
-    path = cache_path("gaits", _cache_key(problem, u, settings, constrain_axis), ".npz")
-    if path.is_file():
-        try:
-            with np.load(path, allow_pickle=False) as data:
-                meta = json.loads(str(data["meta"]))
-                return Gait(axis_body=data["axis_body"], period=float(meta["period"]), turn=float(meta["turn"]),
-                            holonomy=data["holonomy"], off_axis_deg=float(meta["off_axis_deg"]),
-                            axis_constrained=bool(meta["axis_constrained"]), t=data["t"], theta=data["theta"],
-                            dtheta=data["dtheta"], ddtheta=data["ddtheta"], quaternion=data["quaternion"],
-                            intervals=int(meta["intervals"]), degree=int(meta["degree"]),
-                            resimulated=meta["resimulated"], starts=tuple(meta["starts"]), elapsed_s=0.0)
-        except (OSError, KeyError, ValueError):
-            pass  # a damaged entry: search again and replace it
-    if not search:
-        return None
-    gait = fastest_gait(problem, u, settings, constrain_axis, progress)
-    meta = {"period": gait.period, "turn": gait.turn, "off_axis_deg": gait.off_axis_deg,
-            "axis_constrained": gait.axis_constrained, "intervals": gait.intervals, "degree": gait.degree,
-            "resimulated": gait.resimulated, "starts": list(gait.starts), "elapsed_s": gait.elapsed_s}
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f"{path.stem}.{os.getpid()}.tmp.npz")
-        np.savez(tmp, meta=json.dumps(meta), axis_body=gait.axis_body, holonomy=gait.holonomy, t=gait.t,
-                 theta=gait.theta, dtheta=gait.dtheta, ddtheta=gait.ddtheta, quaternion=gait.quaternion)
-        tmp.replace(path)  # atomic: parallel processes never read a half-written entry
-    except OSError:
-        pass  # a read-only cache only costs the search next time
-    return gait
+    gait, computed = cached("gaits", _cache_key(problem, u, settings, constrain_axis), ".npz",
+                            lambda: fastest_gait(problem, u, settings, constrain_axis, progress), _gait_bytes,
+                            lambda data: _gait_of(data, problem.n_joints), search)
+    return gait if gait is None or computed else replace(gait, elapsed_s=0.0)

@@ -176,7 +176,17 @@ def reachable_pairs(robot: Robot, position_limits: np.ndarray, margin: float, bu
         else _run(robot, pairs, limits, float(margin), int(budget))
 
 
-REACH_CACHE_VERSION = 1
+REACH_CACHE_VERSION = 2  # 2: computed with BLAS on one thread (ocp.cache)
+STATUSES = ("reachable", "clear", "undecided")
+
+
+def _reach_of(entry: dict, n_pairs: int) -> PairReach:
+    """The verdicts of a cache entry; ValueError when they are not ``n_pairs`` ones (another pair list)."""
+    status = tuple(entry["status"])
+    closest = np.array(entry["closest"], float)
+    if len(status) != n_pairs or not set(status) <= set(STATUSES) or closest.shape != (n_pairs,):
+        raise ValueError("not the verdicts of these pairs")
+    return PairReach(status, closest, int(entry["boxes"]))
 
 
 @lru_cache(maxsize=16)
@@ -185,15 +195,13 @@ def _reachable(robot: Robot, limits: tuple, margin: float, budget: int) -> PairR
     kind ``reach``): the search is deterministic (seeded) and takes 1.7 s on solo12. An entry only
     decides which pairs get planes; verification still checks every pair, so a stale one could
     fail a plan but never pass a colliding one."""
-    from ocp.cache import cache_key, load_json, save_json
+    from ocp.cache import cache_key, cached_json
 
     pairs = capsule_pairs(robot)
     key = cache_key(robot.key(), np.array(limits, float), margin, budget, float(REACH_CACHE_VERSION))
-    entry = load_json("reach", key)
-    if entry is not None and len(entry.get("status", ())) == len(pairs):
-        return PairReach(tuple(entry["status"]), np.array(entry["closest"], float), int(entry["boxes"]))
-    found = _run(robot, pairs, np.array(limits, float), margin, budget)
-    save_json("reach", key, {"status": list(found.status), "closest": found.closest.tolist(), "boxes": found.boxes})
+    found, _ = cached_json("reach", key, lambda: _run(robot, pairs, np.array(limits, float), margin, budget),
+                           lambda r: {"status": list(r.status), "closest": r.closest.tolist(), "boxes": r.boxes},
+                           lambda entry: _reach_of(entry, len(pairs)))
     return found
 
 

@@ -411,7 +411,23 @@ def plan_loops(robot: Robot, limits: Limits, initial_quaternion: np.ndarray, axi
     return found, loop, t, quat, theta, dtheta, ddtheta
 
 
-LOOP_CACHE_VERSION = 1
+LOOP_CACHE_VERSION = 2  # 2: searched with BLAS on one thread (ocp.cache); version 1 entries depend on who wrote them
+
+
+def _loop_entry(loop: FourierLoop) -> dict:
+    return {"theta0": loop.theta0.tolist(), "a": loop.a.tolist(), "b": loop.b.tolist(), "omega": loop.omega,
+            "turn_per_loop": loop.turn_per_loop}
+
+
+def _loop_of(entry: dict, theta0: np.ndarray) -> FourierLoop:
+    """The loop of a cache entry; ValueError when it is not one for ``theta0`` (j,)."""
+    start, a, b = (np.array(entry[name], float) for name in ("theta0", "a", "b"))
+    omega, turn = float(entry["omega"]), float(entry["turn_per_loop"])
+    if not (np.array_equal(start, theta0) and a.ndim == 2 and a.shape[0] >= 1 and a.shape[1] == len(theta0)
+            and b.shape == a.shape and np.all(np.isfinite(a)) and np.all(np.isfinite(b))
+            and math.isfinite(omega) and omega > 0 and math.isfinite(turn)):
+        raise ValueError("not a loop for this start shape")
+    return FourierLoop(start, a, b, omega, 1, turn)
 
 
 @lru_cache(maxsize=16)
@@ -419,20 +435,18 @@ def _cached_search(robot: Robot, limits_key: bytes, theta0: tuple, axis_body: tu
                    margin: float | None = None) -> FourierLoop:
     """:func:`search_loop` toward positive turns (capsules ``margin`` apart when given), memoised in
     the process and on disk (:mod:`ocp.cache`): the other way round reuses it reversed, and a later
-    run skips the search (it is deterministic)."""
-    from ocp.cache import cache_key, load_json, save_json
+    run skips the search (it is deterministic, BLAS on one thread). A new search is used as read
+    back from its entry, so every process starts from the same bits."""
+    from ocp.cache import cache_key, cached_json
 
     j = robot.n_joints
     key = cache_key(robot.key(), np.frombuffer(limits_key), theta0, axis_body, repr((LOOP_CACHE_VERSION, seed, margin)))
-    entry = load_json("loops", key)
-    if entry is not None:
-        return FourierLoop(np.array(entry["theta0"]), np.array(entry["a"]), np.array(entry["b"]), entry["omega"], 1,
-                           entry["turn_per_loop"])
     lim = np.frombuffer(limits_key)
     limits = Limits(lim[:2 * j].reshape(j, 2).copy(), lim[2 * j:3 * j].copy(), lim[3 * j:].copy())
-    loop = search_loop(robot, limits, np.array(theta0), np.array(axis_body), 1.0, seed=seed, margin=margin)
-    save_json("loops", key, {"theta0": loop.theta0.tolist(), "a": loop.a.tolist(), "b": loop.b.tolist(),
-                             "omega": loop.omega, "turn_per_loop": loop.turn_per_loop})
+    start = np.array(theta0, float)
+    loop, _ = cached_json("loops", key,
+                          lambda: search_loop(robot, limits, start, np.array(axis_body), 1.0, seed=seed, margin=margin),
+                          _loop_entry, lambda entry: _loop_of(entry, start))
     return loop
 
 
