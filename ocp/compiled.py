@@ -6,8 +6,11 @@ cache directory, named by a hash of its C source, the flags and the CasADi versi
 process (or sweep task) that needs the same functions loads it in milliseconds.
 
 Cache directory: ``$REORIENT_CACHE_DIR``, else ``$XDG_CACHE_HOME/reorient``, else
-``~/.cache/reorient``. Compiler: ``$CC``, else ``gcc``, else ``cc``. A library is written under a
-temporary name and renamed into place, so parallel processes never load a half-written file.
+``~/.cache/reorient``. Compiler: ``$CC``, else ``gcc``, else ``cc``. One process at a time
+compiles a library (:func:`ocp.cache.entry_lock`); the others wait and load it. A library is
+written under a temporary name and renamed into place, then its SHA-256 beside it
+(``reorient_<hash>.so.sha256``); it is loaded only when its bytes match that digest, so a
+truncated or half-copied file is compiled again, never loaded.
 """
 
 from __future__ import annotations
@@ -26,8 +29,8 @@ import casadi as ca
 
 from ocp.errors import InputError, ReorientError
 
-__all__ = ["cache_dir", "find_compiler", "compile_functions", "should_compile", "maybe_compiled", "CompiledLibrary",
-           "COMPILE_FLAGS"]
+__all__ = ["cache_dir", "find_compiler", "compile_functions", "library_complete", "should_compile", "maybe_compiled",
+           "CompiledLibrary", "COMPILE_FLAGS"]
 
 COMPILE_FLAGS = ("-O0", "-fPIC", "-shared")
 
@@ -88,23 +91,50 @@ def compile_functions(functions: Sequence[ca.Function], compiler: str | None = N
         gen.add(fn)
     source = gen.dump()
     digest = hashlib.sha256("\n".join([source, " ".join(flags), ca.__version__]).encode()).hexdigest()[:24]
-    folder = cache_dir()
-    path = folder / f"reorient_{digest}.so"
-    cached = path.exists()
+    path = cache_dir() / f"reorient_{digest}.so"
+    cached = library_complete(path)
     if not cached:
-        folder.mkdir(parents=True, exist_ok=True)
-        with tempfile.TemporaryDirectory(dir=folder) as tmp:
-            c_file = Path(tmp) / "functions.c"
-            c_file.write_text(source, encoding="utf-8")
-            so_tmp = Path(tmp) / "functions.so"
-            proc = subprocess.run([compiler, *flags, str(c_file), "-o", str(so_tmp), "-lm"],
-                                  capture_output=True, text=True)
-            if proc.returncode != 0:
-                last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
-                raise ReorientError(f"compiling the derivative functions failed: {last}")
-            os.replace(so_tmp, path)
+        from ocp.cache import entry_lock
+
+        with entry_lock(path):
+            cached = library_complete(path)     # compiled by the process that held the lock
+            if not cached:
+                _compile(compiler, flags, source, path)
     loaded = tuple(ca.external(fn.name(), str(path)) for fn in functions)
     return CompiledLibrary(functions=loaded, path=path, cached=cached, seconds=time.perf_counter() - started)
+
+
+def _digest_path(path: Path) -> Path:
+    return path.with_name(path.name + ".sha256")
+
+
+def library_complete(path: Path) -> bool:
+    """Whether the library ``path`` is there and its bytes match the digest written beside it."""
+    try:
+        return hashlib.sha256(path.read_bytes()).hexdigest() == _digest_path(path).read_text(encoding="ascii").strip()
+    except (OSError, ValueError):
+        return False
+
+
+def _compile(compiler: str, flags: Sequence[str], source: str, path: Path) -> None:
+    """Compile ``source`` into ``path`` (a private folder, then renamed into place) and write its digest."""
+    from ocp.cache import write_atomic
+
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with tempfile.TemporaryDirectory(dir=path.parent) as tmp:
+        c_file = Path(tmp) / "functions.c"
+        c_file.write_text(source, encoding="utf-8")
+        so_tmp = Path(tmp) / "functions.so"
+        proc = subprocess.run([compiler, *flags, str(c_file), "-o", str(so_tmp), "-lm"],
+                              capture_output=True, text=True)
+        if proc.returncode != 0:
+            last = (proc.stderr.strip().splitlines() or ["(no message)"])[-1]
+            raise ReorientError(f"compiling the derivative functions failed: {last}")
+        digest = hashlib.sha256(so_tmp.read_bytes()).hexdigest()
+        os.replace(so_tmp, path)
+    # the digest last: until it is there, readers take the library as missing (and wait on the lock);
+    # where it cannot be written, this process still loads the library it just made
+    write_atomic(_digest_path(path), digest.encode("ascii"))
 
 
 def should_compile(mode: str = "auto") -> bool:

@@ -1,27 +1,35 @@
-"""The on-disk cache (:mod:`ocp.cache`): an entry is the same bits whichever process computed it,
-with any BLAS thread count, and whether it was just computed or read back; a damaged entry
-(truncated, a key missing, an array of the wrong shape) is computed again and replaced; one
-process at a time computes an entry, and none waits forever."""
+"""The on-disk cache (:mod:`ocp.cache`, :mod:`ocp.compiled`): an entry is the same bits whichever
+process computed it, with any BLAS thread count, and whether it was just computed or read back;
+two processes racing on an empty cache plan the same as a third on the warm cache; a damaged
+entry (truncated, a key missing, an array of the wrong shape, a truncated library) is computed
+again and replaced; one process at a time computes an entry, and none waits forever."""
 
 from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
 import sys
 import threading
 import time
 from pathlib import Path
 
+import casadi as ca
 import numpy as np
 import pytest
 
+import ocp
 import ocp.cache as cache
 import ocp.gait as gait_module
 import ocp.model.reach as reach
 import ocp.warmstart.loops as loops
 from ocp.bound import CERTIFIED, Bound, _cached_certified
+from ocp.compiled import compile_functions, find_compiler, library_complete
 from ocp.scenario import load_scenario
 
+needs_cc = pytest.mark.skipif(find_compiler() is None, reason="no C compiler")
+ROOT = Path(ocp.__file__).resolve().parents[1]
 
 
 @pytest.fixture
@@ -39,6 +47,74 @@ def empty_cache(tmp_path, monkeypatch):
 def _leftovers(folder: Path) -> list[Path]:
     """Temporary files and folders that a finished write should not leave behind."""
     return [p for p in folder.rglob("*") if p.name.endswith(".tmp") or (p.is_dir() and p.name.startswith("tmp"))]
+
+
+# --------------------------------------------------------------------------------------------
+# Processes racing on an empty cache
+# --------------------------------------------------------------------------------------------
+
+# Screens multi-start's start 1 of planar3-flip (its loop search, seed 1, is the one whose last
+# bits the BLAS thread count changes: omega 3.5090251964 on one thread, 3.5090081069 on two)
+# on 40 intervals, with compiled derivatives: the loop cache, the compiled loop-turn function and
+# derivative library are all made by whichever process gets there first. "task": inside
+# run_tasks (BLAS on one thread); "plain": a direct call with two BLAS threads, as a script does.
+RACER = """
+import sys, time
+from pathlib import Path
+import numpy as np
+from ocp.executor import run_tasks
+from ocp.multistart import start_guess
+from ocp.scenario import load_scenario
+from ocp.solve import SolverSettings, screen
+
+def plan(_=None):
+    problem = load_scenario("planar3-flip")
+    return screen(problem, SolverSettings(nodes=40, max_refinements=0, compile="auto"), start_guess(problem, 1, 0))
+
+go, out, how = Path(sys.argv[1]), sys.argv[2], sys.argv[3]
+while not go.exists():      # start the work together with the other racer
+    time.sleep(0.01)
+s = run_tasks(plan, [0])[0] if how == "task" else plan()
+g = s.guess
+np.savez(out, t=g.t, theta=g.theta, dtheta=g.dtheta, ddtheta=g.ddtheta, quaternion=g.quaternion,
+         cost=s.cost, iterations=s.iterations)
+"""
+
+
+def _racer(tmp_path: Path, folder: Path, name: str, how: str, go: Path) -> tuple[subprocess.Popen, Path]:
+    env = {**os.environ, "REORIENT_CACHE_DIR": str(folder), "OPENBLAS_NUM_THREADS": "2",
+           "PYTHONPATH": os.pathsep.join([str(ROOT), os.environ.get("PYTHONPATH", "")])}
+    env.pop("REORIENT_COMPILE", None)
+    out = tmp_path / f"{name}.npz"
+    # cwd: not the checkout, whose ocp would come first on sys.path whatever PYTHONPATH says
+    proc = subprocess.Popen([sys.executable, "-c", RACER, str(go), str(out), how], env=env, cwd=tmp_path,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return proc, out
+
+
+def _wait(proc: subprocess.Popen) -> None:
+    _, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0, err[-2000:]
+
+
+@needs_cc
+def test_racing_processes_on_an_empty_cache_plan_as_on_a_warm_one(tmp_path):
+    folder = tmp_path / "cache"
+    go = tmp_path / "go"
+    racers = [_racer(tmp_path, folder, "task", "task", go), _racer(tmp_path, folder, "plain", "plain", go)]
+    go.touch()
+    for proc, _ in racers:
+        _wait(proc)
+    warm_proc, warm_out = _racer(tmp_path, folder, "warm", "plain", go)   # a later process, on the warm cache
+    _wait(warm_proc)
+    plans = {name: np.load(out) for name, out in [("task", racers[0][1]), ("plain", racers[1][1]), ("warm", warm_out)]}
+    for name, plan in plans.items():
+        for field in ("t", "theta", "dtheta", "ddtheta", "quaternion", "cost", "iterations"):
+            np.testing.assert_array_equal(plan[field], plans["task"][field], err_msg=f"{name}: {field}")
+    assert len(list((folder / "loops").glob("*.json"))) == 1
+    libraries = list(folder.glob("reorient_*.so"))
+    assert len(libraries) == 2 and all(library_complete(p) for p in libraries)   # loop turn, derivatives
+    assert not _leftovers(folder)
 
 
 # --------------------------------------------------------------------------------------------
@@ -169,6 +245,39 @@ def test_a_damaged_gait_entry_is_searched_again(empty_cache, monkeypatch, damage
     assert len(calls) == 2 and again.period == made.period
     np.testing.assert_array_equal(again.theta, made.theta)
     assert gait_module._gait_of(entry.read_bytes(), 2).period == 1.0     # replaced by a sound entry
+
+
+def _scaled(factor: float) -> ca.Function:
+    """A small function of its own library (no other test loads it: a library is mapped once per path)."""
+    x = ca.SX.sym("x", 3)
+    return ca.Function(f"cache_test_{str(factor).replace('.', '_')}", [x], [ca.sin(x) * factor + ca.dot(x, x)])
+
+
+@needs_cc
+@pytest.mark.parametrize("damage", ["truncated", "no digest"])
+def test_a_damaged_library_is_compiled_again_never_loaded(tmp_path, monkeypatch, damage):
+    fn = _scaled(1.0 + (damage == "no digest"))
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(tmp_path / "first"))
+    sound = compile_functions([fn])
+    assert not sound.cached and library_complete(sound.path)
+    # another cache folder holds a cut copy (as a copy or a disk that filled up would leave it):
+    # a different path, so it is not the library this process has already mapped
+    folder = tmp_path / "second"
+    folder.mkdir()
+    path = folder / sound.path.name
+    digest = sound.path.with_name(sound.path.name + ".sha256")
+    if damage == "truncated":
+        path.write_bytes(sound.path.read_bytes()[:sound.path.stat().st_size // 3])
+        (folder / digest.name).write_bytes(digest.read_bytes())
+    else:   # a library without its digest, as an interrupted write (or an older version) leaves it
+        path.write_bytes(sound.path.read_bytes())
+    monkeypatch.setenv("REORIENT_CACHE_DIR", str(folder))
+    again = compile_functions([fn])
+    assert not again.cached and again.path == path and library_complete(path)
+    assert path.stat().st_size == sound.path.stat().st_size
+    v = np.array([0.3, -0.2, 0.9])
+    np.testing.assert_array_equal(np.asarray(again.functions[0](v)), np.asarray(fn(v)))
+    assert compile_functions([fn]).cached and not _leftovers(folder)
 
 
 # --------------------------------------------------------------------------------------------
