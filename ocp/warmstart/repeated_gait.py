@@ -12,6 +12,7 @@ right, and a start that already lands the attitude for the rest-to-rest NLP. Var
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 
 from ocp.errors import InputError, ReorientError
@@ -65,7 +66,23 @@ def gait_guess(request: Request) -> Guess:
     """The gait plan turning ``request.turn`` (a :class:`ReorientError` when the turn is under two cycles)."""
     problem = request.problem
     gait = cached_gait(problem, constrain_axis=False, progress=request.progress)
+    _check_duration_bound(problem, gait, request.turn)
     plan = plan_gait(problem, gait, request.turn, GaitPlanSettings(shift=request.variant), progress=request.progress)
     if not plan.success:
         raise ReorientError(f"the gait transcription did not converge ({plan.status})")
     return replace(plan.to_guess(), plan=plan)
+
+
+def _check_duration_bound(problem, gait, turn: float) -> None:
+    """Refuse, before solving, a turn whose gait estimate (the turn over the fastest gait's rate, which
+    a rest-to-rest motion can only approach: :mod:`ocp.solver.bound`) is longer than the duration's
+    upper bound: the transcription would only run into that bound."""
+    from ocp.check.reachability import UnreachableError
+
+    hi = problem.duration_bounds[1]
+    estimate = abs(turn) / abs(gait.rate)
+    if estimate > hi:
+        raise UnreachableError(
+            f"too slow for the duration bound: the fastest joint loop found turns the body {math.degrees(abs(gait.rate)):.3g} "
+            f"deg/s about the target axis, so {math.degrees(abs(turn)):.4g} deg takes about {estimate:.4g} s, more than "
+            f"the {hi:g} s the duration allows; raise duration = [lo, hi] (or widen the joint limits)", field="duration")
