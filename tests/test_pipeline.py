@@ -11,6 +11,7 @@
 from __future__ import annotations
 
 import json
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -138,8 +139,7 @@ def test_a_family_that_finds_nothing_falls_back(monkeypatch):
             raise ReorientError("no closed joint loop turns the body toward the target")
         return loops.build(request)
 
-    monkeypatch.setitem(registry._FAMILIES, "loops", registry.Family("loops", usual_search_fails, loops.description,
-                                                                      loops.both_ways, loops.prefer, loops.fallback))
+    monkeypatch.setitem(registry._FAMILIES, "loops", replace(loops, build=usual_search_fails))
     lines = []
     guesses = make_guesses(problem, "auto", progress=lines.append)
     assert calls == [0, 1] and guesses[0].source.startswith("loops")
@@ -148,8 +148,7 @@ def test_a_family_that_finds_nothing_falls_back(monkeypatch):
     def never(request):
         raise ReorientError("no closed joint loop turns the body toward the target")
 
-    monkeypatch.setitem(registry._FAMILIES, "loops", registry.Family("loops", never, loops.description,
-                                                                      loops.both_ways, loops.prefer, loops.fallback))
+    monkeypatch.setitem(registry._FAMILIES, "loops", replace(loops, build=never))
     guesses = make_guesses(problem, "auto")
     fallbacks = sorted((f for f in registry._FAMILIES.values() if f.fallback is not None and f.name != "loops"),
                        key=lambda f: f.fallback)

@@ -476,7 +476,8 @@ def searched_loop(problem, seed: int = 0, effort: int = 0) -> FourierLoop:
                         + ")")
 
 
-@register("loops", "repeated elliptic joint loops with the fastest turn rate (ocp/warmstart/loops.py)", fallback=0)
+@register("loops", "repeated elliptic joint loops with the fastest turn rate (ocp/warmstart/loops.py)", fallback=0,
+          wider=True)
 def loops_guess(request: Request) -> Guess:
     """Loops turning ``request.turn``; variant ``v`` adds ``v`` more, smaller loops.
 

@@ -86,6 +86,9 @@ class Family:
     fallback : int or None
         Rank among the families ``auto`` falls back to when its choice finds nothing (lower first;
         None: never a fallback, e.g. a file, or a method that takes minutes).
+    wider : bool
+        Whether the family has a wider search (:attr:`Request.effort` 1) to try when its usual one
+        finds nothing.
     """
 
     name: str
@@ -94,6 +97,7 @@ class Family:
     both_ways: bool = True
     prefer: Callable[[ReorientationProblem], bool] | None = None
     fallback: int | None = None
+    wider: bool = False
 
 
 _FAMILIES: dict[str, Family] = {}
@@ -102,10 +106,10 @@ _loaded = False
 
 def register(name: str, description: str, both_ways: bool = True,
              prefer: Callable[[ReorientationProblem], bool] | None = None,
-             fallback: int | None = None) -> Callable[[Callable[[Request], Guess]], Callable]:
+             fallback: int | None = None, wider: bool = False) -> Callable[[Callable[[Request], Guess]], Callable]:
     """Decorator: register ``build(request) -> Guess`` as the family ``name`` (see :class:`Family`)."""
     def decorate(build: Callable[[Request], Guess]) -> Callable[[Request], Guess]:
-        _FAMILIES[name] = Family(name, build, description, both_ways, prefer, fallback)
+        _FAMILIES[name] = Family(name, build, description, both_ways, prefer, fallback, wider)
         return build
     return decorate
 
@@ -224,7 +228,8 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
         # nothing from the usual search: a wider search of the same family, then (with auto) the other
         # families that offer themselves as fallbacks, in their rank order, until one turns the body
         others = [f for f in _FAMILIES.values() if f.fallback is not None and f.name != name] if strategy == "auto" else []
-        for fallback, effort in [(fam, 1)] + [(f, 0) for f in sorted(others, key=lambda f: f.fallback)]:
+        wider = [(fam, 1)] if fam.wider else []
+        for fallback, effort in wider + [(f, 0) for f in sorted(others, key=lambda f: f.fallback)]:
             found, more = _build(fallback, problem, seeds, one_way, effort, path, progress)
             failures += more
             if found:

@@ -32,6 +32,14 @@ Measured (default settings): planar3-flip-limited needs 40 loops, gait 24.45 s a
 chains of ``reorient bench --scaling`` at most 4.8."""
 
 
+GAIT_PLAN_MAX_RATIO = 3.0
+"""A gait plan longer than this many times its estimate (the turn over the gait's rate) plus an entry
+and an exit cycle is no start: a poor local optimum of the gait transcription, whose controller-exact
+alignment would then cost one interval per export sample. Measured on a random 3-link chain
+(corpus chain03, 90 deg): the gait turns 0.221 rad/s (7.1 s for the turn), the transcription
+converged to T = 88.7 s, and its alignment (11,000 samples) did not finish in 15 minutes."""
+
+
 def gait_cycles(problem) -> float:
     """How many cycles of the problem's fastest gait the turn takes (cached gait search)."""
     return problem.turn_angle / cached_gait(problem, constrain_axis=False).turn
@@ -70,6 +78,10 @@ def gait_guess(request: Request) -> Guess:
     plan = plan_gait(problem, gait, request.turn, GaitPlanSettings(shift=request.variant), progress=request.progress)
     if not plan.success:
         raise ReorientError(f"the gait transcription did not converge ({plan.status})")
+    estimate = abs(request.turn) / abs(gait.rate)
+    if plan.duration > GAIT_PLAN_MAX_RATIO * (estimate + 2 * gait.period):
+        raise ReorientError(f"the gait transcription converged to T = {plan.duration:.4g} s, "
+                            f"{plan.duration / estimate:.3g} times its gait estimate {estimate:.3g} s (a poor local optimum)")
     return replace(plan.to_guess(), plan=plan)
 
 
