@@ -138,57 +138,208 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
         The verified plan (``result.success``), and the report: input checks, what was solved,
         deviation from the input, duration change, max jerk used.
     """
-    say = progress or (lambda line: None)
     started = time.perf_counter()
-    if traj.n_joints != robot.n_joints:
-        raise InputError(f"the trajectory has {traj.n_joints} joints but robot {robot.name} has {robot.n_joints}")
-    notes: list[str] = []
-    from_file = problem is None
-    if from_file:
-        problem = problem_from_trajectory(robot, traj)
-        notes.append("no scenario: smoothing keeps the input's own end attitude (its last row's quaternion) "
-                     "as the target")
-    else:
+    session = _Smoothing(robot, traj, problem, progress)
+    session.check_input()
+    session.declare(jerk_limit, settings)
+    result = session.plan()
+    result = session.keep_speed_limits(result)
+    # --- verify against the true limits, report ----------------------------------------------
+    result = dataclasses.replace(result, limits=session.limits, method="smooth",
+                                 params={**result.params, "smoothing_runs": session.runs})
+    result = verify(result, session.problem, session.settings.verify_settings)
+    return result, session.report(result, started)
+
+
+class _Smoothing:
+    """One smoothing of ``traj``, in named steps: the problem and the input's checks, the smoothing
+    problem, the solves from the input (widened when needed), the speed passes, the report.
+
+    Attributes
+    ----------
+    problem : ReorientationProblem
+        The problem smoothed to (robot replaced; duration, objective and control the problem's own).
+    base : ReorientationProblem
+        The smoothing problem: free duration, time and jerk objective, jerk control.
+    notes : list of str
+        The report's notes, in the order they arose.
+    runs : list of dict
+        One entry per IPOPT solve.
+    kept : bool
+        Whether the input keeps every limit (:meth:`check_input`).
+    nlp_limits : Limits
+        The limits of the last speed pass (:meth:`keep_speed_limits`).
+    """
+
+    def __init__(self, robot: Robot, traj: TrajectoryFile, problem: ReorientationProblem | None,
+                 progress: Progress | None) -> None:
+        self.robot, self.traj = robot, traj
+        self.progress = progress
+        self.say = progress or (lambda line: None)
+        if traj.n_joints != robot.n_joints:
+            raise InputError(f"the trajectory has {traj.n_joints} joints but robot {robot.name} has {robot.n_joints}")
+        self.notes: list[str] = []
+        self.runs: list[dict[str, Any]] = []
+        self.from_file = problem is None
+        self.problem = self._problem_of(problem)
+        self.limits = self.problem.limits
+        self.t_in = float(traj.t[-1] - traj.t[0])
+        if not self.t_in > 0:
+            raise InputError("the trajectory has zero duration")
+
+    def _problem_of(self, problem: ReorientationProblem | None) -> ReorientationProblem:
+        robot = self.robot
+        if problem is None:
+            self.notes.append("no scenario: smoothing keeps the input's own end attitude (its last row's "
+                              "quaternion) as the target")
+            return problem_from_trajectory(robot, self.traj)
         if problem.n_joints != robot.n_joints:
             raise InputError(f"the scenario has {problem.n_joints} joints but robot {robot.name} has "
                              f"{robot.n_joints}")
-        if problem.robot != robot:
-            problem = problem.replace(robot=robot)
-    limits = problem.limits
-    t_in = float(traj.t[-1] - traj.t[0])
-    if not t_in > 0:
-        raise InputError("the trajectory has zero duration")
+        return problem.replace(robot=robot) if problem.robot != robot else problem
 
     # --- the input, checked as it is ---------------------------------------------------------
-    excess_in = limit_excess(limits, traj.theta, traj.dtheta, traj.ddtheta)
-    kept = max(excess_in.values()) <= LIMIT_TOLERANCE
-    if not kept:
-        kind = max(excess_in, key=excess_in.get)
-        notes.append(f"the input breaks its {kind} limit by {100 * excess_in[kind]:.3g}%: the duration may grow "
-                     f"up to {LONGEST_FACTOR:g}x the input's")
-    start_gap_deg = float(attitude_error_deg(traj.quaternion[0], problem.initial_quaternion))
-    start_shape_gap = shape_error(traj.theta[0], problem.joint_start, problem.wrap)
-    end_gap_deg = float(attitude_error_deg(traj.quaternion[-1], problem.target_quaternion))
-    end_shape_gap = shape_error(traj.theta[-1], problem.joint_start, problem.wrap)
-    end_rate = float(np.max(np.abs(traj.dtheta[-1])))
-    if start_gap_deg > 1e-6 or start_shape_gap > 1e-6:
-        notes.append(f"the input starts {start_gap_deg:.4g} deg / {start_shape_gap:.3g} rad away from the problem's "
-                     "start; the plan starts at the problem's")
-    if end_shape_gap > 1e-6 or end_rate > 1e-6:
-        notes.append(f"the input ends {end_shape_gap:.3g} rad from the start shape at {end_rate:.3g} rad/s; the plan "
-                     "ends at rest in the start shape, so it must depart from the input near the end")
-    if end_gap_deg > 1e-3:
-        notes.append(f"the input's own attitude ends {end_gap_deg:.4g} deg from the target")
+    def check_input(self) -> None:
+        """The input's limit excess and how far it starts and ends from the problem's start and target."""
+        traj, problem, notes = self.traj, self.problem, self.notes
+        excess_in = limit_excess(self.limits, traj.theta, traj.dtheta, traj.ddtheta)
+        self.kept = max(excess_in.values()) <= LIMIT_TOLERANCE
+        if not self.kept:
+            kind = max(excess_in, key=excess_in.get)
+            notes.append(f"the input breaks its {kind} limit by {100 * excess_in[kind]:.3g}%: the duration may grow "
+                         f"up to {LONGEST_FACTOR:g}x the input's")
+        start_gap_deg = float(attitude_error_deg(traj.quaternion[0], problem.initial_quaternion))
+        start_shape_gap = shape_error(traj.theta[0], problem.joint_start, problem.wrap)
+        end_gap_deg = float(attitude_error_deg(traj.quaternion[-1], problem.target_quaternion))
+        end_shape_gap = shape_error(traj.theta[-1], problem.joint_start, problem.wrap)
+        end_rate = float(np.max(np.abs(traj.dtheta[-1])))
+        if start_gap_deg > 1e-6 or start_shape_gap > 1e-6:
+            notes.append(f"the input starts {start_gap_deg:.4g} deg / {start_shape_gap:.3g} rad away from the "
+                         "problem's start; the plan starts at the problem's")
+        if end_shape_gap > 1e-6 or end_rate > 1e-6:
+            notes.append(f"the input ends {end_shape_gap:.3g} rad from the start shape at {end_rate:.3g} rad/s; the "
+                         "plan ends at rest in the start shape, so it must depart from the input near the end")
+        if end_gap_deg > 1e-3:
+            notes.append(f"the input's own attitude ends {end_gap_deg:.4g} deg from the target")
+        self.input = {"duration": self.t_in, "samples": len(traj.t), "keeps_limits": self.kept,
+                      "limit_excess": excess_in, "start_gap_deg": start_gap_deg,
+                      "start_shape_gap_rad": start_shape_gap, "end_gap_to_target_deg": end_gap_deg,
+                      "end_shape_gap_rad": end_shape_gap, "end_rate_rad_s": end_rate}
 
     # --- the smoothing problem ---------------------------------------------------------------
-    jl = _default_jerk_limit(limits) if jerk_limit is None else jerk_limit
-    jl = np.broadcast_to(np.asarray(jl, float), (robot.n_joints,)).copy()
-    if np.any(~(jl > 0)) or not np.all(np.isfinite(jl)):
-        raise InputError(f"the jerk limit must be a positive number (got {jl.tolist()})", field="jerk_limit")
-    lo = SHORTEST_FRACTION * t_in
-    hi = t_in if kept else LONGEST_FACTOR * t_in
-    objective = {"time": 1.0, "jerk": JERK_WEIGHT}
-    base = problem.replace(duration=(lo, hi), objective=objective, control="jerk", jerk_limit=jl)
+    def declare(self, jerk_limit: float | np.ndarray | None, settings: SolverSettings | None) -> None:
+        """The smoothing problem (:attr:`base`), the settings it is solved with, the input as a warm start."""
+        t_in, traj = self.t_in, self.traj
+        jl = _default_jerk_limit(self.limits) if jerk_limit is None else jerk_limit
+        jl = np.broadcast_to(np.asarray(jl, float), (self.robot.n_joints,)).copy()
+        if np.any(~(jl > 0)) or not np.all(np.isfinite(jl)):
+            raise InputError(f"the jerk limit must be a positive number (got {jl.tolist()})", field="jerk_limit")
+        self.jerk_limit = jl
+        self.shortest = SHORTEST_FRACTION * t_in
+        hi = t_in if self.kept else LONGEST_FACTOR * t_in
+        self.objective = {"time": 1.0, "jerk": JERK_WEIGHT}
+        self.base = self.problem.replace(duration=(self.shortest, hi), objective=self.objective, control="jerk",
+                                         jerk_limit=jl)
+        self.settings = _smoothing_settings(settings, t_in)
+        self.file_guess = guess_from_arrays(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta,
+                                            "the input trajectory")
+
+    def attempt(self, prob: ReorientationProblem, guess: Guess, label: str, nodes: int | None = None,
+                stage: bool = False) -> Result:
+        """One solve of ``prob`` from ``guess``, recorded in :attr:`runs`."""
+        settings = self.settings
+        s = settings if nodes is None else dataclasses.replace(settings, nodes=nodes)
+        if stage:  # a warm start for the jerk-controlled plan only: no export of its own
+            s = dataclasses.replace(s, controller_exact=False, interpolation="cubic")
+        self.say(f"{label}: control {prob.control}, duration in [{prob.duration_bounds[0]:.4g}, "
+                 f"{prob.duration_bounds[1]:.4g}] s, {s.nodes} intervals")
+        t0 = time.perf_counter()
+        res = solve(prob, s, guess=guess, progress=self.progress)
+        self.runs.append({"stage": label, "control": prob.control, "duration_bounds": list(prob.duration_bounds),
+                          "converged": res.converged, "status": res.status, "duration": res.duration,
+                          "iterations": res.iterations, "nodes": res.params.get("nodes"),
+                          "time_s": time.perf_counter() - t0})
+        return res
+
+    def from_input(self, prob: ReorientationProblem, label: str, may_widen: bool) -> Result:
+        """``prob`` from the input; else in two stages, acceleration control first."""
+        res = self.attempt(prob, self.file_guess, label)
+        if res.converged or (may_widen and res.status == "Infeasible_Problem_Detected"):
+            return res  # infeasible within the input's duration: the caller widens it first
+        self.say(f"{label}: {res.message}; trying two stages (acceleration control first)")
+        acc_prob = prob.replace(control="acceleration", jerk_limit=None, objective={"time": 1.0, "acceleration": 1e-6})
+        first = self.attempt(acc_prob, self.file_guess, f"{label}, stage 1", stage=True)
+        if not first.converged:
+            return res
+        second = self.attempt(prob, _guess_of(first, "stage 1 (acceleration control)"), f"{label}, stage 2")
+        return second if second.converged else res
+
+    def plan(self) -> Result:
+        """The smoothing problem from the input; when the input keeps its limits and no motion is found
+        within its duration, again with up to :data:`LONGEST_FACTOR` times it."""
+        result = self.from_input(self.base, "jerk control from the input", may_widen=self.kept)
+        self.widened = False
+        if not result.converged and self.kept:
+            self.widened = True
+            self.notes.append(f"no jerk-limited motion found within the input's duration ({self.t_in:.4g} s): "
+                              f"allowed up to {LONGEST_FACTOR:g}x")
+            self.base = self.base.replace(duration=(self.shortest, LONGEST_FACTOR * self.t_in))
+            result = self.from_input(self.base, "jerk control, longer duration allowed", may_widen=False)
+        return result
+
+    # --- speed limits between collocation points ---------------------------------------------
+    def keep_speed_limits(self, result: Result) -> Result:
+        """Re-solved with tighter NLP speed limits while its rates overshoot them between collocation points."""
+        limits = self.limits
+        self.nlp_limits, self.passes = limits, 0
+        while result.converged and self.passes < MAX_SPEED_PASSES:
+            vmax = np.max(np.abs(result.dtheta), axis=0)
+            over = np.isfinite(limits.velocity) & (vmax > limits.velocity * (1 + LIMIT_TOLERANCE))
+            if not np.any(over):
+                break
+            self.passes += 1
+            factor = np.where(over, limits.velocity / np.maximum(vmax, 1e-300) * (1 - SPEED_SLACK), 1.0)
+            prev = self.nlp_limits
+            self.nlp_limits = Limits(prev.position, prev.velocity * factor, prev.acceleration, prev.torque)
+            worst = float(np.max(vmax[over] / limits.velocity[over] - 1))
+            self.say(f"speed overshoots its limit by {100 * worst:.3g}% between collocation points: tightening the "
+                     f"NLP's speed limits (pass {self.passes})")
+            retry = self.attempt(self.base.replace(limits=self.nlp_limits), _guess_of(result, "previous pass"),
+                                 f"speed pass {self.passes}", nodes=result.params.get("nodes"))
+            if not retry.converged:
+                break
+            result = retry
+        return result
+
+    def report(self, result: Result, started: float) -> dict[str, Any]:
+        """How far the verified ``result`` moved from the input, what was solved, and the notes."""
+        traj, t_in = self.traj, self.t_in
+        dev = deviation(traj.t, traj.theta, result.t, result.theta)
+        return {
+            "input": {**self.input, "max_jerk_rad_s3": _max_jerk(traj.t, traj.ddtheta).tolist()},
+            "target_from": "file (last row's quaternion)" if self.from_file else f"scenario {self.problem.name}",
+            "jerk_limit": self.jerk_limit.tolist(),
+            "objective_weights": self.objective,
+            "duration_bounds": list(self.base.duration_bounds),
+            "duration_widened": self.widened,
+            "duration_in": t_in,
+            "duration_out": result.duration,
+            "duration_change_s": result.duration - t_in,
+            "duration_ratio": result.duration / t_in,
+            "deviation": dev,
+            "max_jerk_rad_s3": _jerk_used(result, self.robot.n_joints).tolist(),
+            "acceleration_start_end": [float(np.max(np.abs(result.ddtheta[0]))),
+                                       float(np.max(np.abs(result.ddtheta[-1])))],
+            "speed_passes": self.passes,
+            "nlp_speed_limits": self.nlp_limits.velocity.tolist(),
+            "runs": self.runs,
+            "notes": self.notes,
+            "wall_time_s": time.perf_counter() - started,
+        }
+
+
+def _smoothing_settings(settings: SolverSettings | None, t_in: float) -> SolverSettings:
+    """``settings`` (default quintic interpolation), refusing linear, with the mesh from the input's duration."""
     settings = settings or SolverSettings(interpolation="quintic")
     if settings.interpolation == "linear" and settings.controller_exact:
         raise InputError("a smoothed plan is C2 (jerk control), which linear rate interpolation cannot follow exactly; "
@@ -196,96 +347,14 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     if settings.nodes is None:
         nodes = int(np.clip(math.ceil(t_in / MESH_INTERVAL_S), MIN_NODES, MAX_NODES))
         settings = dataclasses.replace(settings, nodes=nodes)
-    file_guess = guess_from_arrays(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta, "the input trajectory")
-    runs: list[dict[str, Any]] = []
+    return settings
 
-    def attempt(prob: ReorientationProblem, guess: Guess, label: str, nodes: int | None = None,
-                stage: bool = False) -> Result:
-        s = settings if nodes is None else dataclasses.replace(settings, nodes=nodes)
-        if stage:  # a warm start for the jerk-controlled plan only: no export of its own
-            s = dataclasses.replace(s, controller_exact=False, interpolation="cubic")
-        say(f"{label}: control {prob.control}, duration in [{prob.duration_bounds[0]:.4g}, "
-            f"{prob.duration_bounds[1]:.4g}] s, {s.nodes} intervals")
-        t0 = time.perf_counter()
-        res = solve(prob, s, guess=guess, progress=progress)
-        runs.append({"stage": label, "control": prob.control, "duration_bounds": list(prob.duration_bounds),
-                     "converged": res.converged, "status": res.status, "duration": res.duration,
-                     "iterations": res.iterations, "nodes": res.params.get("nodes"),
-                     "time_s": time.perf_counter() - t0})
-        return res
 
-    def from_input(prob: ReorientationProblem, label: str, may_widen: bool) -> Result:
-        res = attempt(prob, file_guess, label)
-        if res.converged or (may_widen and res.status == "Infeasible_Problem_Detected"):
-            return res  # infeasible within the input's duration: the caller widens it first
-        say(f"{label}: {res.message}; trying two stages (acceleration control first)")
-        acc_prob = prob.replace(control="acceleration", jerk_limit=None, objective={"time": 1.0, "acceleration": 1e-6})
-        first = attempt(acc_prob, file_guess, f"{label}, stage 1", stage=True)
-        if not first.converged:
-            return res
-        second = attempt(prob, _guess_of(first, "stage 1 (acceleration control)"), f"{label}, stage 2")
-        return second if second.converged else res
+def _max_jerk(t: np.ndarray, ddtheta: np.ndarray) -> np.ndarray:
+    """Per joint max |jerk| (j,) of samples, by finite differences of the accelerations."""
+    return np.max(np.abs(np.diff(ddtheta, axis=0)) / np.diff(t)[:, None], axis=0)
 
-    result = from_input(base, "jerk control from the input", may_widen=kept)
-    widened = False
-    if not result.converged and kept:
-        widened = True
-        notes.append(f"no jerk-limited motion found within the input's duration ({t_in:.4g} s): allowed up to "
-                     f"{LONGEST_FACTOR:g}x")
-        base = base.replace(duration=(lo, LONGEST_FACTOR * t_in))
-        result = from_input(base, "jerk control, longer duration allowed", may_widen=False)
 
-    # --- speed limits between collocation points ---------------------------------------------
-    nlp_limits = limits
-    passes = 0
-    while result.converged and passes < MAX_SPEED_PASSES:
-        vmax = np.max(np.abs(result.dtheta), axis=0)
-        over = np.isfinite(limits.velocity) & (vmax > limits.velocity * (1 + LIMIT_TOLERANCE))
-        if not np.any(over):
-            break
-        passes += 1
-        factor = np.where(over, limits.velocity / np.maximum(vmax, 1e-300) * (1 - SPEED_SLACK), 1.0)
-        nlp_limits = Limits(nlp_limits.position, nlp_limits.velocity * factor, nlp_limits.acceleration,
-                            nlp_limits.torque)
-        worst = float(np.max(vmax[over] / limits.velocity[over] - 1))
-        say(f"speed overshoots its limit by {100 * worst:.3g}% between collocation points: tightening the NLP's "
-            f"speed limits (pass {passes})")
-        retry = attempt(base.replace(limits=nlp_limits), _guess_of(result, "previous pass"), f"speed pass {passes}",
-                        nodes=result.params.get("nodes"))
-        if not retry.converged:
-            break
-        result = retry
-
-    # --- verify against the true limits, report ----------------------------------------------
-    result = dataclasses.replace(result, limits=limits, method="smooth",
-                                 params={**result.params, "smoothing_runs": runs})
-    result = verify(result, problem, settings.verify_settings)
-    dev = deviation(traj.t, traj.theta, result.t, result.theta)
-    dt = np.diff(result.t)
-    jerk_used = np.max(np.abs(np.diff(result.ddtheta, axis=0)) / dt[:, None], axis=0) if len(dt) else np.zeros(robot.n_joints)
-    report: dict[str, Any] = {
-        "input": {"duration": t_in, "samples": len(traj.t), "keeps_limits": kept, "limit_excess": excess_in,
-                  "start_gap_deg": start_gap_deg, "start_shape_gap_rad": start_shape_gap,
-                  "end_gap_to_target_deg": end_gap_deg, "end_shape_gap_rad": end_shape_gap,
-                  "end_rate_rad_s": end_rate,
-                  "max_jerk_rad_s3": (np.max(np.abs(np.diff(traj.ddtheta, axis=0)) / np.diff(traj.t)[:, None], axis=0)
-                                      .tolist())},
-        "target_from": "file (last row's quaternion)" if from_file else f"scenario {problem.name}",
-        "jerk_limit": jl.tolist(),
-        "objective_weights": objective,
-        "duration_bounds": list(base.duration_bounds),
-        "duration_widened": widened,
-        "duration_in": t_in,
-        "duration_out": result.duration,
-        "duration_change_s": result.duration - t_in,
-        "duration_ratio": result.duration / t_in,
-        "deviation": dev,
-        "max_jerk_rad_s3": jerk_used.tolist(),
-        "acceleration_start_end": [float(np.max(np.abs(result.ddtheta[0]))), float(np.max(np.abs(result.ddtheta[-1])))],
-        "speed_passes": passes,
-        "nlp_speed_limits": nlp_limits.velocity.tolist(),
-        "runs": runs,
-        "notes": notes,
-        "wall_time_s": time.perf_counter() - started,
-    }
-    return result, report
+def _jerk_used(result: Result, n_joints: int) -> np.ndarray:
+    """:func:`_max_jerk` of the plan's samples; zero when it has a single sample."""
+    return _max_jerk(result.t, result.ddtheta) if len(result.t) > 1 else np.zeros(n_joints)
