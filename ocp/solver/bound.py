@@ -184,7 +184,6 @@ def certified_bound(problem: ReorientationProblem, cells: int = 64, progress: Pr
     ReorientError
         When HiGHS does not solve the LP.
     """
-    from scipy import sparse
     from scipy.optimize import linprog
 
     from ocp.errors import ReorientError
@@ -194,125 +193,178 @@ def certified_bound(problem: ReorientationProblem, cells: int = 64, progress: Pr
     u = check_certified_applies(problem)
     if not (isinstance(cells, int) and cells >= 4):
         raise InputError(f"needs an integer >= 4 (got {cells!r})", field="cells")
-    robot = problem.robot
-    v1, v2 = (float(v) for v in problem.limits.velocity)
-    box, periodic = joint_box(problem)
-    n1 = n2 = cells
-    x = np.linspace(box[0, 0], box[0, 1], n1 + 1)
-    y = np.linspace(box[1, 0], box[1, 1], n2 + 1)
-    h1, h2 = x[1] - x[0], y[1] - y[0]
-    _, conn_sym, conn = _connection(robot, u)
-    theta_sym = ca.SX.sym("th", 2)
-    a_u = ca.Function("a_u", [theta_sym], [ca.mtimes(ca.DM(u).T, conn(theta_sym))])     # (1, 2)
-
-    def line_integrals(along: int, lines: np.ndarray, fixed: np.ndarray, nodes: int = 8) -> np.ndarray:
-        gx, gw = np.polynomial.legendre.leggauss(nodes)
-        a, b = lines[:-1], lines[1:]
-        pts = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * gx[None, :]            # (S, q)
-        th = np.empty((2, pts.size * len(fixed)))
-        th[along] = np.repeat(pts.ravel()[:, None], len(fixed), axis=1).ravel()
-        th[1 - along] = np.tile(fixed, pts.size)
-        # a_u maps to (1, 2 M): columns A_1(p), A_2(p) point after point
-        comp = np.asarray(a_u.map(th.shape[1])(th)).reshape(2, -1, order="F")[along]
-        comp = comp.reshape(pts.shape[0], pts.shape[1], len(fixed))
-        return np.einsum("sqf,q->sf", comp, gw) * (0.5 * (b - a))[:, None]             # (S, F)
-
-    bottom_top = line_integrals(0, x, y)      # (n1, n2 + 1): int A_1 dtheta_1 along theta2 = y[k]
-    left_right = line_integrals(1, y, x).T    # (n1 + 1, n2): int A_2 dtheta_2 along theta1 = x[i]
-    # counterclockwise circulation = integral of F over each cell (Green)
-    flux = bottom_top[:, :-1] + left_right[1:, :] - bottom_top[:, 1:] - left_right[:-1, :]   # (n1, n2)
-
-    # F - F_cell on each cell: its linear part (least squares on a 5 x 5 sub-grid, centred on the
-    # cell) and the remainder (its largest sampled value plus a Lipschitz margin)
-    sub = 4
-    fx = np.linspace(box[0, 0], box[0, 1], sub * n1 + 1)
-    fy = np.linspace(box[1, 0], box[1, 1], sub * n2 + 1)
-    g1, g2 = np.meshgrid(fx, fy, indexing="ij")
-    fun = curvature_function(robot, u)
-    f_all, grad_all = fun.map(g1.size)(np.vstack([g1.ravel(), g2.ravel()]))
-    f_val = np.asarray(f_all).reshape(g1.shape)
-    grad = np.asarray(grad_all).reshape(2, *g1.shape)
-    mean = flux / (h1 * h2)
-    offsets = np.arange(sub + 1) / sub - 0.5                       # sub-grid points about the centre, in cells
-    d1, d2 = np.meshgrid(offsets * h1, offsets * h2, indexing="ij")
-    samples = np.stack([f_val[a:a + sub * n1:sub, b:b + sub * n2:sub][:n1, :n2]
-                        for a in range(sub + 1) for b in range(sub + 1)])        # (25, n1, n2)
-    grads = np.stack([grad[:, a:a + sub * n1:sub, b:b + sub * n2:sub][:, :n1, :n2]
-                      for a in range(sub + 1) for b in range(sub + 1)])          # (25, 2, n1, n2)
-    basis = np.column_stack([d1.ravel(), d2.ravel()])                            # (25, 2), zero mean
-    slope = np.linalg.lstsq(basis, (samples - mean).reshape(len(basis), -1), rcond=None)[0].reshape(2, n1, n2)
-    linear = np.einsum("pc,cik->pik", basis, slope)
-    rest = np.max(np.abs(samples - mean - linear), axis=0)
-    rest_grad = np.max(np.abs(grads - slope[None]).sum(axis=1), axis=0)
-    m_rest = rest + rest_grad * 0.5 * max(h1, h2) / sub
-    # the linear part g . (theta - c) is the divergence of (g_1 ((theta_1 - c_1)^2 - h_1^2 / 4) / 2,
-    # g_2 (...) / 2), zero on the cell's faces and at most |g| h^2 / 8; the rest as described above
-    penalty = (v2 * np.abs(slope[0]) * h1 ** 2 + v1 * np.abs(slope[1]) * h2 ** 2) / 8 + \
-        m_rest * min(v2 * h1 + v1 * h2 / 2, v2 * h1 / 2 + v1 * h2)
-
-    # variables: s1 on faces across theta1 (n1 + 1 - p1, n2), s2 across theta2 (n1, n2 + 1 - p2),
-    # per-cell maxima m1, m2 (n1 n2 each), and t
-    p1, p2 = int(periodic[0]), int(periodic[1])
-    f1 = (n1 + 1 - p1) * n2
-    f2 = n1 * (n2 + 1 - p2)
-    nc = n1 * n2
-    n_var = f1 + f2 + 2 * nc + 1
-    ii, kk = np.meshgrid(np.arange(n1), np.arange(n2), indexing="ij")
-    cell = (ii * n2 + kk).ravel()
-
-    def s1(i, k):
-        return ((i % (n1 + 1 - p1)) * n2 + k).ravel() if p1 else (i * n2 + k).ravel()
-
-    def s2(i, k):
-        return (f1 + i * (n2 + 1 - p2) + (k % (n2 + 1 - p2))).ravel() if p2 else (f1 + i * (n2 + 1) + k).ravel()
-
-    left, right = s1(ii, kk), s1(ii + 1, kk)
-    down, up = s2(ii, kk), s2(ii, kk + 1)
-    m1 = f1 + f2 + cell
-    m2 = f1 + f2 + nc + cell
-    t_var = n_var - 1
-    # equalities: h2 (s1_right - s1_left) + h1 (s2_up - s2_down) = flux
-    rows = np.repeat(cell, 4)
-    cols = np.column_stack([right, left, up, down]).ravel()
-    vals = np.tile([h2, -h2, h1, -h1], nc)
-    a_eq = sparse.coo_matrix((vals, (rows, cols)), shape=(nc, n_var)).tocsr()
-    b_eq = flux.ravel()
-    # inequalities: +-s - m <= 0 for the cell's two faces per direction; v2 m1 + v1 m2 - t <= -penalty
-    r, c, v = [], [], []
-    row = 0
-    for face, m in ((left, m1), (right, m1), (down, m2), (up, m2)):
-        for sign in (1.0, -1.0):
-            idx = row + np.arange(nc)
-            r += [idx, idx]
-            c += [face, m]
-            v += [np.full(nc, sign), np.full(nc, -1.0)]
-            row += nc
-    idx = row + np.arange(nc)
-    r += [idx, idx, idx]
-    c += [m1, m2, np.full(nc, t_var)]
-    v += [np.full(nc, v2), np.full(nc, v1), np.full(nc, -1.0)]
-    row += nc
-    a_ub = sparse.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))), shape=(row, n_var)).tocsr()
-    b_ub = np.concatenate([np.zeros(row - nc), -penalty.ravel()])
-    cost = np.zeros(n_var)
-    cost[t_var] = 1.0
-    bounds = [(None, None)] * (f1 + f2) + [(0, None)] * (2 * nc + 1)
-    say(f"certified bound: LP on {n1} x {n2} cells ({n_var} variables, {row + nc} rows)")
+    lp = _BoundLP(problem, u, cells)
+    flux = lp.cell_fluxes()
+    penalty = lp.cell_penalty(flux)
+    a_eq, b_eq = lp.equalities(flux)
+    a_ub, b_ub = lp.inequalities(penalty)
+    cost = np.zeros(lp.n_var)
+    cost[lp.t_var] = 1.0
+    bounds = [(None, None)] * (lp.f1 + lp.f2) + [(0, None)] * (2 * lp.nc + 1)
+    say(f"certified bound: LP on {lp.n1} x {lp.n2} cells ({lp.n_var} variables, {a_ub.shape[0] + lp.nc} rows)")
     res = linprog(cost, A_ub=a_ub, b_ub=b_ub, A_eq=a_eq, b_eq=b_eq, bounds=bounds, method="highs-ipm")
     if res.status != 0:
         raise ReorientError(f"the bound's linear program was not solved by HiGHS ({res.message})")
-    rate = float(res.x[t_var])
-    angle = problem.turn_angle
-    winding = None
-    if getattr(res, "eqlin", None) is not None and res.eqlin.marginals is not None:
-        winding = np.asarray(res.eqlin.marginals).reshape(n1, n2)
-    detail = {"cells": [n1, n2], "box": box.tolist(), "periodic": periodic.tolist(), "lp_status": res.message,
-              "penalty_share": float(np.max(penalty) / rate) if rate > 0 else None,
-              "velocity": [v1, v2], "elapsed_s": time.perf_counter() - started}
-    bound = Bound(seconds=angle / rate if rate > 0 else math.inf, kind=CERTIFIED, rate=rate, angle=angle,
-                  detail=detail)
-    object.__setattr__(bound, "_winding", winding)
-    return bound
+    return lp.bound(res, penalty, time.perf_counter() - started)
+
+
+class _BoundLP:
+    """The certified bound's linear program on a ``cells x cells`` grid of the joint box (module docstring).
+
+    Grid: face lines ``x (n1 + 1,)`` across theta1 and ``y (n2 + 1,)`` across theta2, spacing
+    ``h1, h2``. Variables, in order: ``s1`` on the faces across theta1 (``(n1 + 1 - p1) n2``),
+    ``s2`` across theta2 (``n1 (n2 + 1 - p2)``), the per-cell maxima ``m1, m2`` (``n1 n2`` each),
+    and ``t`` (``p1, p2``: 1 for a periodic joint, whose first and last faces are one).
+    """
+
+    SUB = 4
+    """Sub-grid intervals per cell edge of the remainder's estimate (a 5 x 5 sub-grid)."""
+
+    def __init__(self, problem: ReorientationProblem, u: np.ndarray, cells: int) -> None:
+        self.problem, self.u = problem, u
+        self.v1, self.v2 = (float(v) for v in problem.limits.velocity)
+        self.box, self.periodic = joint_box(problem)
+        self.n1 = self.n2 = n1 = n2 = cells
+        self.x = np.linspace(self.box[0, 0], self.box[0, 1], n1 + 1)
+        self.y = np.linspace(self.box[1, 0], self.box[1, 1], n2 + 1)
+        self.h1, self.h2 = self.x[1] - self.x[0], self.y[1] - self.y[0]
+        self.p1, self.p2 = p1, p2 = int(self.periodic[0]), int(self.periodic[1])
+        self.f1 = (n1 + 1 - p1) * n2
+        self.f2 = n1 * (n2 + 1 - p2)
+        self.nc = n1 * n2
+        self.n_var = self.f1 + self.f2 + 2 * self.nc + 1
+        self.t_var = self.n_var - 1
+
+    def cell_fluxes(self) -> np.ndarray:
+        """The integral of ``F`` over each cell (n1, n2): the counterclockwise circulation of ``A`` around it (Green)."""
+        _, _, conn = _connection(self.problem.robot, self.u)
+        theta_sym = ca.SX.sym("th", 2)
+        a_u = ca.Function("a_u", [theta_sym], [ca.mtimes(ca.DM(self.u).T, conn(theta_sym))])     # (1, 2)
+        bottom_top = _line_integrals(a_u, 0, self.x, self.y)      # (n1, n2 + 1): int A_1 dtheta_1 along theta2 = y[k]
+        left_right = _line_integrals(a_u, 1, self.y, self.x).T    # (n1 + 1, n2): int A_2 dtheta_2 along theta1 = x[i]
+        return bottom_top[:, :-1] + left_right[1:, :] - bottom_top[:, 1:] - left_right[:-1, :]   # (n1, n2)
+
+    def _sub_grid(self) -> tuple[np.ndarray, np.ndarray]:
+        """``F`` (25, n1, n2) and its gradient (25, 2, n1, n2) on each cell's 5 x 5 sub-grid."""
+        sub, n1, n2, box = self.SUB, self.n1, self.n2, self.box
+        fx = np.linspace(box[0, 0], box[0, 1], sub * n1 + 1)
+        fy = np.linspace(box[1, 0], box[1, 1], sub * n2 + 1)
+        g1, g2 = np.meshgrid(fx, fy, indexing="ij")
+        fun = curvature_function(self.problem.robot, self.u)
+        f_all, grad_all = fun.map(g1.size)(np.vstack([g1.ravel(), g2.ravel()]))
+        f_val = np.asarray(f_all).reshape(g1.shape)
+        grad = np.asarray(grad_all).reshape(2, *g1.shape)
+        samples = np.stack([f_val[a:a + sub * n1:sub, b:b + sub * n2:sub][:n1, :n2]
+                            for a in range(sub + 1) for b in range(sub + 1)])        # (25, n1, n2)
+        grads = np.stack([grad[:, a:a + sub * n1:sub, b:b + sub * n2:sub][:, :n1, :n2]
+                          for a in range(sub + 1) for b in range(sub + 1)])          # (25, 2, n1, n2)
+        return samples, grads
+
+    def cell_penalty(self, flux: np.ndarray) -> np.ndarray:
+        """What the LP pays per cell (n1, n2) for ``F - F_cell``: its linear part (least squares on the
+        sub-grid, centred on the cell) and the remainder (its largest sampled value plus a Lipschitz margin)."""
+        sub, n1, n2, h1, h2, v1, v2 = self.SUB, self.n1, self.n2, self.h1, self.h2, self.v1, self.v2
+        samples, grads = self._sub_grid()
+        mean = flux / (h1 * h2)
+        offsets = np.arange(sub + 1) / sub - 0.5                       # sub-grid points about the centre, in cells
+        d1, d2 = np.meshgrid(offsets * h1, offsets * h2, indexing="ij")
+        basis = np.column_stack([d1.ravel(), d2.ravel()])                            # (25, 2), zero mean
+        slope = np.linalg.lstsq(basis, (samples - mean).reshape(len(basis), -1), rcond=None)[0].reshape(2, n1, n2)
+        linear = np.einsum("pc,cik->pik", basis, slope)
+        rest = np.max(np.abs(samples - mean - linear), axis=0)
+        rest_grad = np.max(np.abs(grads - slope[None]).sum(axis=1), axis=0)
+        m_rest = rest + rest_grad * 0.5 * max(h1, h2) / sub
+        # the linear part g . (theta - c) is the divergence of (g_1 ((theta_1 - c_1)^2 - h_1^2 / 4) / 2,
+        # g_2 (...) / 2), zero on the cell's faces and at most |g| h^2 / 8; the rest as described above
+        return (v2 * np.abs(slope[0]) * h1 ** 2 + v1 * np.abs(slope[1]) * h2 ** 2) / 8 + \
+            m_rest * min(v2 * h1 + v1 * h2 / 2, v2 * h1 / 2 + v1 * h2)
+
+    def _s1(self, i, k):
+        """The variable of ``s1`` on the face across theta1 left of cell ``(i, k)`` (a periodic joint's
+        last face is its first)."""
+        n1, n2, p1 = self.n1, self.n2, self.p1
+        return ((i % (n1 + 1 - p1)) * n2 + k).ravel() if p1 else (i * n2 + k).ravel()
+
+    def _s2(self, i, k):
+        """The variable of ``s2`` on the face across theta2 below cell ``(i, k)``."""
+        n2, p2, f1 = self.n2, self.p2, self.f1
+        return (f1 + i * (n2 + 1 - p2) + (k % (n2 + 1 - p2))).ravel() if p2 else (f1 + i * (n2 + 1) + k).ravel()
+
+    def _cell_variables(self) -> tuple[np.ndarray, ...]:
+        """Per cell (n1 n2,): its index, its faces ``left, right, down, up`` and its maxima ``m1, m2``."""
+        ii, kk = np.meshgrid(np.arange(self.n1), np.arange(self.n2), indexing="ij")
+        cell = (ii * self.n2 + kk).ravel()
+        left, right = self._s1(ii, kk), self._s1(ii + 1, kk)
+        down, up = self._s2(ii, kk), self._s2(ii, kk + 1)
+        m1 = self.f1 + self.f2 + cell
+        m2 = self.f1 + self.f2 + self.nc + cell
+        return cell, left, right, down, up, m1, m2
+
+    def equalities(self, flux: np.ndarray):
+        """``h2 (s1_right - s1_left) + h1 (s2_up - s2_down) = flux``, one row per cell: ``(A_eq, b_eq)``."""
+        from scipy import sparse
+
+        h1, h2, nc = self.h1, self.h2, self.nc
+        cell, left, right, down, up, _, _ = self._cell_variables()
+        rows = np.repeat(cell, 4)
+        cols = np.column_stack([right, left, up, down]).ravel()
+        vals = np.tile([h2, -h2, h1, -h1], nc)
+        a_eq = sparse.coo_matrix((vals, (rows, cols)), shape=(nc, self.n_var)).tocsr()
+        return a_eq, flux.ravel()
+
+    def inequalities(self, penalty: np.ndarray):
+        """``+-s - m <= 0`` for the cell's two faces per direction; ``v2 m1 + v1 m2 - t <= -penalty``: ``(A_ub, b_ub)``."""
+        from scipy import sparse
+
+        nc = self.nc
+        _, left, right, down, up, m1, m2 = self._cell_variables()
+        r, c, v = [], [], []
+        row = 0
+        for face, m in ((left, m1), (right, m1), (down, m2), (up, m2)):
+            for sign in (1.0, -1.0):
+                idx = row + np.arange(nc)
+                r += [idx, idx]
+                c += [face, m]
+                v += [np.full(nc, sign), np.full(nc, -1.0)]
+                row += nc
+        idx = row + np.arange(nc)
+        r += [idx, idx, idx]
+        c += [m1, m2, np.full(nc, self.t_var)]
+        v += [np.full(nc, self.v2), np.full(nc, self.v1), np.full(nc, -1.0)]
+        row += nc
+        a_ub = sparse.coo_matrix((np.concatenate(v), (np.concatenate(r), np.concatenate(c))),
+                                 shape=(row, self.n_var)).tocsr()
+        return a_ub, np.concatenate([np.zeros(row - nc), -penalty.ravel()])
+
+    def bound(self, res, penalty: np.ndarray, elapsed: float) -> Bound:
+        """The :class:`Bound` of the LP's solution ``res``, with its dual (the winding numbers) as ``_winding``."""
+        rate = float(res.x[self.t_var])
+        angle = self.problem.turn_angle
+        winding = None
+        if getattr(res, "eqlin", None) is not None and res.eqlin.marginals is not None:
+            winding = np.asarray(res.eqlin.marginals).reshape(self.n1, self.n2)
+        detail = {"cells": [self.n1, self.n2], "box": self.box.tolist(), "periodic": self.periodic.tolist(),
+                  "lp_status": res.message, "penalty_share": float(np.max(penalty) / rate) if rate > 0 else None,
+                  "velocity": [self.v1, self.v2], "elapsed_s": elapsed}
+        bound = Bound(seconds=angle / rate if rate > 0 else math.inf, kind=CERTIFIED, rate=rate, angle=angle,
+                      detail=detail)
+        object.__setattr__(bound, "_winding", winding)
+        return bound
+
+
+def _line_integrals(a_u: ca.Function, along: int, lines: np.ndarray, fixed: np.ndarray, nodes: int = 8) -> np.ndarray:
+    """``int A_along dtheta_along`` (S, F) on the segments between ``lines`` (S + 1,), at each of the
+    ``fixed`` values (F,) of the other joint (Gauss-Legendre, ``nodes`` points per segment)."""
+    gx, gw = np.polynomial.legendre.leggauss(nodes)
+    a, b = lines[:-1], lines[1:]
+    pts = 0.5 * (a + b)[:, None] + 0.5 * (b - a)[:, None] * gx[None, :]            # (S, q)
+    th = np.empty((2, pts.size * len(fixed)))
+    th[along] = np.repeat(pts.ravel()[:, None], len(fixed), axis=1).ravel()
+    th[1 - along] = np.tile(fixed, pts.size)
+    # a_u maps to (1, 2 M): columns A_1(p), A_2(p) point after point
+    comp = np.asarray(a_u.map(th.shape[1])(th)).reshape(2, -1, order="F")[along]
+    comp = comp.reshape(pts.shape[0], pts.shape[1], len(fixed))
+    return np.einsum("sqf,q->sf", comp, gw) * (0.5 * (b - a))[:, None]             # (S, F)
 
 
 def gait_estimate(problem: ReorientationProblem, gait=None, progress: Progress | None = None) -> Bound:
