@@ -202,6 +202,172 @@ def _pattern(n_rows: int, n_cols: int, rows: np.ndarray, cols: np.ndarray) -> tu
     return ca.Sparsity(n_rows, n_cols, colind.tolist(), u_rows.tolist()), where
 
 
+@dataclass(frozen=True)
+class _Blocks:
+    """Where the interval blocks of one mesh land in the NLP (``S_k`` and ``R_k`` of the module
+    docstring), and the constant matrices that place, scale and sum their nonzeros.
+
+    Attributes
+    ----------
+    derivatives : IntervalDerivatives
+    n, nx, nd, nr : int
+        Intervals, states, defects (``nx ns``) and range rows per interval.
+    first_state : int
+        The decision variable of the mesh's first state ``x_0``.
+    c0, r0 : int
+        The mesh's first continuity row and first range row (its defects start at row 0).
+    var : ndarray of int, shape (nv, n)
+        The decision variable of local input ``a`` in interval ``k`` (-1: not a variable).
+    scale : ndarray, shape (nv,)
+        Its scale.
+    row : ndarray of int, shape (no, n)
+        The constraint row of local output ``o`` in interval ``k`` (-1: an objective term).
+    row_scale : ndarray, shape (no,)
+        Its scale.
+    """
+
+    derivatives: IntervalDerivatives
+    n: int
+    nx: int
+    nd: int
+    nr: int
+    first_state: int
+    c0: int
+    r0: int
+    var: np.ndarray
+    scale: np.ndarray
+    row: np.ndarray
+    row_scale: np.ndarray
+
+    @classmethod
+    def place(cls, derivatives: IntervalDerivatives, no: int, n: int, ns: int, sx: np.ndarray, su: np.ndarray,
+              first_state: int, time_var: int | None, r0: int) -> _Blocks:
+        """The blocks of ``n`` intervals with ``no`` outputs each, states scaled by ``sx`` (nx,) and
+        controls by ``su`` (nu,); the variables are the states from ``first_state``, then the stage
+        states, then the controls, and the duration at ``time_var`` (None: a fixed duration)."""
+        nx, nu = sx.size, su.size
+        nd = nx * ns
+        nr = no - nd - nx - 3
+        nv = nx + nd + nu + 1
+        off_c = first_state + nx * (n + 1)
+        off_u = off_c + nd * n
+        c0 = nd * n
+        k_idx = np.arange(n)
+        var = np.empty((nv, n), np.int64)
+        scale = np.empty(nv)
+        var[:nx] = first_state + k_idx * nx + np.arange(nx)[:, None]
+        scale[:nx] = sx
+        var[nx:nx + nd] = off_c + k_idx * nd + np.arange(nd)[:, None]
+        scale[nx:nx + nd] = np.tile(sx, ns)
+        var[nx + nd:nv - 1] = off_u + k_idx * nu + np.arange(nu)[:, None]
+        scale[nx + nd:nv - 1] = su
+        var[nv - 1] = -1 if time_var is None else time_var
+        scale[nv - 1] = 0.0 if time_var is None else 1.0 / n
+        row = np.full((no, n), -1, np.int64)
+        row_scale = np.ones(no)
+        row[:nd] = k_idx * nd + np.arange(nd)[:, None]
+        row[nd:nd + nx] = c0 + k_idx * nx + np.arange(nx)[:, None]
+        row_scale[nd:nd + nx] = -1.0 / sx
+        row[nd + nx + 3:] = r0 + k_idx * nr + np.arange(nr)[:, None]
+        return cls(derivatives, n, nx, nd, nr, first_state, c0, r0, var, scale, row, row_scale)
+
+    def continuity_entries(self) -> tuple[np.ndarray, np.ndarray]:
+        """Rows and columns (nx n,) of the constant ``+x_{k+1}`` entries of the continuity rows
+        (scaled by ``sx / sx = 1``)."""
+        nx, k_idx = self.nx, np.arange(self.n)
+        rows = (self.c0 + k_idx * nx + np.arange(nx)[:, None]).ravel(order="F")
+        cols = (self.first_state + (k_idx + 1) * nx + np.arange(nx)[:, None]).ravel(order="F")
+        return rows, cols
+
+    def jacobian_pattern(self, n_rows: int, n_cols: int, const_rows: np.ndarray, const_cols: np.ndarray,
+                         const_vals: np.ndarray) -> tuple[ca.Sparsity, ca.DM, np.ndarray]:
+        """The Jacobian's sparsity with the constant entries, the matrix that places the mapped
+        nonzeros in it, and the constant nonzeros."""
+        n = self.n
+        jr, jc = self.derivatives.jac_rows, self.derivatives.jac_cols
+        nnz_j = jr.size
+        g_rows, g_cols = self.row[jr, :], self.var[jc, :]                # (nnz_j, n)
+        factor = (self.row_scale[jr] * self.scale[jc])[:, None] * np.ones((1, n))
+        keep = (g_rows >= 0) & (g_cols >= 0) & (factor != 0)
+        # local nonzero e of interval k sits at position k * nnz_j + e of the mapped output
+        local = np.arange(n)[None, :] * nnz_j + np.arange(nnz_j)[:, None]
+        all_rows = np.concatenate([g_rows[keep], const_rows])
+        all_cols = np.concatenate([g_cols[keep], const_cols])
+        sp, where = _pattern(n_rows, n_cols, all_rows, all_cols)
+        n_var = int(keep.sum())
+        assemble = _to_dm(factor[keep], where[:n_var], local[keep], (sp.nnz(), nnz_j * n))
+        const = np.zeros(sp.nnz())
+        np.add.at(const, where[n_var:], const_vals)
+        return sp, assemble, const
+
+    def hessian_pattern(self, n_cols: int) -> tuple[ca.Sparsity, ca.DM]:
+        """The Hessian's upper-triangular sparsity and the matrix that places the mapped nonzeros in it."""
+        n = self.n
+        hr, hc = self.derivatives.hess_rows, self.derivatives.hess_cols
+        nnz_h = hr.size
+        h_rows, h_cols = self.var[hr, :], self.var[hc, :]
+        h_factor = (self.scale[hr] * self.scale[hc])[:, None] * np.ones((1, n))
+        # keep the entries that land in the upper triangle of the global matrix
+        h_keep = (h_rows >= 0) & (h_cols >= 0) & (h_rows <= h_cols) & (h_factor != 0)
+        h_local = np.arange(n)[None, :] * nnz_h + np.arange(nnz_h)[:, None]
+        sp, h_where = _pattern(n_cols, n_cols, h_rows[h_keep], h_cols[h_keep])
+        return sp, _to_dm(h_factor[h_keep], h_where, h_local[h_keep], (sp.nnz(), nnz_h * n))
+
+    def multipliers(self, lam: ca.MX, objective_mu: ca.MX) -> ca.MX:
+        """``mu_k`` (no, n) of every interval from the multipliers ``lam`` of the mesh's rows and the
+        objective weights ``objective_mu`` (3,) of its energy, acceleration and jerk terms."""
+        n, nx, nd, nr, c0, r0 = self.n, self.nx, self.nd, self.nr, self.c0, self.r0
+        return ca.vertcat(ca.reshape(lam[:c0], nd, n),
+                          ca.reshape(lam[c0:c0 + nx * n], nx, n)
+                          * ca.DM(np.tile(self.row_scale[nd:nd + nx, None], (1, n))),
+                          ca.repmat(objective_mu, 1, n),
+                          ca.reshape(lam[r0:r0 + nr * n], nr, n))
+
+    def jacobian(self, pattern: tuple[ca.Sparsity, ca.DM, np.ndarray], inputs: ca.MX) -> ca.MX:
+        """The Jacobian block on :meth:`jacobian_pattern`'s sparsity at the intervals' ``inputs`` (nv, n)."""
+        sp, assemble, const = pattern
+        d = self.derivatives
+        return ca.MX(sp, ca.mtimes(assemble, ca.vec(d.mapped(d.jac, self.n)(inputs))) + ca.DM(const))
+
+    def hessian(self, pattern: tuple[ca.Sparsity, ca.DM], inputs: ca.MX, mu: ca.MX) -> ca.MX:
+        """The Hessian block of ``sum_k mu_k' out_k`` on :meth:`hessian_pattern`'s sparsity."""
+        sp, assemble = pattern
+        d = self.derivatives
+        return ca.MX(sp, ca.mtimes(assemble, ca.vec(d.mapped(d.hess, self.n)(inputs, mu))))
+
+
+def _terminal_entries(target: np.ndarray, sx: np.ndarray, first_row: int,
+                      first_var: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Rows, columns and values (12,) of the terminal attitude's constant Jacobian ``d terminal / d q``
+    (3, 4), for the final quaternion's variables from ``first_var`` and its rows from ``first_row``."""
+    tw, tv = float(target[0]), np.asarray(target[1:], float)
+    cross = np.array([[0.0, -tv[2], tv[1]], [tv[2], 0.0, -tv[0]], [-tv[1], tv[0], 0.0]])
+    terminal = np.column_stack([-tv, tw * np.eye(3) - cross])       # d terminal / d q (3, 4)
+    return (np.repeat(first_row + np.arange(3), 4), np.tile(first_var + np.arange(4), 3),
+            terminal.ravel() * sx[np.tile(np.arange(4), 3)])
+
+
+def _nlp_inputs(nlp, step_parameter: ca.MX | None) -> tuple[ca.MX, ca.MX, ca.MX, ca.MX]:
+    """Symbols ``x`` (nw,) and ``p``, the NLP's rows ``g`` of them, and the interval inputs (nv, n) as
+    the NLP's own expressions (interval lengths ``T / N``, or the parameter ``p`` (N, 1))."""
+    layout, problem = nlp.layout, nlp.problem
+    n, ns, sx, su = layout.n_intervals, layout.n_stage, layout.sx, layout.su
+    w = ca.MX.sym("x", layout.size)
+    t_sym, zs, zc, zu = layout.split(w)
+    states = zs[:, :n] * ca.DM(np.tile(sx[:, None], (1, n)))
+    stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
+    controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
+    if step_parameter is None:
+        p = ca.MX.sym("p", 0, 1)
+        steps = ca.repmat((t_sym if layout.free_time else problem.duration) / n, 1, n)
+        g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
+    else:
+        p = ca.MX.sym("p", n, 1)
+        steps = p.T
+        g = ca.Function("g", [nlp.nlp["x"], step_parameter], [nlp.nlp["g"]])(w, p)
+    return w, p, g, ca.vertcat(states, stages, controls, steps)
+
+
 def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivatives,
                       step_parameter: ca.MX | None = None) -> dict:
     """``jac_g`` and ``hess_lag`` nlpsol options for ``nlp`` (an :class:`ocp.transcription.nlp.NLP`).
@@ -215,105 +381,27 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     interval lengths instead of ``T / N``.
     """
     layout, problem = nlp.layout, nlp.problem
-    n, ns, nx, nu = layout.n_intervals, layout.n_stage, layout.nx, layout.nu
-    sx, su = layout.sx, layout.su
-    nd = nx * ns
-    no = interval.numel_out()
-    nr = no - nd - nx - 3
-    nv = nx + nd + nu + 1
+    n, nx, free = layout.n_intervals, layout.nx, layout.free_time
     nw, ng = layout.size, nlp.lbg.size
-    free = layout.free_time
-    off_s = int(free)
-    off_c = off_s + nx * (n + 1)
-    off_u = off_c + nd * n
-    c0, t0 = nd * n, nd * n + nx * n
-    r0 = t0 + 3
+    t0 = (nx * layout.n_stage + nx) * n             # the terminal attitude's rows, after the continuity
+    blocks = _Blocks.place(derivatives, interval.numel_out(), n, layout.n_stage, layout.sx, layout.su,
+                           first_state=int(free), time_var=0 if free else None, r0=t0 + 3)
+    # constant entries: +x_{k+1} in continuity and the terminal attitude
+    c_rows, c_cols = blocks.continuity_entries()
+    q_rows, q_cols, q_vals = _terminal_entries(problem.target_quaternion, layout.sx, t0, int(free) + n * nx)
+    jac_pattern = blocks.jacobian_pattern(ng, nw, np.concatenate([c_rows, q_rows]), np.concatenate([c_cols, q_cols]),
+                                          np.concatenate([np.ones(nx * n), q_vals]))
+    hess_pattern = blocks.hessian_pattern(nw)
 
-    # variable of local input a in interval k, and its scale (-1: not a variable)
-    k_idx = np.arange(n)
-    var = np.empty((nv, n), np.int64)
-    scale = np.empty(nv)
-    var[:nx] = off_s + k_idx * nx + np.arange(nx)[:, None]
-    scale[:nx] = sx
-    var[nx:nx + nd] = off_c + k_idx * nd + np.arange(nd)[:, None]
-    scale[nx:nx + nd] = np.tile(sx, ns)
-    var[nx + nd:nv - 1] = off_u + k_idx * nu + np.arange(nu)[:, None]
-    scale[nx + nd:nv - 1] = su
-    var[nv - 1] = 0 if free else -1
-    scale[nv - 1] = 1.0 / n if free else 0.0
-
-    # constraint row of local output o in interval k, and its scale (-1: objective term)
-    row = np.full((no, n), -1, np.int64)
-    row_scale = np.ones(no)
-    row[:nd] = k_idx * nd + np.arange(nd)[:, None]
-    row[nd:nd + nx] = c0 + k_idx * nx + np.arange(nx)[:, None]
-    row_scale[nd:nd + nx] = -1.0 / sx
-    row[nd + nx + 3:] = r0 + k_idx * nr + np.arange(nr)[:, None]
-
-    # Jacobian: local nonzero e of interval k sits at position k * nnz_j + e of the mapped output
-    jr, jc = derivatives.jac_rows, derivatives.jac_cols
-    nnz_j = jr.size
-    g_rows = row[jr, :]                       # (nnz_j, n)
-    g_cols = var[jc, :]
-    factor = (row_scale[jr] * scale[jc])[:, None] * np.ones((1, n))
-    keep = (g_rows >= 0) & (g_cols >= 0) & (factor != 0)
-    local = (np.arange(n)[None, :] * nnz_j + np.arange(nnz_j)[:, None])
-    # constant entries: +x_{k+1} in continuity (scaled by sx / sx = 1) and the terminal attitude
-    q_t = problem.target_quaternion
-    tw, tv = float(q_t[0]), np.asarray(q_t[1:], float)
-    cross = np.array([[0.0, -tv[2], tv[1]], [tv[2], 0.0, -tv[0]], [-tv[1], tv[0], 0.0]])
-    terminal = np.column_stack([-tv, tw * np.eye(3) - cross])       # d terminal / d q (3, 4)
-    c_rows = np.concatenate([(c0 + k_idx * nx + np.arange(nx)[:, None]).ravel(order="F"),
-                             np.repeat(t0 + np.arange(3), 4)])
-    c_cols = np.concatenate([(off_s + (k_idx + 1) * nx + np.arange(nx)[:, None]).ravel(order="F"),
-                             np.tile(off_s + n * nx + np.arange(4), 3)])
-    c_vals = np.concatenate([np.ones(nx * n), terminal.ravel() * sx[np.tile(np.arange(4), 3)]])
-    all_rows = np.concatenate([g_rows[keep], c_rows])
-    all_cols = np.concatenate([g_cols[keep], c_cols])
-    jac_sp, where = _pattern(ng, nw, all_rows, all_cols)
-    n_var = int(keep.sum())
-    assemble_j = _to_dm(factor[keep], where[:n_var], local[keep], (jac_sp.nnz(), nnz_j * n))
-    const_j = np.zeros(jac_sp.nnz())
-    np.add.at(const_j, where[n_var:], c_vals)
-
-    # Hessian: keep the entries that land in the upper triangle of the global matrix
-    hr, hc = derivatives.hess_rows, derivatives.hess_cols
-    nnz_h = hr.size
-    h_rows, h_cols = var[hr, :], var[hc, :]
-    h_factor = (scale[hr] * scale[hc])[:, None] * np.ones((1, n))
-    h_keep = (h_rows >= 0) & (h_cols >= 0) & (h_rows <= h_cols) & (h_factor != 0)
-    h_local = (np.arange(n)[None, :] * nnz_h + np.arange(nnz_h)[:, None])
-    hess_sp, h_where = _pattern(nw, nw, h_rows[h_keep], h_cols[h_keep])
-    assemble_h = _to_dm(h_factor[h_keep], h_where, h_local[h_keep], (hess_sp.nnz(), nnz_h * n))
-
-    # the same interval inputs as the NLP's own expressions
-    w = ca.MX.sym("x", nw)
-    t_sym, zs, zc, zu = layout.split(w)
-    states = zs[:, :n] * ca.DM(np.tile(sx[:, None], (1, n)))
-    stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
-    controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
-    if step_parameter is None:
-        p = ca.MX.sym("p", 0, 1)
-        steps = ca.repmat((t_sym if free else problem.duration) / n, 1, n)
-        g = ca.Function("g", [nlp.nlp["x"]], [nlp.nlp["g"]])(w)
-    else:
-        p = ca.MX.sym("p", n, 1)
-        steps = p.T
-        g = ca.Function("g", [nlp.nlp["x"], step_parameter], [nlp.nlp["g"]])(w, p)
-    inputs = ca.vertcat(states, stages, controls, steps)
-    jac_nz = ca.mtimes(assemble_j, ca.vec(derivatives.mapped(derivatives.jac, n)(inputs))) + ca.DM(const_j)
-    jac_g = ca.Function("nlp_jac_g", [w, p], [g, ca.MX(jac_sp, jac_nz)], ["x", "p"], ["g", "jac_g_x"])
+    w, p, g, inputs = _nlp_inputs(nlp, step_parameter)
+    jac_g = ca.Function("nlp_jac_g", [w, p], [g, blocks.jacobian(jac_pattern, inputs)], ["x", "p"], ["g", "jac_g_x"])
 
     lam_f = ca.MX.sym("lam_f")
     lam_g = ca.MX.sym("lam_g", ng)
     weights = problem.objective
     objective_mu = ca.vertcat(*(lam_f * weights.get(name, 0.0) for name in ("energy", "acceleration", "jerk")))
-    mu = ca.vertcat(ca.reshape(lam_g[:c0], nd, n),
-                    ca.reshape(lam_g[c0:t0], nx, n) * ca.DM(np.tile(row_scale[nd:nd + nx, None], (1, n))),
-                    ca.repmat(objective_mu, 1, n),
-                    ca.reshape(lam_g[r0:r0 + nr * n], nr, n))
-    hess_nz = ca.mtimes(assemble_h, ca.vec(derivatives.mapped(derivatives.hess, n)(inputs, mu)))
-    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.MX(hess_sp, hess_nz)],
+    mu = blocks.multipliers(lam_g, objective_mu)
+    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [blocks.hessian(hess_pattern, inputs, mu)],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return {"jac_g": jac_g, "hess_lag": hess_lag}
 
@@ -327,96 +415,29 @@ def multiphase_options(mp, derivatives: IntervalDerivatives, objective, interval
     variables, differentiated by CasADi. ``interval_weights`` maps a phase name to the weights of
     its ``(energy, acceleration, jerk)`` terms in the objective (repetitions included).
     """
-    nx, ns, nu = mp.nx, mp.ns, mp.nu
-    nd = nx * ns
-    no = mp.interval.numel_out()
-    nr = no - nd - nx - 3
-    nv = nx + nd + nu + 1
-    nw = mp.size
-    sx, su = mp.sx, mp.su
-    w = ca.MX.sym("x", nw)
+    w = ca.MX.sym("x", mp.size)
     p = ca.MX.sym("p", mp.parameter_size, 1)
     w_parts = mp.symbols_from(w, p)
     lam_f = ca.MX.sym("lam_f")
-    ng = mp.n_rows
-    lam_g = ca.MX.sym("lam_g", ng)
+    lam_g = ca.MX.sym("lam_g", mp.n_rows)
     jac_blocks, g_blocks, hess_terms = [], [], []
     row0 = 0
-    extra_exprs, extra_rows = [], []
+    extras = []                         # (expression, (first row, rows)) of the rows CasADi differentiates
     for kind, item, height in mp.blocks:
         if kind == "extra":
-            extra_exprs.append(item)
-            extra_rows.append((row0, height))
+            extras.append((item, (row0, height)))
             expr = ca.substitute([item], w_parts[0], w_parts[1])[0]
             g_blocks.append(expr)
             jac_blocks.append(ca.jacobian(expr, w))
-            row0 += height
-            continue
-        phase = item
-        n, off = phase.n, phase.offset
-        k_idx = np.arange(n)
-        var = np.empty((nv, n), np.int64)
-        scale = np.empty(nv)
-        var[:nx] = off + 1 + k_idx * nx + np.arange(nx)[:, None]
-        scale[:nx] = sx
-        var[nx:nx + nd] = off + 1 + nx * (n + 1) + k_idx * nd + np.arange(nd)[:, None]
-        scale[nx:nx + nd] = np.tile(sx, ns)
-        var[nx + nd:nv - 1] = off + 1 + nx * (n + 1) + nd * n + k_idx * nu + np.arange(nu)[:, None]
-        scale[nx + nd:nv - 1] = su
-        var[nv - 1] = off
-        scale[nv - 1] = 1.0 / n
-        row = np.full((no, n), -1, np.int64)
-        row_scale = np.ones(no)
-        row[:nd] = k_idx * nd + np.arange(nd)[:, None]
-        c0 = nd * n
-        row[nd:nd + nx] = c0 + k_idx * nx + np.arange(nx)[:, None]
-        row_scale[nd:nd + nx] = -1.0 / sx
-        r0 = c0 + nx * n
-        row[nd + nx + 3:] = r0 + k_idx * nr + np.arange(nr)[:, None]
-        jr, jc = derivatives.jac_rows, derivatives.jac_cols
-        nnz_j = jr.size
-        g_rows, g_cols = row[jr, :], var[jc, :]
-        factor = (row_scale[jr] * scale[jc])[:, None] * np.ones((1, n))
-        keep = (g_rows >= 0) & (factor != 0)
-        local = np.arange(n)[None, :] * nnz_j + np.arange(nnz_j)[:, None]
-        c_rows = (c0 + k_idx * nx + np.arange(nx)[:, None]).ravel(order="F")
-        c_cols = (off + 1 + (k_idx + 1) * nx + np.arange(nx)[:, None]).ravel(order="F")
-        all_rows = np.concatenate([g_rows[keep], c_rows])
-        all_cols = np.concatenate([g_cols[keep], c_cols])
-        sp, where = _pattern(height, nw, all_rows, all_cols)
-        n_var = int(keep.sum())
-        assemble = _to_dm(factor[keep], where[:n_var], local[keep], (sp.nnz(), nnz_j * n))
-        const = np.zeros(sp.nnz())
-        np.add.at(const, where[n_var:], 1.0)
-        states = w_parts[2][phase.name]
-        inputs = ca.vertcat(states["states"][:, :n], states["stages"], states["controls"],
-                            ca.repmat(states["duration"] / n, 1, n))
-        jac_nz = ca.mtimes(assemble, ca.vec(derivatives.mapped(derivatives.jac, n)(inputs))) + ca.DM(const)
-        jac_blocks.append(ca.MX(sp, jac_nz))
-        g_blocks.append(ca.substitute([mp.phase_rows(phase)], w_parts[0], w_parts[1])[0])
-        # Hessian of this phase's rows (and its objective terms)
-        hr, hc = derivatives.hess_rows, derivatives.hess_cols
-        nnz_h = hr.size
-        h_rows, h_cols = var[hr, :], var[hc, :]
-        h_factor = (scale[hr] * scale[hc])[:, None] * np.ones((1, n))
-        h_keep = (h_rows <= h_cols) & (h_factor != 0)
-        h_local = np.arange(n)[None, :] * nnz_h + np.arange(nnz_h)[:, None]
-        hsp, h_where = _pattern(nw, nw, h_rows[h_keep], h_cols[h_keep])
-        assemble_h = _to_dm(h_factor[h_keep], h_where, h_local[h_keep], (hsp.nnz(), nnz_h * n))
-        lam = lam_g[row0:row0 + height]
-        weights = interval_weights.get(phase.name, (0.0, 0.0, 0.0))
-        mu = ca.vertcat(ca.reshape(lam[:c0], nd, n),
-                        ca.reshape(lam[c0:r0], nx, n) * ca.DM(np.tile(row_scale[nd:nd + nx, None], (1, n))),
-                        ca.repmat(lam_f * ca.DM(list(weights)), 1, n),
-                        ca.reshape(lam[r0:r0 + nr * n], nr, n))
-        hess_terms.append(ca.MX(hsp, ca.mtimes(assemble_h, ca.vec(derivatives.mapped(derivatives.hess, n)(inputs, mu)))))
+        else:
+            weights = interval_weights.get(item.name, (0.0, 0.0, 0.0))
+            g, jac, hess = _phase_blocks(mp, derivatives, item, height, w_parts, lam_g[row0:row0 + height],
+                                         lam_f * ca.DM(list(weights)))
+            jac_blocks.append(jac)
+            g_blocks.append(g)
+            hess_terms.append(hess)
         row0 += height
-    f_expr = ca.substitute([objective], w_parts[0], w_parts[1])[0]
-    lagrangian = lam_f * f_expr
-    for expr, (r, h) in zip(extra_exprs, extra_rows):
-        lagrangian += ca.dot(lam_g[r:r + h], ca.substitute([expr], w_parts[0], w_parts[1])[0])
-    hess_extra = ca.triu(ca.hessian(lagrangian, w)[0])
-    hess = hess_extra
+    hess = _extra_hessian(objective, extras, w, w_parts, lam_f, lam_g)
     for term in hess_terms:
         hess = hess + term
     jac_g = ca.Function("nlp_jac_g", [w, p], [ca.vertcat(*g_blocks), ca.vertcat(*jac_blocks)], ["x", "p"],
@@ -424,3 +445,31 @@ def multiphase_options(mp, derivatives: IntervalDerivatives, objective, interval
     hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(hess)], ["x", "p", "lam_f", "lam_g"],
                            ["triu_hess_gamma_x_x"])
     return {"jac_g": jac_g, "hess_lag": hess_lag}
+
+
+def _phase_blocks(mp, derivatives: IntervalDerivatives, phase, height: int, w_parts, lam: ca.MX,
+                  objective_mu: ca.MX) -> tuple[ca.MX, ca.MX, ca.MX]:
+    """One phase's rows ``g`` (height,), their Jacobian block and the Hessian of ``lam' g`` plus the
+    phase's objective terms (weights ``objective_mu`` (3,)), assembled from the interval blocks."""
+    n, off = phase.n, phase.offset
+    # a phase's variables: its duration, then its states, stage states and controls
+    blocks = _Blocks.place(derivatives, mp.interval.numel_out(), n, mp.ns, mp.sx, mp.su,
+                           first_state=off + 1, time_var=off, r0=(mp.nx * mp.ns + mp.nx) * n)
+    c_rows, c_cols = blocks.continuity_entries()
+    jac_pattern = blocks.jacobian_pattern(height, mp.size, c_rows, c_cols, np.ones(c_rows.size))
+    states = w_parts[2][phase.name]
+    inputs = ca.vertcat(states["states"][:, :n], states["stages"], states["controls"],
+                        ca.repmat(states["duration"] / n, 1, n))
+    jac = blocks.jacobian(jac_pattern, inputs)
+    g = ca.substitute([mp.phase_rows(phase)], w_parts[0], w_parts[1])[0]
+    hess = blocks.hessian(blocks.hessian_pattern(mp.size), inputs, blocks.multipliers(lam, objective_mu))
+    return g, jac, hess
+
+
+def _extra_hessian(objective, extras: list, w: ca.MX, w_parts, lam_f: ca.MX, lam_g: ca.MX) -> ca.MX:
+    """The upper triangle of the Hessian of ``lam_f objective + lam_g' (the extra rows)``, by CasADi's AD."""
+    f_expr = ca.substitute([objective], w_parts[0], w_parts[1])[0]
+    lagrangian = lam_f * f_expr
+    for expr, (r, h) in extras:
+        lagrangian += ca.dot(lam_g[r:r + h], ca.substitute([expr], w_parts[0], w_parts[1])[0])
+    return ca.triu(ca.hessian(lagrangian, w)[0])
