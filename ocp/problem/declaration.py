@@ -91,91 +91,24 @@ class ReorientationProblem:
     collision_margin: float = DEFAULT_MARGIN
 
     def __post_init__(self) -> None:
+        """Each field group checked and normalised in turn (the order decides which error a request
+        with several faults gets)."""
         j = self.robot.n_joints
         set_ = object.__setattr__  # frozen: normalise fields once, here
         set_(self, "initial_quaternion", _unit_quaternion(self.initial_quaternion, "initial_quaternion"))
         set_(self, "target_quaternion", _unit_quaternion(self.target_quaternion, "target_quaternion"))
-        start = np.asarray(self.joint_start, float).ravel()
-        if start.shape != (j,) or not np.all(np.isfinite(start)):
-            raise InputError(f"needs {j} finite angles (rad), one per joint (got {start.tolist()})",
-                             field="joint_start")
-        set_(self, "joint_start", start)
-        lim = self.limits
-        if (lim.position.shape != (j, 2) or lim.velocity.shape != (j,) or lim.acceleration.shape != (j,)
-                or lim.torque.shape != (j,)):
-            raise InputError(f"limits must have one entry per joint ({j})", field="joint_limits")
-        if np.any(lim.position[:, 0] >= lim.position[:, 1]):
-            raise InputError("each joint range needs lo < hi", field="joint_limits")
-        outside = (start < lim.position[:, 0]) | (start > lim.position[:, 1])
-        if np.any(outside):
-            k = int(np.argmax(outside)) + 1
-            raise InputError(f"joint {k} starts at {start[k - 1]:.4g} rad, outside its limits "
-                             f"{lim.position[k - 1].tolist()}; move joint_start or widen the limits",
-                             field="joint_start")
-        if np.any(~(lim.velocity > 0)) or np.any(~(lim.acceleration > 0)) or np.any(~(lim.torque > 0)):
-            raise InputError("speed, acceleration and torque limits must be > 0", field="joint_limits")
-        if isinstance(self.duration, (int, float)):
-            if not (math.isfinite(self.duration) and self.duration > 0):
-                raise InputError(f"a fixed duration must be a positive number of seconds (got {self.duration})",
-                                 field="duration")
-            set_(self, "duration", float(self.duration))
-        else:
-            lo, hi = (float(v) for v in self.duration)
-            if not (0 < lo < hi and math.isfinite(hi)):
-                raise InputError(f"duration bounds need 0 < lo < hi < inf (got [{lo}, {hi}])", field="duration")
-            set_(self, "duration", (lo, hi))
-        weights = dict(self.objective)
-        if not weights:
-            raise InputError(f"give at least one of {', '.join(OBJECTIVE_TERMS)}", field="objective")
-        for key, value in weights.items():
-            if key not in OBJECTIVE_TERMS:
-                raise InputError(f"unknown term {key!r}; use {', '.join(OBJECTIVE_TERMS)}", field="objective")
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
-                raise InputError(f"weight of {key!r} must be a number >= 0 (got {value!r})", field="objective")
-        if "jerk" in weights and self.control != "jerk":
-            raise InputError("the jerk term needs control = \"jerk\"", field="objective")
-        if self.is_fixed_duration and weights.get("time", 0.0) > 0 and len(weights) == 1:
-            raise InputError("objective \"time\" needs a free duration: give duration = [lo, hi]",
-                             field="objective")
-        set_(self, "objective", weights)
-        if self.control not in ("acceleration", "jerk"):
-            raise InputError(f"must be \"acceleration\" or \"jerk\" (got {self.control!r})", field="control")
+        set_(self, "joint_start", _checked_shape(self.joint_start, j))
+        _check_limits(self.limits, self.joint_start, j)
+        set_(self, "duration", _checked_duration(self.duration))
+        set_(self, "objective", _checked_objective(self.objective, self.control, self.is_fixed_duration))
+        _check_control(self.control)
         if self.jerk_limit is not None:
-            jl = np.broadcast_to(np.asarray(self.jerk_limit, float), (j,)).copy()
-            if np.any(~(jl > 0)):
-                raise InputError("jerk limits must be > 0 rad/s^3", field="jerk_limit")
-            if self.control != "jerk":
-                raise InputError("a jerk limit needs control = \"jerk\"", field="jerk_limit")
-            set_(self, "jerk_limit", jl)
-        wrap = np.zeros(j, bool) if self.wrap is None else np.broadcast_to(np.asarray(self.wrap, bool), (j,)).copy()
-        finite = np.isfinite(self.limits.position).any(axis=1)
-        if np.any(wrap & finite):
-            k = int(np.argmax(wrap & finite)) + 1
-            raise InputError(f"joint {k} has position limits, so it cannot wrap by 2 pi", field="wrap")
-        set_(self, "wrap", wrap)
-        for name, bound in (("initial_joints", None), ("initial_rates", lim.velocity)):
-            value = getattr(self, name)
-            if value is None:
-                continue
-            value = np.asarray(value, float).ravel()
-            if value.shape != (j,) or not np.all(np.isfinite(value)):
-                raise InputError(f"needs {j} finite values, one per joint (got {value.tolist()})", field=name)
-            if bound is None:
-                bad = (value < lim.position[:, 0]) | (value > lim.position[:, 1])
-                what = "outside its position limits"
-            else:
-                bad = np.abs(value) > bound
-                what = "above its speed limit"
-            if np.any(bad):
-                k = int(np.argmax(bad)) + 1
-                raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
-                                 "the limits", field=name)
-            set_(self, name, value)
-        margin = self.collision_margin
-        if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
-            raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
-                             field="collision_margin")
-        set_(self, "collision_margin", float(margin))
+            set_(self, "jerk_limit", _checked_jerk_limit(self.jerk_limit, self.control, j))
+        set_(self, "wrap", _checked_wrap(self.wrap, self.limits, j))
+        for name, bound in (("initial_joints", None), ("initial_rates", self.limits.velocity)):
+            if getattr(self, name) is not None:
+                set_(self, name, _checked_initial_state(getattr(self, name), name, bound, self.limits, j))
+        set_(self, "collision_margin", _checked_margin(self.collision_margin))
 
     @property
     def start_joints(self) -> np.ndarray:
@@ -223,3 +156,112 @@ def _unit_quaternion(q, name: str) -> np.ndarray:
     if q.shape != (4,) or not np.all(np.isfinite(q)) or np.linalg.norm(q) < 1e-12:
         raise InputError(f"must be a quaternion [w, x, y, z] (got {q.tolist()})", field=name)
     return q / np.linalg.norm(q)
+
+
+def _checked_shape(joint_start, j: int) -> np.ndarray:
+    """The start shape as ``j`` finite angles (j,)."""
+    start = np.asarray(joint_start, float).ravel()
+    if start.shape != (j,) or not np.all(np.isfinite(start)):
+        raise InputError(f"needs {j} finite angles (rad), one per joint (got {start.tolist()})",
+                         field="joint_start")
+    return start
+
+
+def _check_limits(lim: Limits, start: np.ndarray, j: int) -> None:
+    """One limit per joint, ranges with ``lo < hi`` holding the start shape, positive rate limits."""
+    if (lim.position.shape != (j, 2) or lim.velocity.shape != (j,) or lim.acceleration.shape != (j,)
+            or lim.torque.shape != (j,)):
+        raise InputError(f"limits must have one entry per joint ({j})", field="joint_limits")
+    if np.any(lim.position[:, 0] >= lim.position[:, 1]):
+        raise InputError("each joint range needs lo < hi", field="joint_limits")
+    outside = (start < lim.position[:, 0]) | (start > lim.position[:, 1])
+    if np.any(outside):
+        k = int(np.argmax(outside)) + 1
+        raise InputError(f"joint {k} starts at {start[k - 1]:.4g} rad, outside its limits "
+                         f"{lim.position[k - 1].tolist()}; move joint_start or widen the limits",
+                         field="joint_start")
+    if np.any(~(lim.velocity > 0)) or np.any(~(lim.acceleration > 0)) or np.any(~(lim.torque > 0)):
+        raise InputError("speed, acceleration and torque limits must be > 0", field="joint_limits")
+
+
+def _checked_duration(duration) -> float | tuple[float, float]:
+    """A fixed duration as a float, or free-duration bounds as ``(lo, hi)`` floats."""
+    if isinstance(duration, (int, float)):
+        if not (math.isfinite(duration) and duration > 0):
+            raise InputError(f"a fixed duration must be a positive number of seconds (got {duration})",
+                             field="duration")
+        return float(duration)
+    lo, hi = (float(v) for v in duration)
+    if not (0 < lo < hi and math.isfinite(hi)):
+        raise InputError(f"duration bounds need 0 < lo < hi < inf (got [{lo}, {hi}])", field="duration")
+    return (lo, hi)
+
+
+def _checked_objective(objective: Mapping[str, float], control: str, fixed_duration: bool) -> dict[str, float]:
+    """The objective's weights as a dict: known terms, weights >= 0, the terms the control and duration allow."""
+    weights = dict(objective)
+    if not weights:
+        raise InputError(f"give at least one of {', '.join(OBJECTIVE_TERMS)}", field="objective")
+    for key, value in weights.items():
+        if key not in OBJECTIVE_TERMS:
+            raise InputError(f"unknown term {key!r}; use {', '.join(OBJECTIVE_TERMS)}", field="objective")
+        if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+            raise InputError(f"weight of {key!r} must be a number >= 0 (got {value!r})", field="objective")
+    if "jerk" in weights and control != "jerk":
+        raise InputError("the jerk term needs control = \"jerk\"", field="objective")
+    if fixed_duration and weights.get("time", 0.0) > 0 and len(weights) == 1:
+        raise InputError("objective \"time\" needs a free duration: give duration = [lo, hi]",
+                         field="objective")
+    return weights
+
+
+def _check_control(control: str) -> None:
+    if control not in ("acceleration", "jerk"):
+        raise InputError(f"must be \"acceleration\" or \"jerk\" (got {control!r})", field="control")
+
+
+def _checked_jerk_limit(jerk_limit, control: str, j: int) -> np.ndarray:
+    """A given jerk limit as ``j`` positive values (j,), with jerk control only."""
+    jl = np.broadcast_to(np.asarray(jerk_limit, float), (j,)).copy()
+    if np.any(~(jl > 0)):
+        raise InputError("jerk limits must be > 0 rad/s^3", field="jerk_limit")
+    if control != "jerk":
+        raise InputError("a jerk limit needs control = \"jerk\"", field="jerk_limit")
+    return jl
+
+
+def _checked_wrap(wrap, limits: Limits, j: int) -> np.ndarray:
+    """The wrapping joints as ``j`` booleans (j,) (default none), none of them with position limits."""
+    wrap = np.zeros(j, bool) if wrap is None else np.broadcast_to(np.asarray(wrap, bool), (j,)).copy()
+    finite = np.isfinite(limits.position).any(axis=1)
+    if np.any(wrap & finite):
+        k = int(np.argmax(wrap & finite)) + 1
+        raise InputError(f"joint {k} has position limits, so it cannot wrap by 2 pi", field="wrap")
+    return wrap
+
+
+def _checked_initial_state(value, name: str, bound: np.ndarray | None, lim: Limits, j: int) -> np.ndarray:
+    """A measured start ``value`` of field ``name`` as ``j`` finite values (j,), within the position
+    limits (``bound`` None, ``initial_joints``) or the speed limits ``bound`` (``initial_rates``)."""
+    value = np.asarray(value, float).ravel()
+    if value.shape != (j,) or not np.all(np.isfinite(value)):
+        raise InputError(f"needs {j} finite values, one per joint (got {value.tolist()})", field=name)
+    if bound is None:
+        bad = (value < lim.position[:, 0]) | (value > lim.position[:, 1])
+        what = "outside its position limits"
+    else:
+        bad = np.abs(value) > bound
+        what = "above its speed limit"
+    if np.any(bad):
+        k = int(np.argmax(bad)) + 1
+        raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
+                         "the limits", field=name)
+    return value
+
+
+def _checked_margin(margin) -> float:
+    """The collision margin as a float distance >= 0 (m)."""
+    if isinstance(margin, bool) or not isinstance(margin, (int, float)) or not (math.isfinite(margin) and margin >= 0):
+        raise InputError(f"must be a distance >= 0 in m (got {margin!r}); the default is {DEFAULT_MARGIN} m",
+                         field="collision_margin")
+    return float(margin)
