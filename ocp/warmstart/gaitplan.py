@@ -262,57 +262,14 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
     settings = settings or GaitPlanSettings()
     say = progress or (lambda line: None)
     turn = problem.turn_angle if turn is None else float(turn)
-    j = problem.n_joints
-    u = gait.axis_body
-    cycle = (gait.t, gait.theta, gait.dtheta, gait.ddtheta)
-    if turn < 0:  # the other way round: the cycle backwards
-        cycle = (gait.t, gait.theta[::-1].copy(), -gait.dtheta[::-1], gait.ddtheta[::-1].copy())
-    cycles = abs(turn) / gait.turn
-    if cycles < 2:
-        raise ReorientError(f"the turn is {cycles:.2g} gait cycles: too short for the gait transcription")
-    cycle_list = [("cycle", cycle)]
-    mirrored = mirror_cycle(cycle)
-    use_two = settings.two_cycles == "yes"
-    if settings.two_cycles == "auto" and gait.off_axis_deg > 1e-3 * math.degrees(gait.turn):
-        m_turn, _ = _cycle_turn(problem, mirrored, u)
-        use_two = m_turn * math.copysign(1.0, turn) > 0.9 * gait.turn
-    if use_two:
-        cycle_list.append(("mirror", mirrored))
-    factor = settings.count_factor if settings.count_factor is not None else (PAIR_COUNT_FACTOR if use_two else 1.0)
-    total = max(len(cycle_list), int(round(factor * cycles)))
-    reps = [total // len(cycle_list) + (1 if i < total % len(cycle_list) else 0) for i in range(len(cycle_list))]
-    reps[-1] = max(1, reps[-1] - 1)  # the entry and exit turn the body too
-    if settings.shift:
-        reps[0] = max(1, reps[0] - settings.shift) if len(reps) > 1 else reps[0] + settings.shift
-        reps[-1] = max(1, reps[-1] + settings.shift) if len(reps) > 1 else reps[-1]
-    n_cycle = settings.cycle_intervals or gait.intervals
-    n_tr = settings.transition_intervals
+    cycle_list, cycles, use_two = _cycles_to_repeat(problem, gait, turn, settings)
+    reps = _repetitions(settings, cycles, len(cycle_list), use_two)
     nlp = MultiPhaseNLP(problem, make_transcription("radau", gait.degree))
-    pieces: list[tuple[str, int, int, tuple]] = []
-    prev = (problem.joint_start, np.zeros(j))
-    for (name, cyc), rep in zip(cycle_list, reps):
-        tr_name = "entry" if not pieces else "transition"
-        pieces.append((tr_name, 1, n_tr, _transition(problem, prev[0], prev[1], cyc[1][0], cyc[2][0])))
-        pieces.append((name, rep, n_cycle, cyc))
-        prev = (cyc[1][0], cyc[2][0])
-    pieces.append(("exit", 1, n_tr, _transition(problem, prev[0], prev[1], problem.joint_start, np.zeros(j))))
-    lo, hi = problem.duration_bounds
-    segments, blocks = [], []
-    for name, rep, n, (t, th, dth, ddth) in pieces:
-        phase = nlp.add_phase(f"{name}{len(segments)}", n, (1e-3, hi))
-        segments.append(Segment(phase, rep))
-        q = _body_attitude(problem, t, th, dth)
-        blocks.append(cycle_guess(nlp, phase, t[-1], t, th, dth, ddth, q))
+    pieces = _pieces(problem, cycle_list, reps, settings.cycle_intervals or gait.intervals,
+                     settings.transition_intervals)
+    segments, blocks = _add_phases(nlp, problem, pieces)
     _link_phases(nlp, problem, segments)
-    duration = sum(seg.repeat * seg.phase.duration for seg in segments)
-    if problem.is_fixed_duration:
-        nlp.add_constraint(duration - problem.duration)
-    else:
-        nlp.add_constraint(duration, lo, hi)
-    weights = problem.objective
-    objective = weights.get("time", 0.0) * duration
-    interval_weights = {seg.phase.name: tuple(seg.repeat * weights.get(k, 0.0) for k in ("energy", "acceleration", "jerk"))
-                        for seg in segments}
+    objective, interval_weights = _duration_and_objective(nlp, problem, segments)
     description = " + ".join(f"{seg.repeat} x {seg.phase.name.rstrip('0123456789')}" if seg.repeat > 1
                              else seg.phase.name.rstrip("0123456789") for seg in segments)
     solver = phase_solver(nlp, objective, {"ipopt.max_iter": settings.max_iter}, interval_weights=interval_weights,
@@ -324,6 +281,85 @@ def plan_gait(problem: ReorientationProblem, gait: Gait, turn: float | None = No
     say(f"gait plan: {sol.status} after {sol.iterations} iterations, T = {total_time:.4g} s ({sol.solve_time_s:.2f} s)")
     return GaitPlan(problem, nlp, segments, sol, total_time, build, description,
                     {"cycles": reps, "two_cycles": use_two})
+
+
+def _cycles_to_repeat(problem: ReorientationProblem, gait: Gait, turn: float,
+                      settings: GaitPlanSettings) -> tuple[list[tuple[str, tuple]], float, bool]:
+    """The cycles to repeat (``("cycle", samples)``, then ``("mirror", samples)`` with the mirror
+    pair), the turn in gait cycles, and whether the mirror pair is used."""
+    cycle = (gait.t, gait.theta, gait.dtheta, gait.ddtheta)
+    if turn < 0:  # the other way round: the cycle backwards
+        cycle = (gait.t, gait.theta[::-1].copy(), -gait.dtheta[::-1], gait.ddtheta[::-1].copy())
+    cycles = abs(turn) / gait.turn
+    if cycles < 2:
+        raise ReorientError(f"the turn is {cycles:.2g} gait cycles: too short for the gait transcription")
+    cycle_list = [("cycle", cycle)]
+    mirrored = mirror_cycle(cycle)
+    use_two = settings.two_cycles == "yes"
+    if settings.two_cycles == "auto" and gait.off_axis_deg > 1e-3 * math.degrees(gait.turn):
+        m_turn, _ = _cycle_turn(problem, mirrored, gait.axis_body)
+        use_two = m_turn * math.copysign(1.0, turn) > 0.9 * gait.turn
+    if use_two:
+        cycle_list.append(("mirror", mirrored))
+    return cycle_list, cycles, use_two
+
+
+def _repetitions(settings: GaitPlanSettings, cycles: float, kinds: int, use_two: bool) -> list[int]:
+    """How many times each of the ``kinds`` repeated cycles is traversed, for a turn of ``cycles`` gait cycles."""
+    factor = settings.count_factor if settings.count_factor is not None else (PAIR_COUNT_FACTOR if use_two else 1.0)
+    total = max(kinds, int(round(factor * cycles)))
+    reps = [total // kinds + (1 if i < total % kinds else 0) for i in range(kinds)]
+    reps[-1] = max(1, reps[-1] - 1)  # the entry and exit turn the body too
+    if settings.shift:
+        reps[0] = max(1, reps[0] - settings.shift) if len(reps) > 1 else reps[0] + settings.shift
+        reps[-1] = max(1, reps[-1] + settings.shift) if len(reps) > 1 else reps[-1]
+    return reps
+
+
+def _pieces(problem: ReorientationProblem, cycle_list: list[tuple[str, tuple]], reps: list[int], n_cycle: int,
+            n_tr: int) -> list[tuple[str, int, int, tuple]]:
+    """The phases in time order as ``(name, repeat, intervals, samples)``: the entry, each repeated
+    cycle after a transition into it, the exit back to the start shape at rest."""
+    j = problem.n_joints
+    pieces: list[tuple[str, int, int, tuple]] = []
+    prev = (problem.joint_start, np.zeros(j))
+    for (name, cyc), rep in zip(cycle_list, reps):
+        tr_name = "entry" if not pieces else "transition"
+        pieces.append((tr_name, 1, n_tr, _transition(problem, prev[0], prev[1], cyc[1][0], cyc[2][0])))
+        pieces.append((name, rep, n_cycle, cyc))
+        prev = (cyc[1][0], cyc[2][0])
+    pieces.append(("exit", 1, n_tr, _transition(problem, prev[0], prev[1], problem.joint_start, np.zeros(j))))
+    return pieces
+
+
+def _add_phases(nlp: MultiPhaseNLP, problem: ReorientationProblem,
+                pieces: list[tuple[str, int, int, tuple]]) -> tuple[list[Segment], list[np.ndarray]]:
+    """One phase of ``nlp`` per piece, and its start (the piece's samples)."""
+    _, hi = problem.duration_bounds
+    segments, blocks = [], []
+    for name, rep, n, (t, th, dth, ddth) in pieces:
+        phase = nlp.add_phase(f"{name}{len(segments)}", n, (1e-3, hi))
+        segments.append(Segment(phase, rep))
+        q = _body_attitude(problem, t, th, dth)
+        blocks.append(cycle_guess(nlp, phase, t[-1], t, th, dth, ddth, q))
+    return segments, blocks
+
+
+def _duration_and_objective(nlp: MultiPhaseNLP, problem: ReorientationProblem,
+                            segments: list[Segment]) -> tuple[ca.MX, dict[str, tuple[float, ...]]]:
+    """The row of the total duration (fixed, or within the bounds), the objective's time term, and
+    each phase's weights of its energy, acceleration and jerk terms (repetitions counted)."""
+    lo, hi = problem.duration_bounds
+    duration = sum(seg.repeat * seg.phase.duration for seg in segments)
+    if problem.is_fixed_duration:
+        nlp.add_constraint(duration - problem.duration)
+    else:
+        nlp.add_constraint(duration, lo, hi)
+    weights = problem.objective
+    objective = weights.get("time", 0.0) * duration
+    interval_weights = {seg.phase.name: tuple(seg.repeat * weights.get(k, 0.0) for k in ("energy", "acceleration", "jerk"))
+                        for seg in segments}
+    return objective, interval_weights
 
 
 def _link_phases(nlp: MultiPhaseNLP, problem: ReorientationProblem, segments: list) -> None:
