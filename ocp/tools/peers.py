@@ -59,6 +59,7 @@ from ocp.errors import InputError
 from ocp.warmstart.guess import Guess, guess_to_w
 from ocp.transcription.nlp import NLP, Q_BOUND, RANGE_MARGIN, build_nlp  # Q_BOUND: the loose quaternion box
 from ocp.problem import ReorientationProblem
+from ocp.problem.limits import Limits
 from ocp.plan.result import Result
 from ocp.solver.ipopt import describe_status, ipopt_options
 from ocp.solver.solve import NLPSolution, SolverSettings, coarse_nodes, refined_nodes, solve_nlp, verified_result
@@ -182,10 +183,27 @@ def rockit_ocp(problem: ReorientationProblem, start: StartPoint, settings: Solve
     rockit = require_rockit()
     _check_supported(problem)
     settings = settings or SolverSettings()
-    j, n = problem.n_joints, start.n_intervals
-    sx, su = start.nlp.layout.sx, start.nlp.layout.su[:j]
-    lim = problem.limits
+    peer = _declare(rockit, problem, start)
+    _boundary_rows(peer, problem)
+    lo, hi = _tightened_range(problem.limits.position)
+    _point_limits(peer, problem.limits, lo, hi)
+    _between_points(peer, lo, hi)
+    ocp = peer.ocp
+    if not problem.is_fixed_duration:
+        t_lo, t_hi = problem.duration_bounds
+        ocp.subject_to(t_lo <= (ocp.T <= t_hi))
+    ocp.add_objective(_objective(peer, problem))
+    ocp.method(rockit.DirectCollocation(N=peer.n_intervals, degree=DEGREE, scheme="radau"))
+    ocp.solver("ipopt", _ipopt_options(settings))
+    _set_start(peer, start)
+    return peer
 
+
+def _declare(rockit: ModuleType, problem: ReorientationProblem, start: StartPoint) -> RockitOcp:
+    """The ``Ocp`` (free final time from the start's duration, or the fixed one), its states and
+    control with our scales, and the dynamics."""
+    j = problem.n_joints
+    sx, su = start.nlp.layout.sx, start.nlp.layout.su[:j]
     free = not problem.is_fixed_duration
     ocp = rockit.Ocp(T=rockit.FreeTime(start.duration) if free else problem.duration)
     q = ocp.state(4, scale=ca.DM(sx[0:4]))
@@ -195,23 +213,36 @@ def rockit_ocp(problem: ReorientationProblem, start: StartPoint, settings: Solve
     ocp.set_der(q, momentum_model(problem.robot).qdot(q, theta, dtheta))
     ocp.set_der(theta, dtheta)
     ocp.set_der(dtheta, ddtheta)
+    return RockitOcp(ocp, q, theta, dtheta, ddtheta, start.n_intervals)
 
-    ocp.subject_to(ocp.at_t0(q) == ca.DM(problem.initial_quaternion))
+
+def _boundary_rows(peer: RockitOcp, problem: ReorientationProblem) -> None:
+    """The start state, rest in the start shape at the end, and the terminal attitude (3 equations)."""
+    ocp, theta, dtheta = peer.ocp, peer.theta, peer.dtheta
+    ocp.subject_to(ocp.at_t0(peer.q) == ca.DM(problem.initial_quaternion))
     ocp.subject_to(ocp.at_t0(theta) == ca.DM(problem.joint_start))
     ocp.subject_to(ocp.at_t0(dtheta) == 0)
     ocp.subject_to(ocp.at_tf(theta) == ca.DM(problem.joint_start))
     ocp.subject_to(ocp.at_tf(dtheta) == 0)
-    q_end, target = ocp.at_tf(q), problem.target_quaternion
+    q_end, target = ocp.at_tf(peer.q), problem.target_quaternion
     tw, tv = float(target[0]), ca.DM(target[1:])
     ocp.subject_to(tw * q_end[1:4] - q_end[0] * tv - ca.cross(tv, q_end[1:4]) == 0)
 
-    # limits at every mesh point and every collocation point, as ours
-    pos = lim.position
+
+def _tightened_range(pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The joint ranges ``lo, hi`` (j,) tightened by :data:`RANGE_MARGIN` of their width, as ours."""
     width = pos[:, 1] - pos[:, 0]
     margin = np.where(np.isfinite(width), RANGE_MARGIN * width, 0.0)
-    lo, hi = pos[:, 0] + margin, pos[:, 1] - margin
+    return pos[:, 0] + margin, pos[:, 1] - margin
+
+
+def _point_limits(peer: RockitOcp, lim: Limits, lo: np.ndarray, hi: np.ndarray) -> None:
+    """The quaternion box, speed and position limits at every mesh and every collocation point, as
+    ours, and the acceleration limits on every interval."""
+    ocp, theta, dtheta, ddtheta = peer.ocp, peer.theta, peer.dtheta, peer.ddtheta
+    j = len(lo)
     for grid in ("control", "integrator_roots"):
-        ocp.subject_to(-Q_BOUND <= (q <= Q_BOUND), grid=grid)
+        ocp.subject_to(-Q_BOUND <= (peer.q <= Q_BOUND), grid=grid)
         for i in range(j):
             if np.isfinite(lim.velocity[i]):
                 ocp.subject_to(-lim.velocity[i] <= (dtheta[i] <= lim.velocity[i]), grid=grid)
@@ -225,37 +256,43 @@ def rockit_ocp(problem: ReorientationProblem, start: StartPoint, settings: Solve
         if np.isfinite(lim.acceleration[i]):
             # a control has N values: the row at t_f would repeat the last interval's
             ocp.subject_to(-lim.acceleration[i] <= (ddtheta[i] <= lim.acceleration[i]), include_last=False)
-    # between the points: the exact quadratic rows of ocp.transcription.nlp._range_rows
-    h = ocp.T / n
-    for i in range(j):
+
+
+def _between_points(peer: RockitOcp, lo: np.ndarray, hi: np.ndarray) -> None:
+    """Between the points: the exact quadratic position rows of ``ocp.transcription.nlp._range_rows``."""
+    ocp, theta, dtheta = peer.ocp, peer.theta, peer.dtheta
+    h = ocp.T / peer.n_intervals
+    for i in range(len(lo)):
         mid = theta[i] + dtheta[i] * h / 2
         nxt = ocp.next(theta[i])
         if np.isfinite(hi[i]):
             ocp.subject_to((hi[i] - theta[i]) * (hi[i] - nxt) - ca.fmin(hi[i] - mid, 0) ** 2 >= 0, include_last=False)
         if np.isfinite(lo[i]):
             ocp.subject_to((theta[i] - lo[i]) * (nxt - lo[i]) - ca.fmin(mid - lo[i], 0) ** 2 >= 0, include_last=False)
-    if free:
-        t_lo, t_hi = problem.duration_bounds
-        ocp.subject_to(t_lo <= (ocp.T <= t_hi))
 
+
+def _objective(peer: RockitOcp, problem: ReorientationProblem):
+    """``time T + energy int |dtheta|^2 + acceleration int |ddtheta|^2`` with the problem's weights."""
+    ocp = peer.ocp
     weights = problem.objective
     cost = 0
-    if free and weights.get("time", 0.0) > 0:
+    if not problem.is_fixed_duration and weights.get("time", 0.0) > 0:
         cost = weights["time"] * ocp.T
     if weights.get("energy", 0.0) > 0:
-        cost = cost + weights["energy"] * ocp.integral(ca.sumsqr(dtheta))
+        cost = cost + weights["energy"] * ocp.integral(ca.sumsqr(peer.dtheta))
     if weights.get("acceleration", 0.0) > 0:
-        cost = cost + weights["acceleration"] * ocp.integral(ca.sumsqr(ddtheta))
-    ocp.add_objective(cost)
+        cost = cost + weights["acceleration"] * ocp.integral(ca.sumsqr(peer.ddtheta))
+    return cost
 
-    ocp.method(rockit.DirectCollocation(N=n, degree=DEGREE, scheme="radau"))
-    ocp.solver("ipopt", _ipopt_options(settings))
 
+def _set_start(peer: RockitOcp, start: StartPoint) -> None:
+    """The start: a piecewise-linear interpolant in time through its mesh and collocation values
+    (states), and its controls."""
+    ocp = peer.ocp
     times, values = _start_samples(start)
     guess = ca.interpolant("start", "linear", [times], values.ravel(order="F").tolist())(ocp.t)
     ocp.set_initial(ocp.x, guess)
-    ocp.set_initial(ddtheta, ca.DM(start.controls))
-    return RockitOcp(ocp, q, theta, dtheta, ddtheta, n)
+    ocp.set_initial(peer.ddtheta, ca.DM(start.controls))
 
 
 def _start_samples(start: StartPoint) -> tuple[np.ndarray, np.ndarray]:
