@@ -30,3 +30,10 @@ class InputError(ReorientError, ValueError):
 
 class RobotFileError(InputError):
     """A robot description that cannot describe a physical serial chain."""
+
+
+class PluginError(InputError):
+    """An installed plugin (an entry point of :mod:`ocp.plugins`' groups) that cannot be used.
+
+    Its message names the entry point and its module: reinstall or remove that distribution.
+    """

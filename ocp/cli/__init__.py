@@ -33,9 +33,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``reorient`` console script."""
-    parser = build_parser()
     try:
-        args = parser.parse_args(argv)
+        args = build_parser().parse_args(argv)  # building it loads the plugins' commands: errors are one line
         return int(args.handler(args))
     except InputError as exc:
         print(f"reorient: error: {exc}", file=sys.stderr)

@@ -13,6 +13,7 @@ import numpy as np
 from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, floats, positive, print_summary, progress,
                             rotate, standard_figures, write_exports)
 from ocp.errors import InputError
+from ocp.methods import method_names
 
 
 def add_parsers(sub) -> None:
@@ -66,9 +67,8 @@ def add_parsers(sub) -> None:
 
     cmp_ = sub.add_parser("compare", help="run every method on a scenario, verified alike, into one table")
     cmp_.add_argument("scenario", help="built-in scenario name or scenario TOML file")
-    cmp_.add_argument("--methods", default="ocp,sinusoid,gradient,gradient-search,adaptive",
-                      help="comma-separated subset of ocp, sinusoid, gradient (thesis table), "
-                           "gradient-search (our search's parameters), adaptive")
+    cmp_.add_argument("--methods", metavar="M[,M...]",
+                      help=f"comma-separated registered methods (default all: {', '.join(method_names())})")
     cmp_.add_argument("--seed", type=int, default=0, help="seed of the randomised methods")
     cmp_.add_argument("--out", required=True, type=Path, help="output directory")
     cmp_.add_argument("--page-only", action="store_true",
@@ -78,11 +78,12 @@ def add_parsers(sub) -> None:
 
 def _run_compare(args: argparse.Namespace) -> int:
     from ocp.problem.scenario import load_scenario
-    from ocp.tools.compare import METHODS, compare
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in METHODS]
+    from ocp.tools.compare import compare
+    known = method_names()
+    methods = known if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
+    unknown = [m for m in methods if m not in known]
     if unknown or not methods:
-        raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(METHODS)}")
+        raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(known)}")
     problem = load_scenario(args.scenario)
     if args.page_only:
         from ocp.tools.compare import page_from_directory

@@ -10,22 +10,19 @@ import csv
 import math
 import time
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Sequence
 
 import numpy as np
 
+from ocp import methods as registry
 from ocp.errors import InputError
 from ocp.plan.io import write_result
 from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
 from ocp.check.verify import verify
 
-__all__ = ["METHODS", "run_method", "compare", "comparison_rows", "write_comparison_page", "page_from_directory"]
+__all__ = ["run_method", "compare", "comparison_rows", "write_comparison_page", "page_from_directory"]
 
-METHODS = ("ocp", "sinusoid", "gradient", "gradient-search", "adaptive")
-"""``gradient``: the thesis's Table 2.1/2.2/2.3 parameters; ``gradient-search``: our stored search
-result for the scenario (``baselines.gradient.FOUND_BY_SCENARIO``); ``adaptive`` starts from the
-thesis's table, as the thesis does."""
 COLUMNS = ("method", "success", "attitude error deg", "eta final", "duration s", "max |rate| / limit",
            "max |acc| / limit", "joint range used deg", "limit excess", "compute s")
 
@@ -33,27 +30,18 @@ Progress = Callable[[str], None]
 
 
 def run_method(problem: ReorientationProblem, method: str, seed: int = 0, progress: Progress | None = None) -> Result:
-    """Run one method on ``problem`` and verify it; the result's ``params['compute_s']`` is its time."""
+    """Run the registered method ``method`` (:func:`ocp.methods.method`) on ``problem`` and verify it.
+
+    Every method runs with the default :class:`~ocp.methods.MethodSettings` and ``seed``, and is
+    verified with the same settings (a method whose plans are verified already keeps its own
+    verification); the result's ``params['compute_s']`` is the time of both.
+    """
     started = time.perf_counter()
-    if method == "ocp":
-        from ocp.solver.solve import solve
-        result = solve(problem, progress=progress)
-    elif method == "sinusoid":
-        from baselines.sinusoid import plan_sinusoid
-        result = plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world,
-                               problem.turn_angle, theta0=problem.joint_start, seed=seed)
-    elif method in ("gradient", "gradient-search", "adaptive"):
-        from baselines import gradient
-        params = gradient.found_params(problem) if method == "gradient-search" else gradient.default_params(problem)
-        if method == "adaptive":
-            from baselines.adaptive import run_adaptive
-            result = run_adaptive(problem, params, seed=seed)
-        else:
-            result = gradient.run_gradient(problem, params)
-    else:
-        raise InputError(f"unknown method {method!r}; choose from {', '.join(METHODS)}", field="methods")
-    if method != "ocp":  # solve() verifies its own result
-        result = verify(result, problem)
+    chosen = registry.method(method)
+    settings = registry.MethodSettings(seed=seed)
+    result = chosen.run(problem, settings, progress)
+    if not chosen.verified:
+        result = verify(result, problem, settings.verify_settings())
     result.params["compute_s"] = time.perf_counter() - started
     return result
 
@@ -90,11 +78,13 @@ def _fmt(value) -> str:
     return "-" if value is None else str(value)
 
 
-def compare(problem: ReorientationProblem, out: Path, methods=METHODS, seed: int = 0,
+def compare(problem: ReorientationProblem, out: Path, methods: Sequence[str] | None = None, seed: int = 0,
             progress: Progress | None = None) -> list[dict]:
-    """Run ``methods`` on ``problem``; write per-method files, ``comparison.md/.csv``, overlays and
-    ``comparison.html`` (the table with every method's motion side by side, self-contained)."""
+    """Run the registered methods ``methods`` (default all, :func:`ocp.methods.method_names`) on ``problem``;
+    write per-method files, ``comparison.md/.csv``, overlays and ``comparison.html`` (the table with
+    every method's motion side by side, self-contained)."""
     say = progress or (lambda line: None)
+    methods = registry.method_names() if methods is None else list(methods)
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Result] = {}

@@ -1,0 +1,108 @@
+"""The method registry (``ocp.methods``) and the plugin seam (``ocp.plugins``): the planner and the
+thesis's methods by name, compare asking the registry, broken plugins as one line, and a planner
+package that never names the package of the methods that plug into it."""
+
+import csv
+from importlib.metadata import EntryPoint
+from pathlib import Path
+
+import pytest
+
+from ocp import methods, plugins
+from ocp.cli import main
+from ocp.errors import InputError, PluginError
+from ocp.methods import Method, MethodSettings
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def test_registry_lists_the_planner_then_the_thesis_methods():
+    assert methods.method_names() == ["ocp", "sinusoid", "gradient", "gradient-search", "adaptive"]
+    assert methods.method("ocp") is methods.PLANNER and methods.PLANNER.verified
+    for m in methods.methods():
+        assert m.description and "\n" not in m.description
+        assert m.verified == (m.name == "ocp")  # the baselines' results are verified by the caller
+    with pytest.raises(InputError, match="unknown method 'magic'; choose from ocp, sinusoid"):
+        methods.method("magic")
+
+
+def test_settings_name_the_bad_field():
+    with pytest.raises(InputError, match="rate"):
+        MethodSettings(rate_hz=0.0)
+    with pytest.raises(InputError, match="seed"):
+        MethodSettings(seed=1.5)
+    with pytest.raises(InputError, match="takes no option nodez .*it takes amplitudes"):
+        MethodSettings(options={"nodez": 3}).options_for("sinusoid", ("amplitudes",))
+    assert MethodSettings(tolerance_deg=0.5).verify_settings().tolerance_deg == 0.5
+
+
+def _stored_plan(problem, settings, progress=None):
+    """A fake method: the planner's committed planar3-flip plan, read back (unverified)."""
+    from ocp.plan.io import read_trajectory
+    from ocp.plan.result import Result
+
+    traj = read_trajectory(ROOT / "results" / "planar3-flip" / "ocp" / "trajectory.csv", n_joints=2)
+    if progress is not None:
+        progress(f"stored plan, seed {settings.seed}")
+    return Result(method="stored", robot=problem.robot, t=traj.t, theta=traj.theta, dtheta=traj.dtheta,
+                  ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
+                  target_quaternion=problem.target_quaternion, converged=True, status="file", message="read back",
+                  limits=problem.limits)
+
+
+@pytest.fixture
+def stored_method():
+    fake = methods.register(Method("stored", "the committed planar3-flip plan, read back", _stored_plan))
+    yield fake
+    methods.unregister("stored")
+
+
+def test_compare_runs_a_registered_method(stored_method, tmp_path, capsys):
+    assert "stored" in methods.method_names()
+    with pytest.raises(PluginError, match="two methods are called 'stored'"):
+        methods.register(stored_method)
+    out = tmp_path / "cmp"
+    assert main(["compare", "planar3-flip", "--methods", "stored", "--seed", "7", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "comparison.csv").open()))
+    assert [r["method"] for r in rows] == ["stored"] and rows[0]["success"] == "True"  # verified by compare
+    assert float(rows[0]["duration s"]) == pytest.approx(3.0, abs=0.01)
+    assert "stored plan, seed 7" in capsys.readouterr().err  # the settings and progress reach the method
+
+
+@pytest.fixture
+def fresh_registries(monkeypatch):
+    """Registries that load their plugins again (from the entry points a test fakes)."""
+    import ocp.warmstart.registry as warmstarts
+
+    monkeypatch.setattr(methods, "_METHODS", {"ocp": methods.PLANNER})
+    monkeypatch.setattr(methods, "_loaded", False)
+    monkeypatch.setattr(warmstarts, "_FAMILIES", {})
+    monkeypatch.setattr(warmstarts, "_loaded", False)
+
+    def fake(entries):
+        def entry_points(group):
+            return [EntryPoint(name, value, group) for g, name, value in entries if g == group]
+        monkeypatch.setattr(plugins, "entry_points", entry_points)
+    return fake
+
+
+def test_a_broken_plugin_is_one_line_naming_it(fresh_registries, tmp_path, capsys):
+    fresh_registries([("reorient.methods", "broken", "nosuch_plugin_module:METHODS")])
+    with pytest.raises(PluginError, match=r"reorient.methods plugin 'broken' \(nosuch_plugin_module:METHODS\) "
+                                          "failed to load: ModuleNotFoundError"):
+        methods.method_names()
+    assert main(["compare", "planar3-flip", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "'broken'" in err and "Traceback" not in err
+    assert not (tmp_path / "o").exists()
+
+
+def test_a_plugin_of_the_wrong_kind_is_refused(fresh_registries):
+    fresh_registries([("reorient.methods", "odd", "ocp.methods:GROUP")])
+    with pytest.raises(PluginError, match="'odd' .* gives a str, not a Method or a tuple of them"):
+        methods.method("ocp")
+
+
+def test_without_plugins_the_planner_is_alone(fresh_registries):
+    fresh_registries([])
+    assert methods.method_names() == ["ocp"]
