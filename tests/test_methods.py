@@ -10,8 +10,9 @@ import pytest
 
 from ocp import methods, plugins
 from ocp.cli import main
-from ocp.errors import InputError, PluginError
+from ocp.errors import InputError, PluginError, ReorientError
 from ocp.methods import Method, MethodSettings
+from ocp.warmstart import Family, family, family_names, multistart_family
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -76,7 +77,9 @@ def fresh_registries(monkeypatch):
 
     monkeypatch.setattr(methods, "_METHODS", {"ocp": methods.PLANNER})
     monkeypatch.setattr(methods, "_loaded", False)
-    monkeypatch.setattr(warmstarts, "_FAMILIES", {})
+    warmstarts.family_names()  # loaded first: the built-in modules register their families once, when imported
+    builtin = {name: fam for name, fam in warmstarts._FAMILIES.items() if fam.build.__module__.startswith("ocp.")}
+    monkeypatch.setattr(warmstarts, "_FAMILIES", builtin)
     monkeypatch.setattr(warmstarts, "_loaded", False)
 
     def fake(entries):
@@ -106,3 +109,33 @@ def test_a_plugin_of_the_wrong_kind_is_refused(fresh_registries):
 def test_without_plugins_the_planner_is_alone(fresh_registries):
     fresh_registries([])
     assert methods.method_names() == ["ocp"]
+    assert family_names() == ["file", "gait", "loops"]
+    assert multistart_family(2)[0].name == "gait" and multistart_family(3) is None  # start 3 is loops
+    with pytest.raises(InputError, match="unknown warm start 'sinusoid'; choose auto, file, gait, loops"):
+        family("sinusoid")
+
+
+def test_the_thesis_methods_bring_their_warm_starts():
+    assert set(family_names()) == {"loops", "gait", "file", "sinusoid", "gradient", "adaptive"}
+    for m in methods.methods():
+        assert m.warm_start is None or m.warm_start in family_names()
+    # auto's fallbacks by rank, and the multi-start starts each family makes
+    ranked = sorted((f.fallback, f.name) for f in map(family, family_names()) if f.fallback is not None)
+    assert ranked == [(0, "loops"), (1, "sinusoid"), (2, "gait")]
+    claims = {k: (multistart_family(k)[0].name, multistart_family(k)[1]) for k in range(12) if multistart_family(k)}
+    assert claims == {2: ("gait", 0), 3: ("sinusoid", 1), 4: ("sinusoid", 1), 5: ("sinusoid", 0),
+                      6: ("sinusoid", 0), 7: ("sinusoid", 2), 8: ("sinusoid", 2)}
+
+
+def _no_guess(request):
+    raise ReorientError("nothing")
+
+
+CLAIMS_THE_GAIT_START = Family("claimer", _no_guess, "a test family that claims start 2", multistart_variants={2: 0})
+
+
+def test_two_families_cannot_make_the_same_start(fresh_registries):
+    fresh_registries([("reorient.warmstarts", "claimer", "test_methods:CLAIMS_THE_GAIT_START")])
+    with pytest.raises(PluginError, match="plugin 'claimer': the claimer family claims multi-start start 2, "
+                                          "which the gait family makes"):
+        family_names()

@@ -1,21 +1,21 @@
 """Multi-start: several seeded warm starts screened in parallel, the best one or two refined.
 
 Start ``k`` turns the way round ``k % 2`` (a 180 deg turn has two equally long ways, with
-different local optima) from a warm start of one of three families, since a many-loop landscape
-has many local optima and IPOPT keeps the number of cycles of its start:
+different local optima) from a warm start of one of several families, since a many-loop
+landscape has many local optima and IPOPT keeps the number of cycles of its start:
 
 * ``k`` = 0, 1: the elliptic-loop warm start (:mod:`ocp.warmstart.loops`), loop-search seed ``seed + k``;
-* ``k`` = 2: the gait warm start (:mod:`ocp.warmstart.repeated_gait`: the fastest gait repeated, solved as
-  a gait transcription), where it applies; else loops with one extra loop;
-* ``k`` = 3, 4: the thesis's repeated sinusoids (:mod:`baselines.sinusoid`) at 85 % of the
-  amplitudes its search picks (more, smaller cycles, clear of the joint-range bounds);
-* ``k`` = 5, 6 and 7, 8: the same sinusoids at 100 % and at 70 % of those amplitudes;
-* ``k`` >= 9: loops with ``(k - 7) // 2`` extra, smaller loops, seed ``seed + k``.
+* the starts a family claims (:attr:`ocp.warmstart.registry.Family.multistart_variants`, with the
+  run's seed and the variant it names): ``k`` = 2 the gait warm start (:mod:`ocp.warmstart.repeated_gait`:
+  the fastest gait repeated, solved as a gait transcription), where it applies; ``k`` = 3 to 8, when
+  the thesis's methods are installed, their repeated sinusoids at 85 %, 100 % and 70 % of the
+  amplitudes their search picks (more, smaller cycles, clear of the joint-range bounds);
+* every other start, and a claimed start whose family finds nothing for the robot: loops with
+  ``max(1, (k - 7) // 2)`` extra, smaller loops, seed ``seed + k``.
 
-Where no sinusoid turns the robot toward the target, a sinusoid start falls back to loops with
-one extra loop. Measured on ``planar3-flip-limited`` (one start each, full solves): loops 36.2 /
-35.5 s, sinusoids at 100 % 31.3 s, at 93 % 25.9 s, at 85 % 24.0 s, at 70 % 25.7 s; loops with
-twice the loops 91 s; the gait transcription 24.45 s.
+Measured on ``planar3-flip-limited`` (one start each, full solves): loops 36.2 / 35.5 s, sinusoids
+at 100 % 31.3 s, at 93 % 25.9 s, at 85 % 24.0 s, at 70 % 25.7 s; loops with twice the loops 91 s;
+the gait transcription 24.45 s.
 
 Every start is first *screened*: solved on its coarse mesh only (:func:`ocp.solver.solve.screen`, one
 IPOPT run, a task of :func:`ocp.solver.executor.run_tasks`: in this process, in local processes or on
@@ -36,13 +36,11 @@ from ocp.warmstart.guess import Guess
 from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
 from ocp.solver.solve import Screening, SolverSettings, screen, solve
-from ocp.warmstart import Request, family
+from ocp.warmstart import Request, family, multistart_family
 
 __all__ = ["start_guess", "solve_multistart", "REFINED"]
 
 REFINED = 2  # screened starts refined into complete, verified plans
-SINUSOID_VARIANTS = {3: 1, 4: 1, 5: 0, 6: 0, 7: 2, 8: 2}  # start -> sinusoid variant (85, 100, 70 % amplitude)
-GAIT_START = 2
 
 
 def start_guess(problem: ReorientationProblem, k: int, seed: int) -> Guess:
@@ -50,16 +48,13 @@ def start_guess(problem: ReorientationProblem, k: int, seed: int) -> Guess:
     angle = problem.turn_angle
     turn = angle if k % 2 == 0 or abs(angle) < 1e-12 else angle - 2 * math.pi
     guess = None
-    if k == GAIT_START:
-        try:
-            guess = family("gait").build(Request(problem, problem.turn_angle, seed))
-        except (InputError, ReorientError):
-            pass  # no gait for this robot, or the turn is under two cycles: loops with an extra loop
-    if k in SINUSOID_VARIANTS:
-        try:  # one amplitude search (seed, not seed + k): k picks the scale
-            guess = family("sinusoid").build(Request(problem, turn, seed, SINUSOID_VARIANTS[k]))
+    claimed = multistart_family(k)
+    if claimed is not None:
+        fam, variant = claimed
+        try:  # the run's seed, not seed + k: the variant is what differs between a family's starts
+            guess = fam.build(Request(problem, turn if fam.both_ways else angle, seed, variant))
         except ReorientError:
-            pass  # no sinusoid turns this robot toward the target: loops with an extra loop instead
+            pass  # nothing from this family for the robot (e.g. no gait for it): loops instead
     if guess is None:
         guess = family("loops").build(Request(problem, turn, seed + k, 0 if k < 2 else max(1, (k - 7) // 2)))
     return replace(guess, source=f"start {k}: {guess.source}")

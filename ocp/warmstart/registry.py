@@ -3,9 +3,11 @@
 A *family* builds an initial trajectory (a :class:`~ocp.warmstart.guess.Guess`) for a problem from a
 :class:`Request`: which way round to turn, a seed, and a variant number (what the variant
 changes is the family's own business: more loops, another amplitude, one more gait cycle).
-Each family is one module that registers itself with :func:`register`; the registry imports
-the modules listed in :data:`PROVIDERS` the first time a family is looked up, so the planner
-asks for a family by name and never imports the module that provides it.
+Each built-in family is one module that registers itself with :func:`register`; the registry
+imports the modules listed in :data:`PROVIDERS` the first time a family is looked up, then the
+families of installed plugins (the ``reorient.warmstarts`` entry points, :mod:`ocp.plugins`:
+the thesis's methods register theirs that way, from their own package). So the planner asks for
+a family by name and never imports the module that provides it.
 
 ``make_guesses(problem, strategy)`` is what :func:`ocp.solver.solve.solve` calls: a family name, a
 path to a ``trajectory.csv``, an existing :class:`~ocp.warmstart.guess.Guess`, or ``"auto"``.
@@ -15,24 +17,26 @@ from __future__ import annotations
 
 import importlib
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Mapping
 
 import numpy as np
 
-from ocp.errors import InputError, ReorientError
+from ocp import plugins
+from ocp.errors import InputError, PluginError, ReorientError
 from ocp.warmstart.guess import Guess
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 
 __all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "ways_round", "auto_family",
-           "PROVIDERS", "Progress"]
+           "multistart_family", "PROVIDERS", "GROUP", "Progress"]
 
 Progress = Callable[[str], None]
 
-# Modules that register families when imported (the thesis's methods live in baselines/, which
-# builds on ocp: its adapter registers itself like any other provider).
-PROVIDERS = ("ocp.warmstart.loops", "ocp.warmstart.repeated_gait", "ocp.warmstart.file", "baselines.warmstart")
+PROVIDERS = ("ocp.warmstart.loops", "ocp.warmstart.repeated_gait", "ocp.warmstart.file")
+"""The built-in families' modules (each registers its family when imported)."""
+GROUP = "reorient.warmstarts"
+"""The entry-point group of the plugins' families: each names a :class:`Family` or a tuple of them."""
 
 
 @dataclass(frozen=True)
@@ -86,6 +90,11 @@ class Family:
     fallback : int or None
         Rank among the families ``auto`` falls back to when its choice finds nothing (lower first;
         None: never a fallback, e.g. a file, or a method that takes minutes).
+    multistart_variants : mapping of int to int
+        The starts of a multi-start run (:func:`ocp.solver.multistart.start_guess`) this family
+        makes: start ``k`` -> the variant it asks for (with the run's seed; the way round of start
+        ``k`` when :attr:`both_ways`). No two families claim the same start; starts nobody claims,
+        or whose family finds nothing, are loops.
     """
 
     name: str
@@ -94,28 +103,50 @@ class Family:
     both_ways: bool = True
     prefer: Callable[[ReorientationProblem], bool] | None = None
     fallback: int | None = None
+    multistart_variants: Mapping[int, int] = field(default_factory=dict)
 
 
 _FAMILIES: dict[str, Family] = {}
 _loaded = False
 
 
+def _add(fam: Family, source: str, into: dict[str, Family] | None = None) -> None:
+    """Register ``fam`` (in ``into``, default the registry); a :class:`~ocp.errors.PluginError`
+    naming ``source`` when its name or one of its multi-start starts is taken."""
+    into = _FAMILIES if into is None else into
+    if fam.name in into:
+        raise PluginError(f"{source}: a second warm-start family called {fam.name!r}")
+    for other in into.values():
+        shared = sorted(set(fam.multistart_variants) & set(other.multistart_variants))
+        if shared:
+            raise PluginError(f"{source}: the {fam.name} family claims multi-start start {shared[0]}, "
+                              f"which the {other.name} family makes")
+    into[fam.name] = fam
+
+
 def register(name: str, description: str, both_ways: bool = True,
              prefer: Callable[[ReorientationProblem], bool] | None = None,
-             fallback: int | None = None) -> Callable[[Callable[[Request], Guess]], Callable]:
+             fallback: int | None = None,
+             multistart_variants: Mapping[int, int] | None = None) -> Callable[[Callable[[Request], Guess]], Callable]:
     """Decorator: register ``build(request) -> Guess`` as the family ``name`` (see :class:`Family`)."""
     def decorate(build: Callable[[Request], Guess]) -> Callable[[Request], Guess]:
-        _FAMILIES[name] = Family(name, build, description, both_ways, prefer, fallback)
+        _add(Family(name, build, description, both_ways, prefer, fallback, dict(multistart_variants or {})),
+             build.__module__)
         return build
     return decorate
 
 
 def _load_providers() -> None:
     global _loaded
-    if not _loaded:
-        _loaded = True
-        for module in PROVIDERS:
-            importlib.import_module(module)
+    if _loaded:
+        return
+    for module in PROVIDERS:
+        importlib.import_module(module)
+    families = dict(_FAMILIES)  # a plugin that fails leaves the registry as it was
+    for plugin, fam in plugins.load(GROUP, Family):
+        _add(fam, f"{GROUP} plugin {plugin!r}", families)
+    _FAMILIES.update(families)
+    _loaded = True
 
 
 def family_names() -> list[str]:
@@ -169,9 +200,19 @@ def _parallel_axes(problem: ReorientationProblem) -> bool:
     return bool(np.all(np.linalg.norm(np.cross(axes, axes[0]), axis=1) < 1e-9))
 
 
+def multistart_family(k: int) -> tuple[Family, int] | None:
+    """The family that makes start ``k`` of a multi-start run and the variant it asks for
+    (:attr:`Family.multistart_variants`), or None: loops."""
+    _load_providers()
+    for fam in _FAMILIES.values():
+        if k in fam.multistart_variants:
+            return fam, fam.multistart_variants[k]
+    return None
+
+
 def auto_family(problem: ReorientationProblem, progress: Progress | None = None) -> str:
-    """The family ``auto`` picks: the first family (in :data:`PROVIDERS` order) whose ``prefer``
-    hook claims the problem, else ``loops``."""
+    """The family ``auto`` picks: the first family (the built-ins in :data:`PROVIDERS` order, then
+    the plugins') whose ``prefer`` hook claims the problem, else ``loops``."""
     _load_providers()
     for fam in _FAMILIES.values():
         if fam.prefer is not None and fam.prefer(problem):

@@ -60,7 +60,7 @@ def prefers_gait(problem) -> bool:
 
 
 @register("gait", "repetitions of the fastest gait, solved as a gait transcription (ocp/warmstart/gaitplan.py)",
-          both_ways=False, prefer=prefers_gait, fallback=2)
+          both_ways=False, prefer=prefers_gait, fallback=2, multistart_variants={2: 0})
 def gait_guess(request: Request) -> Guess:
     """The gait plan turning ``request.turn`` (a :class:`ReorientError` when the turn is under two cycles)."""
     problem = request.problem
