@@ -127,6 +127,23 @@ def test_the_thesis_methods_bring_their_warm_starts():
                       6: ("sinusoid", 0), 7: ("sinusoid", 2), 8: ("sinusoid", 2)}
 
 
+def add_a_second_compare(sub):
+    sub.add_parser("compare")
+
+
+def test_a_plugin_command_cannot_take_a_name(fresh_registries, tmp_path, capsys):
+    fresh_registries([("reorient.commands", "dup", "test_methods:add_a_second_compare")])
+    assert main(["compare", "planar3-flip", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "reorient.commands plugin 'dup'" in err and "conflicting" in err
+
+
+def test_the_thesis_commands_come_from_the_plugin(fresh_registries, capsys):
+    fresh_registries([])
+    assert main(["baseline", "sinusoid", "--out", "x"]) == 2
+    assert "invalid choice" in capsys.readouterr().err
+
+
 def _no_guess(request):
     raise ReorientError("nothing")
 

@@ -1,9 +1,11 @@
 """The ``reorient`` command line. Thin: parses, calls the library, prints, writes files.
 
-One module per command group (:mod:`ocp.cli.plan`, :mod:`ocp.cli.baseline`, :mod:`ocp.cli.execute`,
+One module per command group (:mod:`ocp.cli.compare`, :mod:`ocp.cli.plan`, :mod:`ocp.cli.execute`,
 :mod:`ocp.cli.study`, :mod:`ocp.cli.robot`, :mod:`ocp.cli.viz`, :mod:`ocp.cli.bench`); each registers
 its subcommands with ``add_parsers(sub)`` and imports the library where a command runs, so that
-``--help`` stays fast. Shared argument types and output helpers live in :mod:`ocp.cli.common`.
+``--help`` stays fast. Installed plugins add theirs the same way, after these (the
+``reorient.commands`` entry points, :mod:`ocp.plugins`: the thesis's methods add ``baseline``).
+Shared argument types and output helpers live in :mod:`ocp.cli.common`.
 
 Exit codes: 0 verified success; 1 solver/search failure or failed verification (files are still
 written, with ``success: false`` and the reason); 2 bad input (one line on stderr, no traceback).
@@ -15,19 +17,26 @@ import argparse
 import sys
 from typing import Sequence
 
-from ocp.cli import baseline, bench, execute, plan, robot, study, viz
-from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser
+from ocp.cli import bench, compare, execute, plan, robot, study, viz
+from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, add_plugin_parsers
 from ocp.errors import InputError, ReorientError
 
 __all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``reorient`` parser, with every command group's subcommands."""
+    """The ``reorient`` parser, with every command group's subcommands and then the plugins'.
+
+    Raises
+    ------
+    PluginError
+        A plugin's commands that fail to load, or that take a command's name.
+    """
     parser = Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (baseline, plan, execute, study, robot, viz, bench):
+    for group in (compare, plan, execute, study, robot, viz, bench):
         group.add_parsers(sub)
+    add_plugin_parsers("reorient.commands", sub)
     return parser
 
 

@@ -10,7 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.errors import InputError
+from ocp import plugins
+from ocp.errors import InputError, PluginError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
@@ -23,6 +24,16 @@ class Parser(argparse.ArgumentParser):
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise InputError(f"{message} (see '{self.prog} --help')")
+
+
+def add_plugin_parsers(group: str, sub) -> None:
+    """Call every ``group`` plugin's ``add_parsers(sub)`` (:mod:`ocp.plugins`); one that takes a name
+    already there is a :class:`~ocp.errors.PluginError` naming it."""
+    for name, add in plugins.load(group):
+        try:
+            add(sub)
+        except argparse.ArgumentError as exc:
+            raise PluginError(f"{group} plugin {name!r}: {exc}") from None
 
 
 def floats(text: str) -> list[float]:

@@ -66,9 +66,10 @@ def add_parsers(sub) -> None:
     sol.add_argument("--transcription", default="radau", help="radau (default), legendre or trapezoidal")
     sol.add_argument("--nodes", type=int, help="mesh intervals (default: from the duration, refined as needed)")
     sol.add_argument("--degree", type=int, default=3, help="collocation degree (default 3)")
-    sol.add_argument("--warm-start", default="auto", metavar="auto|loops|sinusoid|gradient|adaptive|FILE.csv",
+    sol.add_argument("--warm-start", default="auto", metavar="auto|FAMILY|FILE.csv",
                      help="initial guess (default auto: elliptic joint loops, both ways round "
-                          "below 6 joints)")
+                          "below 6 joints); FAMILY: loops, gait or an installed plugin's (the thesis's "
+                          "methods add sinusoid, gradient, adaptive)")
     sol.add_argument("--rate", type=positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
     sol.add_argument("--interpolation", choices=INTERPOLATION_CHOICES,
                      help=INTERPOLATION_HELP + " (default linear; quintic with --control jerk)")

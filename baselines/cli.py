@@ -1,4 +1,8 @@
-"""``baseline sinusoid|gradient|adaptive`` and ``compare``: the thesis's methods and the side-by-side table."""
+"""The thesis's methods on the ``reorient`` command line: ``reorient baseline sinusoid|gradient|adaptive``.
+
+:func:`add_parsers` is what the ``reorient.commands`` entry point in ``pyproject.toml`` names; the
+command line calls it with its subparsers (:mod:`ocp.plugins`).
+"""
 
 from __future__ import annotations
 
@@ -13,7 +17,8 @@ import numpy as np
 from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, floats, positive, print_summary, progress,
                             rotate, standard_figures, write_exports)
 from ocp.errors import InputError
-from ocp.methods import method_names
+
+__all__ = ["add_parsers"]
 
 
 def add_parsers(sub) -> None:
@@ -64,34 +69,6 @@ def add_parsers(sub) -> None:
         grad.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
         grad.add_argument("--out", required=True, type=Path, help="output directory")
         grad.set_defaults(handler=_run_gradient)
-
-    cmp_ = sub.add_parser("compare", help="run every method on a scenario, verified alike, into one table")
-    cmp_.add_argument("scenario", help="built-in scenario name or scenario TOML file")
-    cmp_.add_argument("--methods", metavar="M[,M...]",
-                      help=f"comma-separated registered methods (default all: {', '.join(method_names())})")
-    cmp_.add_argument("--seed", type=int, default=0, help="seed of the randomised methods")
-    cmp_.add_argument("--out", required=True, type=Path, help="output directory")
-    cmp_.add_argument("--page-only", action="store_true",
-                      help="only rewrite --out/comparison.html from the files an earlier run left there")
-    cmp_.set_defaults(handler=_run_compare)
-
-
-def _run_compare(args: argparse.Namespace) -> int:
-    from ocp.problem.scenario import load_scenario
-    from ocp.tools.compare import compare
-    known = method_names()
-    methods = known if args.methods is None else [m.strip() for m in args.methods.split(",") if m.strip()]
-    unknown = [m for m in methods if m not in known]
-    if unknown or not methods:
-        raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(known)}")
-    problem = load_scenario(args.scenario)
-    if args.page_only:
-        from ocp.tools.compare import page_from_directory
-        print(f"  wrote {page_from_directory(args.out, problem.name)}")
-        return EXIT_OK
-    rows = compare(problem, args.out, methods, args.seed, progress=progress)
-    print((args.out / "comparison.md").read_text(encoding="utf-8"))
-    return EXIT_OK if any(r["success"] for r in rows) else EXIT_FAILED
 
 
 _THESIS_TABLES = {"planar3-flip": "thesis Table 2.1", "planar3-flip-limited": "thesis Table 2.2",
