@@ -1,7 +1,9 @@
-"""The thesis's methods on the ``reorient`` command line: ``reorient baseline sinusoid|gradient|adaptive``.
+"""The thesis's methods on the ``reorient`` command line: ``reorient baseline sinusoid|gradient|adaptive``
+and the thesis's studies ``reorient study delay|initial-offset|amplitude|parameters``.
 
-:func:`add_parsers` is what the ``reorient.commands`` entry point in ``pyproject.toml`` names; the
-command line calls it with its subparsers (:mod:`ocp.plugins`).
+:func:`add_parsers` and :func:`add_studies` are what the ``reorient.commands`` and
+``reorient.studies`` entry points in ``pyproject.toml`` name; the command line calls them with its
+subparsers and those of ``reorient study`` (:mod:`ocp.plugins`).
 """
 
 from __future__ import annotations
@@ -14,11 +16,11 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, floats, positive, print_summary, progress,
-                            rotate, standard_figures, write_exports)
+from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, add_executor, check_out, floats, positive,
+                            print_summary, progress, rotate, standard_figures, write_exports)
 from ocp.errors import InputError
 
-__all__ = ["add_parsers"]
+__all__ = ["add_parsers", "add_studies"]
 
 
 def add_parsers(sub) -> None:
@@ -159,3 +161,119 @@ def _run_gradient(args: argparse.Namespace) -> int:
                                                   for k in ("gamma1", "gamma2", "xi", "alpha")))
     return EXIT_OK if result.success else EXIT_FAILED
 
+
+def add_studies(studies) -> None:
+    """Register the thesis's studies on the ``reorient study`` subparsers ``studies``."""
+    for name, text, points, span, unit in (
+            ("delay", "final psi vs a delay of joint 2's rate profile (Fig. 2.14)", 21, (0.0, 1.0), "s"),
+            ("initial-offset", "final eta vs an initial psi offset, open loop and adaptive (Fig. 2.27)", 16,
+             (0.0, 1.5), "rad"),
+            ("amplitude", "sinusoid turn per cycle vs amplitude, ratio 2 (Fig. 2.33)", 20, (0.1, 2.0), "rad"),
+            ("parameters", "Monte-Carlo over link mass/inertia errors, nominal plans open loop", None, None, None)):
+        st = studies.add_parser(name, help=text)
+        st.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
+                                                                   "(default planar3-flip)")
+        if points is not None:
+            st.add_argument("--points", type=int, default=points, help=f"grid points (default {points})")
+            st.add_argument("--range", type=floats, default=list(span), metavar="LO,HI",
+                            help=f"grid range, {unit} (default {span[0]:g},{span[1]:g})")
+        if name == "delay":
+            st.add_argument("--method", choices=("gradient", "ocp"), default="gradient",
+                            help="whose trajectory to delay (default gradient, thesis Table 2.1)")
+        if name == "parameters":
+            st.add_argument("--samples", type=int, default=20, help="perturbed robots (default 20)")
+            st.add_argument("--error", type=float, default=5.0, metavar="PERCENT",
+                            help="half-width of the uniform mass/inertia factors, %% (default 5)")
+            st.add_argument("--methods", default="ocp,sinusoid,gradient",
+                            help="comma-separated subset of ocp, sinusoid, gradient (default all three)")
+        if name != "amplitude":  # the amplitude study has nothing random
+            st.add_argument("--seed", type=int, default=0, help="seed of the randomised parts (default 0)")
+        st.add_argument("--out", type=Path, default=Path("results/studies"),
+                        help="output directory (default results/studies)")
+        add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
+        st.set_defaults(handler=_run_study)
+
+
+def _run_study(args: argparse.Namespace) -> int:
+    from baselines import studies as thesis
+    from ocp.cli.study import study_page
+    from ocp.model.rotations import quat_to_matrix
+    from ocp.problem.scenario import load_scenario
+    from ocp.tools import studies
+
+    started = time.perf_counter()
+    if args.jobs < 1:
+        raise InputError(f"--jobs must be >= 1 (got {args.jobs})")
+    where = {"jobs": args.jobs, "scheduler": args.scheduler}
+    grid = None
+    if hasattr(args, "points"):
+        if args.points < 1:
+            raise InputError(f"--points must be >= 1 (got {args.points})")
+        if len(args.range) != 2 or not args.range[0] <= args.range[1] or not all(map(math.isfinite, args.range)):
+            raise InputError(f"--range needs LO,HI with LO <= HI (got {','.join(f'{v:g}' for v in args.range)})")
+        if args.study == "delay" and args.range[0] < 0:
+            raise InputError(f"--range: delays must be >= 0 s (got {args.range[0]:g})")
+        grid = np.linspace(args.range[0], args.range[1], args.points)
+    if args.study == "parameters":
+        if args.samples < 1:
+            raise InputError(f"--samples must be >= 1 (got {args.samples})")
+        if not (math.isfinite(args.error) and 0 <= args.error < 100):
+            raise InputError(f"--error must be a percentage in [0, 100) (got {args.error:g})")
+        methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+        unknown = [m for m in methods if m not in ("ocp", "sinusoid", "gradient")]
+        if unknown or not methods:
+            raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; "
+                             "choose from ocp, sinusoid, gradient")
+    check_out(args.out, [])
+    problem = load_scenario(args.scenario)
+    seed = getattr(args, "seed", 0)
+    print(f"reorient study {args.study}: {problem.name} on {problem.robot.name}", file=sys.stderr)
+    lines = []
+    if args.study == "delay":
+        plan = studies.nominal_plans(problem, [args.method], seed, progress=progress, **where)[args.method]
+        sweep = studies.delay_study(plan, grid, joint=2, progress=progress, **where)
+        files = studies.write_sweep(sweep, args.out, f"delay_{args.method}")
+        files += (study_page(args.out / f"delay_{args.method}.html", f"{problem.name}: delay study",
+                              {args.method: plan}, sweep=sweep, figure=files[1]),)
+        psi = sweep.series["final_psi_rad"]
+        lines.append(f"  {args.method} ({plan.duration:.3f} s): final psi {psi[0]:.4f} rad at d = {grid[0]:g} s "
+                     f"(undelayed {sweep.meta['psi_undelayed_rad']:.4f}) -> {psi[-1]:.4f} rad at d = {grid[-1]:g} s; "
+                     f"range {np.min(psi):.4f}..{np.max(psi):.4f} rad")
+    elif args.study == "initial-offset":
+        plan = studies.nominal_plans(problem, ["ocp"], seed, progress=progress, **where)["ocp"]
+        if not plan.success:
+            lines.append(f"  warning: the planner's nominal plan is not verified ({plan.message})")
+        sweep = thesis.initial_offset_study(problem, grid, seed=seed, replays={"ocp": plan}, progress=progress,
+                                             **where)
+        files = studies.write_sweep(sweep, args.out, "initial_offset")
+        files += (study_page(args.out / "initial_offset.html", f"{problem.name}: initial offset study",
+                              {"ocp": plan}, sweep=sweep, figure=files[1]),)
+        for name, values in sweep.series.items():
+            lines.append(f"  {name}: final eta {values[0]:.4f} at psi0 = {grid[0]:g} rad, {values[-1]:.4f} at "
+                         f"{grid[-1]:g} rad (worst {np.max(values):.4f})")
+    elif args.study == "amplitude":
+        axis = quat_to_matrix(problem.initial_quaternion).T @ problem.turn_axis_world
+        sweep = thesis.amplitude_study(problem.robot, grid, ratio=2.0, axis=axis, theta0=problem.joint_start,
+                                        progress=progress, **where)
+        files = studies.write_sweep(sweep, args.out, "amplitude")
+        turn = sweep.series["turn_per_cycle_rad"]
+        lines.append(f"  |delta psi| per cycle {turn[0]:.4f} rad at A = {grid[0]:g} rad -> {turn[-1]:.4f} rad at "
+                     f"A = {grid[-1]:g} rad")
+    else:
+        nominal = studies.nominal_plans(problem, methods, seed, progress=progress, **where)
+        mc = studies.parameters_study(problem, nominal, args.error / 100.0, args.samples, seed, progress=progress,
+                                      **where)
+        files = studies.write_monte_carlo(mc, args.out)
+        table = [[m, f"{mc.nominal[m]:.4g}", f"{mc.percentile(m, 50):.4g}", f"{mc.percentile(m, 90):.4g}",
+                  f"{float(np.max(mc.errors[m])):.4g}"] for m in methods]
+        files += (study_page(args.out / "parameters.html", f"{problem.name}: +-{args.error:g} % mass/inertia errors, "
+                              f"{args.samples} samples", nominal, figure=files[2],
+                              table=(("method", "nominal error deg", "median deg", "90th percentile deg", "max deg"),
+                                     table)),)
+        for method in methods:
+            lines.append(f"  {method}: nominal {mc.nominal[method]:.4g} deg; with +-{args.error:g} % errors median "
+                         f"{mc.percentile(method, 50):.4g} deg, 90th percentile {mc.percentile(method, 90):.4g} deg")
+    lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files)
+                 + f" ({time.perf_counter() - started:.1f} s)")
+    print("\n".join(lines))
+    return EXIT_OK

@@ -140,8 +140,9 @@ def test_a_plugin_command_cannot_take_a_name(fresh_registries, tmp_path, capsys)
 
 def test_the_thesis_commands_come_from_the_plugin(fresh_registries, capsys):
     fresh_registries([])
-    assert main(["baseline", "sinusoid", "--out", "x"]) == 2
-    assert "invalid choice" in capsys.readouterr().err
+    for argv in (["baseline", "sinusoid", "--out", "x"], ["study", "delay"]):
+        assert main(argv) == 2
+        assert "invalid choice" in capsys.readouterr().err
 
 
 def _no_guess(request):

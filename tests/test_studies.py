@@ -1,5 +1,6 @@
-"""``ocp.tools.studies`` and ``reorient study``: the thesis's sensitivity figures (2.14, 2.27, 2.33) and
-the mass/inertia Monte-Carlo. Small grids, no planner solve (the gradient and sinusoid paths)."""
+"""``ocp.tools.studies``, ``baselines.studies`` and ``reorient study``: the thesis's sensitivity figures
+(2.14, 2.27, 2.33) and the mass/inertia Monte-Carlo. Small grids, no planner solve (the gradient and
+sinusoid paths)."""
 
 import csv
 
@@ -7,6 +8,7 @@ import numpy as np
 import pytest
 
 import ocp.tools.compare
+from baselines import studies as thesis
 from baselines.gradient import TABLE_2_1, run_gradient
 from baselines.sinusoid import plan_sinusoid
 from ocp.tools import studies
@@ -41,7 +43,7 @@ def sinusoid(planar):
 def test_amplitude_study_reproduces_fig_2_33(planar):
     grid = np.array([0.5, 1.0, 1.5, 1.9971, 2.0])
     lines = []
-    sweep = studies.amplitude_study(planar.robot, grid, ratio=2.0, progress=lines.append)
+    sweep = thesis.amplitude_study(planar.robot, grid, ratio=2.0, progress=lines.append)
     turn = sweep.series["turn_per_cycle_rad"]
     assert turn[3] == pytest.approx(0.180, abs=0.002)  # Table 2.4 / Fig. 2.33
     assert np.all(np.diff(turn) > 0)
@@ -71,7 +73,7 @@ def test_delayed_motion_keeps_both_joint_paths(offline):
 
 
 def test_initial_offset_adaptive_beats_offline_at_one_rad(planar, offline):
-    sweep = studies.initial_offset_study(planar, [0.0, 1.0], params=TABLE_2_1, seed=0,
+    sweep = thesis.initial_offset_study(planar, [0.0, 1.0], params=TABLE_2_1, seed=0,
                                          replays={"gradient": offline})
     s = sweep.series
     # Fig. 2.27: with a 1 rad offset the open-loop rates end far off, the adaptive method recovers.

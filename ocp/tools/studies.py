@@ -4,15 +4,15 @@ This module owns the computations behind ``reorient study`` and the files they w
 
 * :func:`delay_study` (thesis Fig. 2.14): one joint's rate profile started ``d`` seconds late,
   final yaw ``psi`` against ``d``;
-* :func:`initial_offset_study` (Fig. 2.27): final ``eta`` against an initial turn about world z,
-  offline gradient rates replayed open loop, the adaptive method, and any other trajectory (the
-  planner's) replayed open loop;
-* :func:`amplitude_study` (Fig. 2.33): turn per sinusoidal shape cycle against the amplitude;
-* :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans replayed
-  open loop on perturbed robots;
+* :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans (any
+  registered method's, :func:`nominal_plans`) replayed open loop on perturbed robots;
 * :func:`robustness_study`: Monte-Carlo over mass, inertia and CM errors, the planner's plan
   executed open loop and in closed loop (:mod:`ocp.execute.track`: re-plans from measurements, with a
   delay and measurement noise).
+
+The studies of the thesis's own methods (Fig. 2.27's initial offset, Fig. 2.33's sinusoid
+amplitude) come with those methods, as do their ``reorient study`` commands; they build on the
+pieces here (:class:`Sweep`, :func:`run_sweep`, :func:`replay_final`, :func:`write_sweep`).
 
 The compute functions take and return numpy data (:class:`Sweep`, :class:`MonteCarlo`), report
 through an optional ``progress`` callback and never print. Their grid points (and Monte-Carlo
@@ -39,9 +39,6 @@ from typing import Callable, Mapping, Sequence
 import numpy as np
 from scipy.interpolate import CubicHermiteSpline
 
-from baselines.adaptive import run_adaptive, run_offline_replay
-from baselines.gradient import GradientParams, default_params, offset_attitude, run_gradient
-from baselines.sinusoid import cycle_turn
 from ocp.errors import InputError
 from ocp.solver.executor import TaskDone, raise_failure, run_tasks
 from ocp.problem import ReorientationProblem
@@ -49,17 +46,17 @@ from ocp.plan.result import Result
 from ocp.model.perturb import perturbed_robot as model_perturbed_robot
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, euler_xyz_from_quat
-from ocp.check.simulate import JointMotion, eta_series, simulate
+from ocp.check.simulate import JointMotion, simulate
 
-__all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "robustness_stem", "delay_study", "delayed_final_attitude", "initial_offset_study",
-           "amplitude_study", "parameters_study", "perturbed_robot", "replay_final", "nominal_plans", "write_sweep",
-           "write_monte_carlo"]
+__all__ = ["Sweep", "MonteCarlo", "Robustness", "robustness_study", "write_robustness", "robustness_stem",
+           "delay_study", "delayed_final_attitude", "parameters_study", "perturbed_robot", "replay_final",
+           "nominal_plans", "write_sweep", "write_monte_carlo", "run_sweep", "portable_result", "quiet"]
 
 Progress = Callable[[str], None]
 _KNOT_MERGE = 1e-9  # s: knots closer than this are one knot (shifted grids coincide up to round-off)
 
 
-def _quiet(line: str) -> None:
+def quiet(line: str) -> None:
     """The default progress callback: say nothing."""
 
 
@@ -138,7 +135,7 @@ def _motion(result: Result) -> JointMotion:
     return JointMotion.from_samples(result.t, result.theta, result.dtheta)
 
 
-def _portable(result: Result) -> Result:
+def portable_result(result: Result) -> Result:
     """``result`` without its interpolant (a closure: it does not cross process boundaries).
 
     The studies replay the exported samples only, so nothing they compute changes.
@@ -146,8 +143,8 @@ def _portable(result: Result) -> Result:
     return dataclasses.replace(result, interpolant=None)
 
 
-def _sweep(fn: Callable, tasks: list, jobs: int, scheduler: str | None,
-           line: Callable[[TaskDone], str], say: Progress) -> list:
+def run_sweep(fn: Callable, tasks: list, jobs: int, scheduler: str | None,
+              line: Callable[[TaskDone], str], say: Progress) -> list:
     """Run a study's tasks (:func:`ocp.solver.executor.run_tasks`), one progress line each; any failure is raised."""
     def report(done: TaskDone) -> None:
         if not done.failed:
@@ -276,13 +273,13 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
         Series ``final_psi_rad`` (plotted) and ``attitude_error_deg`` (to the result's target).
         ``meta["psi_undelayed_rad"]`` is the plain replay of the samples.
     """
-    say = progress or _quiet
+    say = progress or quiet
     started = time.perf_counter()
     delays = np.asarray(delays, float).ravel()
     q_ref = simulate(result.robot, _motion(result), result.initial_quaternion, t_eval=result.t).quaternion
     psi_ref = float(euler_xyz_from_quat(q_ref)[-1, 2])
-    portable = _portable(result)
-    values = _sweep(_delay_task, [(portable, float(d), joint) for d in delays], jobs, scheduler,
+    portable = portable_result(result)
+    values = run_sweep(_delay_task, [(portable, float(d), joint) for d in delays], jobs, scheduler,
                     lambda done: (f"study delay: {done.done}/{done.total}: d = {delays[done.index]:.3g} s -> "
                                   f"psi {done.value[0]:.4f} rad, error {done.value[1]:.3g} deg"), say)
     psi = np.array([v[0] for v in values], float).reshape(len(delays))
@@ -298,128 +295,6 @@ def delay_study(result: Result, delays: Sequence[float], joint: int = 2,
                  references={"undelayed": psi_ref, "target": target_psi},
                  meta={"method": result.method, "joint": joint, "duration_s": result.duration,
                        "psi_undelayed_rad": psi_ref, "psi_target_rad": target_psi},
-                 elapsed_s=time.perf_counter() - started)
-
-
-# --------------------------------------------------------------------------------------------
-# Initial offset (Fig. 2.27)
-# --------------------------------------------------------------------------------------------
-
-def _offset_task(args: tuple) -> dict[str, float]:
-    problem, offline, t_lim, seed, psi, replays = args
-    eta = {"offline": run_offline_replay(problem, offline, psi).eta[-1],
-           "adaptive": run_adaptive(problem, offline, t_lim=t_lim, seed=seed, initial_psi_offset=psi).eta[-1]}
-    for name, res in replays.items():
-        q_end, theta_end = replay_final(res, initial_quaternion=offset_attitude(problem.initial_quaternion, psi))
-        eta[name] = eta_series(res.robot, q_end[None, :], theta_end[None, :], problem.pointing)[0]
-    return eta
-
-
-def initial_offset_study(problem: ReorientationProblem, offsets: Sequence[float],
-                         params: GradientParams | None = None, seed: int = 0, t_lim: float = 10.0,
-                         replays: Mapping[str, Result] | None = None,
-                         progress: Progress | None = None, jobs: int = 1, scheduler: str | None = None) -> Sweep:
-    """Fig. 2.27: final ``eta`` against an initial turn ``psi`` about world z.
-
-    Parameters
-    ----------
-    problem : ReorientationProblem
-        Needs ``pointing``.
-    offsets : sequence of float, shape (N,)
-        Initial offsets (rad).
-    params : GradientParams, optional
-        The offline gradient run's parameters (default :func:`baselines.gradient.default_params`,
-        the thesis's Table 2.1 on planar3-flip). It is run once, from the nominal attitude.
-    seed : int
-        Seed of the adaptive method's random targets (the same at every offset).
-    t_lim : float
-        The adaptive method's longest random phase (s).
-    replays : mapping of str to Result, optional
-        Further trajectories (e.g. ``{"ocp": solve(problem)}``), each replayed open loop from
-        the offset attitude with :func:`ocp.check.simulate.simulate`.
-    progress : callable, optional
-        One line per offset.
-    jobs, scheduler
-        Where the offsets run (:func:`ocp.solver.executor.run_tasks`); the offline run is made here, once.
-
-    Returns
-    -------
-    Sweep
-        Series ``offline``, ``adaptive`` and one per replay: final ``eta`` (eq. 2.4).
-    """
-    if problem.pointing is None:
-        raise InputError("the initial-offset study needs pointing vectors (eq. 2.4)", field="pointing")
-    say = progress or _quiet
-    started = time.perf_counter()
-    offsets = np.asarray(offsets, float).ravel()
-    params = default_params(problem) if params is None else params
-    offline = run_gradient(problem, params)
-    replays = {name: _portable(res) for name, res in (replays or {}).items()}
-    tasks = [(problem, _portable(offline), t_lim, seed, float(psi), replays) for psi in offsets]
-    values = _sweep(_offset_task, tasks, jobs, scheduler,
-                    lambda done: (f"study initial-offset: {done.done}/{done.total}: psi0 = {offsets[done.index]:.3g} "
-                                  "rad -> eta " + ", ".join(f"{name} {v:.4f}" for name, v in done.value.items())), say)
-    series = {name: np.array([v[name] for v in values], float).reshape(len(offsets))
-              for name in ("offline", "adaptive", *replays)}
-    return Sweep(study="initial-offset", x_name="psi_offset_rad", x=offsets, series=series,
-                 plotted=tuple(series), x_label=r"initial offset $\psi_0$ (rad)", y_label=r"final $\eta$ (-)",
-                 title=f"Final eta vs initial yaw offset: {problem.name} (Fig. 2.27)",
-                 meta={"scenario": problem.name, "gradient": params.to_dict(), "seed": seed, "t_lim_s": t_lim,
-                       "replays": sorted(replays)},
-                 elapsed_s=time.perf_counter() - started)
-
-
-# --------------------------------------------------------------------------------------------
-# Amplitude (Fig. 2.33)
-# --------------------------------------------------------------------------------------------
-
-def _amplitude_task(args: tuple) -> float:
-    robot, a, ratio, axis, theta0 = args
-    return float(cycle_turn(robot, np.full(robot.n_joints, a), ratio, axis=axis, theta0=theta0))
-
-
-def amplitude_study(robot: Robot, amplitudes: Sequence[float], ratio: float = 2.0, axis=(0.0, 0.0, 1.0),
-                    theta0=None, progress: Progress | None = None, jobs: int = 1,
-                    scheduler: str | None = None) -> Sweep:
-    """Fig. 2.33: turn of link 1 over one sinusoidal shape cycle against the amplitude.
-
-    Every joint gets the same amplitude ``A`` (``theta_i = theta0_i + A sin(w_i t)``, frequency
-    ratio ``ratio``), as in the thesis's Table 2.4.
-
-    Parameters
-    ----------
-    robot : Robot
-    amplitudes : sequence of float, shape (N,)
-        Amplitudes (rad).
-    ratio : float
-        ``s_1 = w_1 / w_2``.
-    axis : array_like, shape (3,)
-        Turn axis in link 1's frame at the start.
-    theta0 : array_like, shape (j,), optional
-        Centre shape (default zeros).
-    progress : callable, optional
-    jobs, scheduler
-        Where the amplitudes run (:func:`ocp.solver.executor.run_tasks`).
-
-    Returns
-    -------
-    Sweep
-        Series ``turn_per_cycle_rad`` (``|delta psi|``, plotted) and ``signed_turn_rad``.
-    """
-    say = progress or _quiet
-    started = time.perf_counter()
-    amplitudes = np.asarray(amplitudes, float).ravel()
-    tasks = [(robot, float(a), ratio, axis, theta0) for a in amplitudes]
-    signed = np.array(_sweep(_amplitude_task, tasks, jobs, scheduler,
-                             lambda done: (f"study amplitude: {done.done}/{done.total}: A = {amplitudes[done.index]:.4g} "
-                                           f"rad -> |delta psi| {abs(done.value):.4f} rad"), say),
-                      float).reshape(len(amplitudes))
-    return Sweep(study="amplitude", x_name="amplitude_rad", x=amplitudes,
-                 series={"turn_per_cycle_rad": np.abs(signed), "signed_turn_rad": signed},
-                 plotted=("turn_per_cycle_rad",), x_label="amplitude A (rad)",
-                 y_label=r"turn per cycle $|\Delta\psi|$ (rad)",
-                 title=f"Turn per sinusoid cycle vs amplitude: {robot.name}, ratio {ratio:g} (Fig. 2.33)",
-                 meta={"robot": robot.name, "ratio": ratio, "axis": list(map(float, axis))},
                  elapsed_s=time.perf_counter() - started)
 
 
@@ -486,7 +361,7 @@ def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result
         raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
     if not nominal:
         raise InputError("needs at least one nominal plan", field="nominal")
-    say = progress or _quiet
+    say = progress or quiet
     started = time.perf_counter()
     rng = np.random.default_rng(seed)
     base = {name: _replay_error(res, problem.robot) for name, res in nominal.items()}
@@ -495,8 +370,8 @@ def parameters_study(problem: ReorientationProblem, nominal: Mapping[str, Result
     for k in range(samples):
         robot, factors[k] = perturbed_robot(problem.robot, rng, relative_error)
         robots.append(robot)
-    plans = {name: _portable(res) for name, res in nominal.items()}
-    values = _sweep(_sample_task, [(robot, plans) for robot in robots], jobs, scheduler,
+    plans = {name: portable_result(res) for name, res in nominal.items()}
+    values = run_sweep(_sample_task, [(robot, plans) for robot in robots], jobs, scheduler,
                     lambda done: (f"study parameters: {done.done}/{done.total}: error "
                                   + ", ".join(f"{name} {v:.3g}" for name, v in done.value.items()) + " deg"), say)
     errors = {name: np.array([v[name] for v in values], float).reshape(samples) for name in nominal}
@@ -508,7 +383,7 @@ def _plan_task(args: tuple) -> Result:
     problem, method, seed, progress = args
     from ocp.tools import compare  # local: compare writes files; looked up at call time
 
-    return _portable(compare.run_method(problem, method, seed, progress=progress))
+    return portable_result(compare.run_method(problem, method, seed, progress=progress))
 
 
 def nominal_plans(problem: ReorientationProblem, methods: Sequence[str], seed: int = 0,
@@ -533,10 +408,10 @@ def nominal_plans(problem: ReorientationProblem, methods: Sequence[str], seed: i
     dict of str to Result
         In the order of ``methods``, without interpolants.
     """
-    say = progress or _quiet
+    say = progress or quiet
     inner = progress if jobs == 1 and scheduler is None else None  # other processes' lines would be lost or mixed
     methods = list(methods)
-    plans = _sweep(_plan_task, [(problem, m, seed, inner) for m in methods], jobs, scheduler,
+    plans = run_sweep(_plan_task, [(problem, m, seed, inner) for m in methods], jobs, scheduler,
                    lambda done: (f"study: nominal plan {done.done}/{done.total}: {methods[done.index]}: "
                                  f"{done.value.message}"), say)
     return dict(zip(methods, plans))
@@ -646,7 +521,7 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     cm_error = relative_error if cm_error is None else cm_error
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
-    say = progress or _quiet
+    say = progress or quiet
     started = time.perf_counter()
     rows = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="the nominal plan")
     per = int(plan.params.get("samples_per_interval") or 4)
@@ -661,7 +536,7 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
                               corrections=corrections if closed_loop else 0, correct_above_deg=correct_above_deg)
                 for k in range(samples)]
     tasks = [(problem, rows, per, robot, s) for robot, s in zip(robots, settings)]
-    values = _sweep(_robust_task, tasks, jobs, scheduler,
+    values = run_sweep(_robust_task, tasks, jobs, scheduler,
                     lambda done: (f"study robustness: {done.done}/{done.total}: open loop {done.value['open']:.3g} deg"
                                   + (f", closed loop {done.value['closed']:.3g} deg" if closed_loop else "")), say)
     errors = {"open loop": np.array([v["open"] for v in values], float)}
