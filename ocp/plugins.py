@@ -1,8 +1,8 @@
 """The package's one seam to plugins: entry points of installed distributions, loaded by group.
 
 A plugin is a distribution that declares entry points in these groups (``pyproject.toml``,
-``[project.entry-points."GROUP"]``); the thesis's methods in ``baselines/`` are one, declared by
-this project's own ``pyproject.toml``:
+``[project.entry-points."GROUP"]``); the thesis's methods are one, declared by this project's own
+``pyproject.toml``:
 
 ``reorient.methods``
     ``PLUGIN = "module:object"``: a :class:`ocp.methods.Method`, or a tuple of them (registered in
@@ -25,24 +25,29 @@ point and its module, never a traceback from someone else's import.
 
 from __future__ import annotations
 
-from importlib.metadata import EntryPoint, entry_points
+from typing import TYPE_CHECKING
 
 from ocp.errors import PluginError
 
-__all__ = ["GROUPS", "load", "names"]
+if TYPE_CHECKING:
+    from importlib.metadata import EntryPoint
+
+__all__ = ["GROUPS", "entry_points", "load"]
 
 GROUPS = ("reorient.methods", "reorient.warmstarts", "reorient.commands", "reorient.studies")
+
+
+def entry_points(group: str) -> list[EntryPoint]:
+    """The installed distributions' entry points of ``group``."""
+    from importlib.metadata import entry_points as installed  # local: about 40 ms, paid when a registry is used
+
+    return list(installed(group=group))
 
 
 def _entries(group: str) -> list[EntryPoint]:
     if group not in GROUPS:
         raise ValueError(f"unknown plugin group {group!r}; the groups are {', '.join(GROUPS)}")
-    return list(entry_points(group=group))
-
-
-def names(group: str) -> list[str]:
-    """The names of ``group``'s entry points, in discovery order, without importing anything."""
-    return [entry.name for entry in _entries(group)]
+    return entry_points(group)
 
 
 def load(group: str, kind: type | None = None) -> list[tuple[str, object]]:

@@ -3,6 +3,8 @@ thesis's methods by name, compare asking the registry, broken plugins as one lin
 package that never names the package of the methods that plug into it."""
 
 import csv
+import re
+import tokenize
 from importlib.metadata import EntryPoint
 from pathlib import Path
 
@@ -157,3 +159,38 @@ def test_two_families_cannot_make_the_same_start(fresh_registries):
     with pytest.raises(PluginError, match="plugin 'claimer': the claimer family claims multi-start start 2, "
                                           "which the gait family makes"):
         family_names()
+
+
+MODULE_PATH = re.compile(r"\bbaselines(\.[A-Za-z_]|/|:)|[\"']baselines[\"']")
+
+
+def _names_of_the_plugin_package(path: Path) -> list[str]:
+    """Where a source file names ``baselines``: as code (an import, an attribute), or in a string or
+    comment as a module path (``baselines.x``, ``baselines/``) or a name (``"baselines"``).
+    The word in prose ("for the baselines.") is not a name."""
+    hits = []
+    with path.open("rb") as fh:
+        for tok in tokenize.tokenize(fh.readline):
+            if (tok.type == tokenize.NAME and tok.string == "baselines"
+                    or tok.type in (tokenize.STRING, tokenize.COMMENT) and MODULE_PATH.search(tok.string)):
+                hits.append(f"{path.name}:{tok.start[0]}: {tok.string.strip()[:80]}")
+    return hits
+
+
+def test_the_planner_package_never_names_the_baselines():
+    hits = [f"{path.parent.name}/{hit}" for path in sorted((ROOT / "ocp").rglob("*.py"))
+            for hit in _names_of_the_plugin_package(path)]
+    assert hits == []
+
+
+@pytest.mark.parametrize("text, named", [
+    ("from baselines.sinusoid import plan_sinusoid\n", True),
+    ("import importlib\nimportlib.import_module('baselines')\n", True),
+    ('PROVIDERS = ("ocp.warmstart.loops", "baselines.warmstart")\n', True),
+    ("# see baselines/gradient.py\n", True),
+    ('"""The thesis\'s eta vectors, for reports and baselines."""\n', False),
+])
+def test_the_scan_finds_what_it_must(text, named, tmp_path):
+    path = tmp_path / "probe.py"
+    path.write_text(text)
+    assert bool(_names_of_the_plugin_package(path)) == named

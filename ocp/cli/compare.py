@@ -12,7 +12,7 @@ from ocp.methods import method_names
 
 def add_parsers(sub) -> None:
     """Register this module's commands on the ``reorient`` subparsers ``sub``."""
-    cmp_ = sub.add_parser("compare", help="run every method on a scenario, verified alike, into one table")
+    cmp_ = sub.add_parser("compare", help="run every registered method on a scenario, verified alike, into one table")
     cmp_.add_argument("scenario", help="built-in scenario name or scenario TOML file")
     cmp_.add_argument("--methods", metavar="M[,M...]",
                       help=f"comma-separated registered methods (default all: {', '.join(method_names())})")

@@ -63,7 +63,7 @@ class ReorientationProblem:
     wrap : ndarray of bool, shape (j,)
         Continuous joints whose final angle may differ from the start by a multiple of 2 pi.
     pointing : Pointing or None
-        The thesis's eta vectors, for reports and baselines.
+        The thesis's eta vectors, for reports and the thesis's methods.
     name : str
     initial_joints, initial_rates : ndarray, shape (j,), or None
         The joint angles (rad) and rates (rad/s) the motion starts from, when it does not start
