@@ -80,6 +80,7 @@ from ocp.errors import InputError
 from ocp.problem import ReorientationProblem
 from ocp.check.resample import export_rows, stepped_angles
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.model.rotations import euler_xyz_from_quat, quat_from_euler_xyz, quat_multiply
 from ocp.check.simulate import eta_series
 
@@ -572,11 +573,12 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
                       "method_duration_s": float(t[-1])}
     eta_rows = None if problem.pointing is None else eta_series(problem.robot, rows.quaternion, rows.theta,
                                                                 problem.pointing)
-    return Result(method=method, robot=problem.robot, t=rows.t, theta=rows.theta, dtheta=rows.dtheta,
-                  ddtheta=rows.ddtheta, quaternion=rows.quaternion, initial_quaternion=q0,
+    trajectory = Trajectory(rows.t, rows.quaternion, rows.theta, rows.dtheta, rows.ddtheta,
+                            joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
+    return Result(method=method, robot=problem.robot, trajectory=trajectory, initial_quaternion=q0,
                   target_quaternion=problem.target_quaternion, converged=converged, status=status,
                   message=message, limits=problem.limits, params=info, solve_time_s=solve_time_s,
-                  eta=eta_rows, torque=joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
+                  eta=eta_rows)
 
 
 def run_gradient(problem: ReorientationProblem, params: GradientParams,

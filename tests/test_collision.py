@@ -17,6 +17,7 @@ from ocp.model.collision import (DEFAULT_MARGIN, capsule_pairs, clearance_functi
                                  min_clearance, segment_distance)
 from ocp.model.tree import Capsule, Joint, Link, Robot
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.problem.limits import Limits
 from ocp.check.verify import verify
 
@@ -178,8 +179,8 @@ def _fork_result(n: int, swing: float) -> Result:
     theta = np.column_stack([angle, np.zeros(n)])
     dtheta = np.column_stack([np.full(n, 2 * swing), np.zeros(n)])
     q = np.tile([1.0, 0.0, 0.0, 0.0], (n, 1))
-    return Result(method="test", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=np.zeros((n, 2)),
-                  quaternion=q, initial_quaternion=q[0], target_quaternion=q[0], converged=True, status="ok",
+    return Result(method="test", robot=robot, trajectory=Trajectory(t, q, theta, dtheta, np.zeros((n, 2))),
+                  initial_quaternion=q[0], target_quaternion=q[0], converged=True, status="ok",
                   message="hand-made", limits=Limits.from_robot(robot))
 
 

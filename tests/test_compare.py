@@ -63,8 +63,8 @@ def test_committed_limited_plan_verifies_where_the_gradient_stalls():
     root = Path(__file__).resolve().parents[1] / "results" / "planar3-flip-limited"
     problem = load_scenario("planar3-flip-limited")
     traj = read_trajectory(root / "ocp" / "trajectory.csv", n_joints=2)
-    plan = Result(method="ocp", robot=problem.robot, t=traj.t, theta=traj.theta, dtheta=traj.dtheta,
-                  ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
+    plan = Result(method="ocp", robot=problem.robot, trajectory=traj,
+                  initial_quaternion=problem.initial_quaternion,
                   target_quaternion=problem.target_quaternion, converged=True, status="file", message="",
                   limits=problem.limits)
     # replayed the way the plan's own summary says it was verified (plans written before exports were

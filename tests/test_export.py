@@ -7,7 +7,6 @@ import json
 import subprocess
 import sys
 import tomllib
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
@@ -93,22 +92,11 @@ def test_npz_reads_back_as_the_csv_with_units(plan_dir):
     assert meta["rate_hz"] == pytest.approx(125.0) and meta["robot"] == "spatial4"
 
 
-@dataclass(frozen=True)
-class _WithTorque:
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray
-
-
 def test_torques_become_efforts(plan_dir, tmp_path):
     plan = load_plan(plan_dir)
     tr = plan.trajectory
     torque = np.random.default_rng(0).normal(size=tr.theta.shape)
-    with_torque = Plan(plan.label, plan.summary, _WithTorque(tr.t, tr.quaternion, tr.theta, tr.dtheta, tr.ddtheta,
-                                                             torque), plan.robot, None)
+    with_torque = Plan(plan.label, plan.summary, tr.with_torque(torque), plan.robot, None)
     msg = yaml.safe_load(export_plan(with_torque, "ros", tmp_path / "j.yaml").read_text())
     assert np.array_equal(np.array([p["effort"] for p in msg["points"]]), torque)
     with np.load(export_plan(with_torque, "npz", tmp_path / "a.npz"), allow_pickle=False) as data:

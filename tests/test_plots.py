@@ -13,6 +13,7 @@ import ocp
 from ocp.viz import plots
 from ocp.model import geometry
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.problem import Limits, Pointing, ReorientationProblem
 from ocp.check.simulate import JointMotion, simulate
 from ocp.check.verify import verify
@@ -34,8 +35,8 @@ def _sinusoid_result(n: int = 81) -> Result:
                    np.array([4 * np.cos(2 * s), 2 * np.cos(s)])), (0.0, 2 * np.pi))
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     sim = simulate(robot, motion, q0, t_eval=t, rtol=1e-9, atol=1e-10)
-    return Result(method="sinusoid", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
-                  quaternion=sim.quaternion, initial_quaternion=q0, target_quaternion=sim.final_quaternion,
+    return Result(method="sinusoid", robot=robot, trajectory=Trajectory(t, sim.quaternion, theta, dtheta, ddtheta),
+                  initial_quaternion=q0, target_quaternion=sim.final_quaternion,
                   converged=True, status="ok", message="hand-made test result",
                   limits=Limits.from_robot(robot))
 

@@ -66,8 +66,7 @@ def test_smoothing_without_scenario_keeps_the_inputs_end_attitude():
     # accelerations jump at both ends and its end attitude is whatever two cycles give
     src = plan_sinusoid(robot, limits, np.array([1.0, 0, 0, 0]), np.array([0, 0, 1.0]), math.radians(20.0),
                         theta0=np.zeros(2), amplitudes=np.array([1.0, 1.0]), ratio=2.0, starts=1)
-    from ocp.plan.io import TrajectoryFile
-    traj = TrajectoryFile(src.t, src.quaternion, src.theta, src.dtheta, src.ddtheta)
+    traj = src.trajectory
     result, report = smooth_trajectory(robot, traj)
     assert result.success, result.verification.reasons
     end = result.verification.final_quaternion

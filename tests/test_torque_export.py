@@ -12,6 +12,7 @@ import ocp
 from ocp.plan.io import SCHEMA_VERSION, read_trajectory, trajectory_header, write_result
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.problem.limits import Limits
 from ocp.check.simulate import JointMotion, simulate
 from ocp.check.verify import verify
@@ -26,8 +27,8 @@ def _result(robot=None) -> Result:
     ddtheta = np.column_stack([-4 * np.sin(2 * t), -0.5 * np.sin(t)])
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     sim = simulate(robot, JointMotion.from_samples(t, theta, dtheta), q0, t_eval=t)
-    return Result(method="test", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
-                  quaternion=sim.quaternion, initial_quaternion=q0, target_quaternion=sim.final_quaternion,
+    return Result(method="test", robot=robot, trajectory=Trajectory(t, sim.quaternion, theta, dtheta, ddtheta),
+                  initial_quaternion=q0, target_quaternion=sim.final_quaternion,
                   converged=True, status="ok", message="hand-made", limits=Limits.from_robot(robot))
 
 

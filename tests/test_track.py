@@ -149,7 +149,7 @@ def test_plan_rows_refuse_a_plan_not_made_for_linear_rates(tmp_path):
     problem = load_scenario("planar3-flip")
     plain = solve(problem, SolverSettings(nodes=40, controller_exact=False, interpolation="cubic"))
     with pytest.raises(ocp.InputError, match="interpolation"):
-        plan_rows(plain.t, plain.quaternion, plain.theta, plain.dtheta, plain.ddtheta)
+        plan_rows(plain.trajectory)
 
 
 def test_cm_errors_move_the_cm_not_the_joints():
@@ -221,8 +221,8 @@ def test_robustness_study_open_and_closed_loop(turn_dir, tmp_path):
     problem, rows, per = read_plan(turn_dir)
     traj = read_trajectory(turn_dir / "trajectory.csv")
     summary = json.loads((turn_dir / "summary.json").read_text())
-    plan = ocp.Result(method="ocp", robot=problem.robot, t=traj.t, theta=traj.theta, dtheta=traj.dtheta,
-                      ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
+    plan = ocp.Result(method="ocp", robot=problem.robot, trajectory=traj,
+                      initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=True, status="file", message="",
                       limits=problem.limits, params=summary["params"])
     study = studies.robustness_study(problem, plan, 0.05, 0.0, samples=2, seed=0, closed_loop=True, delay_s=0.008)

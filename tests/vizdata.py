@@ -10,6 +10,7 @@ from scipy.spatial.transform import Rotation
 import ocp
 from ocp.plan.io import write_result
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.problem.limits import Limits
 from ocp.check.simulate import JointMotion, simulate
 
@@ -30,8 +31,8 @@ def sinusoid_result(robot_name: str = "planar3", duration: float = 1.23, amplitu
     theta, dtheta, ddtheta = motion(t)
     q0 = np.array([1.0, 0.0, 0.0, 0.0])
     sim = simulate(robot, JointMotion.from_callable(lambda s: motion(s)[:2], (0.0, duration)), q0, t_eval=t)
-    return Result(method="sinusoid-test", robot=robot, t=t, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
-                  quaternion=sim.quaternion, initial_quaternion=q0, target_quaternion=sim.final_quaternion,
+    return Result(method="sinusoid-test", robot=robot, trajectory=Trajectory(t, sim.quaternion, theta, dtheta, ddtheta),
+                  initial_quaternion=q0, target_quaternion=sim.final_quaternion,
                   converged=True, status="ok", message="hand-made test motion", limits=Limits.from_robot(robot))
 
 

@@ -161,8 +161,8 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
         pointing, theta_start, wrap = problem.pointing, problem.joint_start, problem.wrap
         turn_axis, clearance_margin = problem.turn_axis_world, problem.collision_margin
     if result.torque is None:
-        result = dataclasses.replace(result, torque=joint_torques(result.robot, result.theta, result.dtheta,
-                                                                  result.ddtheta))
+        torque = joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta)
+        result = dataclasses.replace(result, trajectory=result.trajectory.with_torque(torque))
     motion, sim = replay(result, interpolation, result.t, pointing)
     q_end = sim.final_quaternion
     err = float(attitude_error_deg(q_end, result.target_quaternion))

@@ -110,8 +110,10 @@ def _run_track(args: argparse.Namespace) -> int:
     print(f"reorient track: {args.plan} ({problem.name}, {rows.end / rows.rate_hz:.3f} s at {rows.rate_hz:g} Hz) "
           f"on the {settings.plant} plant, re-planning at {settings.replan_hz:g} Hz", file=sys.stderr)
     run = track(problem, rows, settings, samples_per_interval=per, progress=progress)
-    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, plots=not args.no_plots,
-                                 tolerance_deg=args.tolerance)
+    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, tolerance_deg=args.tolerance)
+    if not args.no_plots:
+        from ocp.viz.plots import plot_tracking
+        files.append(plot_tracking(run, args.out / "tracking.png", title=f"{problem.name}: {settings.plant} plant"))
     stats = run.replan_stats()
     lines = [f"  plant: {settings.plant}" + (f", model errors +-{100 * settings.perturb:g} % (CM {100 * settings.cm_error:g} "
                                              f"% of link size), seed {settings.seed}" if settings.plant == "perturbed" else "")

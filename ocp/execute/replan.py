@@ -45,6 +45,7 @@ import numpy as np
 
 from ocp.errors import InputError
 from ocp.model.rotations import normalize_quat, quat_conjugate, quat_multiply
+from ocp.plan.trajectory import Trajectory
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
 from ocp.transcription.nlp import NLP, Layout, dynamics_function, interval_function, scales, terminal_attitude, variable_bounds
 from ocp.problem import ReorientationProblem
@@ -120,38 +121,72 @@ class ReplanSettings:
 class PlanRows:
     """A plan as the controller holds it: rows at its ticks, consistent under linear rates.
 
-    Row ``k`` is at time ``(start + k) / rate_hz``; between rows the rates are linear and the
-    angles their integral, so :meth:`joints_at` is exact at any time.
+    Row ``k`` is at tick ``start + k``, time ``(start + k) / rate_hz``; between rows the rates
+    are linear and the angles their integral, so :meth:`joints_at` is exact at any time.
 
     Attributes
     ----------
     start : int
         Tick of the first row.
     rate_hz : float
-    quaternion : ndarray, shape (K, 4)
-        The plan's attitude of link 1 (its own prediction).
-    theta, dtheta, ddtheta : ndarray, shape (K, j)
-    torque : ndarray, shape (K, j), or None
-        Feed-forward joint torques of the rows (zero-momentum inverse dynamics of the plan).
+    trajectory : Trajectory
+        The rows (K of them): times ``(start + k) / rate_hz`` (K,); the plan's attitude of link 1
+        ``quaternion`` (K, 4, its own prediction); ``theta, dtheta, ddtheta`` (K, j); and
+        ``torque`` (K, j) or None, the feed-forward joint torques (zero-momentum inverse dynamics
+        of the plan). Each is also a property of the rows.
     """
 
     start: int
     rate_hz: float
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray | None = None
+    trajectory: Trajectory
 
-    @property
-    def end(self) -> int:
-        """Tick of the last row."""
-        return self.start + len(self.theta) - 1
+    def __post_init__(self) -> None:
+        ticks = (self.start + np.arange(self.trajectory.n_samples)) / self.rate_hz
+        if not np.allclose(self.trajectory.t, ticks, rtol=0.0, atol=1e-9 / self.rate_hz):
+            raise InputError(f"rows must be at the ticks {self.start}, {self.start + 1}, ... of {self.rate_hz:g} Hz",
+                             field="trajectory.t")
+
+    @classmethod
+    def at_ticks(cls, start: int, rate_hz: float, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray,
+                 ddtheta: np.ndarray, torque: np.ndarray | None = None) -> "PlanRows":
+        """Rows from tick ``start`` on: ``quaternion`` (K, 4), ``theta, dtheta, ddtheta`` and ``torque`` (K, j)."""
+        t = (int(start) + np.arange(len(theta))) / rate_hz
+        return cls(int(start), float(rate_hz), Trajectory(t, quaternion, theta, dtheta, ddtheta, torque))
 
     @property
     def t(self) -> np.ndarray:
         """Row times (K,), s."""
-        return (self.start + np.arange(len(self.theta))) / self.rate_hz
+        return self.trajectory.t
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """The plan's attitude (K, 4)."""
+        return self.trajectory.quaternion
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Joint angles (K, j), rad."""
+        return self.trajectory.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        """Joint rates (K, j), rad/s."""
+        return self.trajectory.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        """Joint accelerations (K, j), rad/s^2."""
+        return self.trajectory.ddtheta
+
+    @property
+    def torque(self) -> np.ndarray | None:
+        """Feed-forward joint torques (K, j), N m, or None."""
+        return self.trajectory.torque
+
+    @property
+    def end(self) -> int:
+        """Tick of the last row."""
+        return self.start + self.trajectory.n_samples - 1
 
     def row(self, tick: int) -> int:
         """Index of the row at ``tick`` (clipped to the rows)."""
@@ -186,16 +221,20 @@ class PlanRows:
     def tail(self, tick: int) -> "PlanRows":
         """The rows from ``tick`` on."""
         i = self.row(tick)
-        return PlanRows(self.start + i, self.rate_hz, self.quaternion[i:], self.theta[i:], self.dtheta[i:],
-                        self.ddtheta[i:], None if self.torque is None else self.torque[i:])
+        return PlanRows(self.start + i, self.rate_hz, self.trajectory.window(i))
 
     def joined(self, later: "PlanRows") -> "PlanRows":
         """These rows up to ``later.start`` (excluded), then ``later``'s."""
-        i = self.row(later.start)
-        cat = lambda a, b: np.vstack([a[:i], b])  # noqa: E731 - local helper
-        torque = None if self.torque is None or later.torque is None else cat(self.torque, later.torque)
-        return PlanRows(self.start, self.rate_hz, cat(self.quaternion, later.quaternion), cat(self.theta, later.theta),
-                        cat(self.dtheta, later.dtheta), cat(self.ddtheta, later.ddtheta), torque)
+        return PlanRows(self.start, self.rate_hz, self.trajectory.spliced(self.row(later.start), later.trajectory))
+
+    def moved_to(self, tick: int) -> "PlanRows":
+        """The same rows from tick ``tick`` on (a manoeuvre played later)."""
+        return PlanRows.at_ticks(tick, self.rate_hz, self.quaternion, self.theta, self.dtheta, self.ddtheta,
+                                 self.torque)
+
+    def with_torque(self, torque: np.ndarray | None) -> "PlanRows":
+        """The same rows with feed-forward torques ``torque`` (K, j)."""
+        return PlanRows(self.start, self.rate_hz, self.trajectory.with_torque(torque))
 
 
 @dataclass(frozen=True)
@@ -538,5 +577,5 @@ class ShrinkingHorizon:
         thetas.append(states[4:4 + j, -1][None, :])
         dthetas.append(states[4 + j:4 + 2 * j, -1][None, :])
         accs.append(controls[:, -1][None, :])
-        return PlanRows(int(tick), rate, normalize_quat(np.vstack(quats)), np.vstack(thetas), np.vstack(dthetas),
-                        np.vstack(accs))
+        return PlanRows.at_ticks(int(tick), rate, normalize_quat(np.vstack(quats)), np.vstack(thetas),
+                                 np.vstack(dthetas), np.vstack(accs))

@@ -46,7 +46,7 @@ import numpy as np
 
 from ocp.errors import InputError
 from ocp.warmstart.guess import Guess, guess_from_arrays
-from ocp.plan.io import TrajectoryFile
+from ocp.plan.trajectory import Trajectory
 from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
 from ocp.problem.limits import Limits
@@ -69,7 +69,7 @@ MAX_SPEED_PASSES = 4
 SPEED_SLACK = 1e-4          # extra tightening of the speed limits per pass (relative)
 
 
-def problem_from_trajectory(robot: Robot, traj: TrajectoryFile, name: str = "smooth") -> ReorientationProblem:
+def problem_from_trajectory(robot: Robot, traj: Trajectory, name: str = "smooth") -> ReorientationProblem:
     """The problem read off a trajectory alone: its first row's attitude and shape, its last row's
     attitude as the target (the input's own end attitude), the robot's limits."""
     from ocp.problem.scenario import default_pointing
@@ -110,7 +110,7 @@ def _guess_of(result: Result, source: str) -> Guess:
     return guess_from_arrays(result.t, result.quaternion, result.theta, result.dtheta, result.ddtheta, source)
 
 
-def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: ReorientationProblem | None = None,
+def smooth_trajectory(robot: Robot, traj: Trajectory, problem: ReorientationProblem | None = None,
                       jerk_limit: float | np.ndarray | None = None, settings: SolverSettings | None = None,
                       progress: Progress | None = None) -> tuple[Result, dict[str, Any]]:
     """Re-plan ``traj`` as a smooth (jerk-controlled, C2) verified reorientation.
@@ -119,7 +119,7 @@ def smooth_trajectory(robot: Robot, traj: TrajectoryFile, problem: Reorientation
     ----------
     robot : Robot
         Must have ``traj.n_joints`` joints.
-    traj : TrajectoryFile
+    traj : Trajectory
         The input, e.g. :func:`ocp.plan.io.read_trajectory`'s.
     problem : ReorientationProblem, optional
         Target, start, limits (e.g. a scenario's); its ``robot`` is replaced by ``robot``, its

@@ -61,7 +61,6 @@ their error is the model error times their small net turn.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
 import time
@@ -79,6 +78,7 @@ from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_from_ro
 from ocp.problem import ReorientationProblem
 from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
 from ocp.problem.limits import Limits
+from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
 
 __all__ = ["PLANTS", "TrackSettings", "TrackResult", "track", "track_plan", "plan_rows", "read_plan",
@@ -172,12 +172,13 @@ class TrackResult:
         The plant's robot (the perturbed one for ``perturbed``).
     factors : ndarray, shape (n, 5), or None
         The ``perturbed`` plant's errors per link: mass factor, inertia factor, CM offset (m).
-    t : ndarray, shape (K + 1,)
-        Tick times of the plan, s.
-    quaternion, theta, dtheta, ddtheta, torque : ndarray, (K + 1, 4) and (K + 1, j)
-        The executed motion at the ticks: the plant's attitude and joint state, the commanded
-        accelerations (the rows' on each tick) and the joint torques the plant needed (``mujoco``:
-        applied, averaged over the tick; else the plant robot's zero-momentum inverse dynamics).
+    executed : Trajectory
+        The executed motion at the K + 1 ticks (``t`` (K + 1,), s): the plant's attitude
+        ``quaternion`` (K + 1, 4) and joint state ``theta, dtheta`` (K + 1, j), the commanded
+        accelerations ``ddtheta`` (the rows' on each tick) and the joint torques ``torque`` the
+        plant needed (``mujoco``: applied, averaged over the tick; else the plant robot's
+        zero-momentum inverse dynamics). ``t, quaternion, theta, dtheta, ddtheta, torque`` are
+        properties of the run too.
     open_loop_quaternion : ndarray, shape (K + 1, 4)
         The same plant following the original plan without re-plans.
     planned : PlanRows
@@ -207,12 +208,7 @@ class TrackResult:
     settings: TrackSettings
     robot: Robot
     factors: np.ndarray | None
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray
+    executed: Trajectory
     open_loop_quaternion: np.ndarray
     planned: PlanRows
     executed_plan: PlanRows
@@ -225,6 +221,36 @@ class TrackResult:
     prepare_s: float = 0.0
     elapsed_s: float = 0.0
     corrections: list = field(default_factory=list)
+
+    @property
+    def t(self) -> np.ndarray:
+        """Tick times (K + 1,), s."""
+        return self.executed.t
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """The plant's attitude (K + 1, 4)."""
+        return self.executed.quaternion
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The plant's joint angles (K + 1, j), rad."""
+        return self.executed.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        """The plant's joint rates (K + 1, j), rad/s."""
+        return self.executed.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        """The commanded accelerations (K + 1, j), rad/s^2."""
+        return self.executed.ddtheta
+
+    @property
+    def torque(self) -> np.ndarray:
+        """The joint torques the plant needed (K + 1, j), N m."""
+        return self.executed.torque
 
     @property
     def overrun_s(self) -> float:
@@ -248,21 +274,21 @@ ROW_CONSISTENCY_RAD = 1e-6
 of their linearly interpolated rates for :func:`plan_rows` to take them as a controller-exact export."""
 
 
-def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
-              torque: np.ndarray | None = None, source: str = "the plan") -> PlanRows:
-    """Exported rows as :class:`~ocp.execute.replan.PlanRows`, checked: whole ticks from 0, consistent under linear rates.
+def plan_rows(trajectory: Trajectory, source: str = "the plan") -> PlanRows:
+    """A plan's exported samples as :class:`~ocp.execute.replan.PlanRows`, checked: whole ticks from 0,
+    consistent under linear rates.
 
     Raises :class:`InputError` (field ``interpolation``) for rows that a velocity-controlled motor
     would not follow exactly (a plan exported for another interpolation): the controller could
     not re-plan from where the plan says it is.
     """
-    t = np.asarray(t, float)
+    t = trajectory.t
     h = np.diff(t)
     rate = 1.0 / float(np.median(h))
     if len(t) < 3 or np.max(np.abs(h * rate - 1.0)) > 1e-6 or abs(t[0]) > 1e-12:
         raise InputError("its rows are not on one grid of equal ticks from t = 0, as a controller-exact export is; "
                          "re-solve it with --interpolation linear (the default)", source=source, field="interpolation")
-    theta, dtheta, ddtheta = (np.asarray(a, float) for a in (theta, dtheta, ddtheta))
+    theta, dtheta = trajectory.theta, trajectory.dtheta
     angle = np.max(np.abs(theta[1:] - theta[:-1] - 0.5 * h[:, None] * (dtheta[1:] + dtheta[:-1])))
     # an aligned plan's rows are its collocation polynomials, exact to IPOPT's tolerance (measured up
     # to 2.3e-8 rad on a spatial4 correction manoeuvre); an unaligned one is off by more (planar3-flip: 2.4e-3 rad)
@@ -270,8 +296,8 @@ def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: 
         raise InputError(f"its rows are not what a velocity-controlled motor makes of its rates (angles off by "
                          f"{angle:.2g} rad from the rates' integral); re-solve it with --interpolation linear",
                          source=source, field="interpolation")
-    return PlanRows(0, rate, normalize_quat(np.asarray(quaternion, float)), theta, dtheta, ddtheta,
-                    None if torque is None else np.asarray(torque, float))
+    return PlanRows.at_ticks(0, rate, normalize_quat(trajectory.quaternion), theta, dtheta, trajectory.ddtheta,
+                             trajectory.torque)
 
 
 def replan_schedule(end_tick: int, period: int, delay: int, min_ticks: int) -> list[tuple[int, int]]:
@@ -432,8 +458,7 @@ def shared_horizon(problem: ReorientationProblem, end_tick: int, settings: Repla
 def _with_torque(rows: PlanRows, robot: Robot) -> PlanRows:
     if rows.torque is not None:
         return rows
-    return PlanRows(rows.start, rows.rate_hz, rows.quaternion, rows.theta, rows.dtheta, rows.ddtheta,
-                    joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
+    return rows.with_torque(joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
 
 
 def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings | None = None,
@@ -530,8 +555,9 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     corrections, last = _corrections(problem, plant, current, end, settings, rng, say)
     q, th, dth, ddth, tau = plant.executed(last)
     shape = float(np.max(np.abs(th[-1] - problem.joint_start)))
-    return TrackResult(settings=settings, robot=robot, factors=factors, t=np.arange(last + 1) / rate, quaternion=q,
-                       theta=th, dtheta=dth, ddtheta=ddth, torque=tau, open_loop_quaternion=open_q, planned=plan,
+    executed = Trajectory(np.arange(last + 1) / rate, q, th, dth, ddth, tau)
+    return TrackResult(settings=settings, robot=robot, factors=factors, executed=executed,
+                       open_loop_quaternion=open_q, planned=plan,
                        executed_plan=current, replans=replans,
                        final_error_deg=float(attitude_error_deg(plant.q, problem.target_quaternion)),
                        open_loop_error_deg=open_error, end_error_deg=end_error, final_shape_error=shape,
@@ -572,11 +598,11 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
             out.append(_failed_correction(tick / rows.rate_hz, before, plan.message, compute))
             break
         try:
-            new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
+            new = plan_rows(plan.trajectory, source="a correction")
         except InputError as exc:   # its controller-exact alignment did not converge: the controller cannot follow it
             out.append(_failed_correction(tick / rows.rate_hz, before, str(exc), compute))
             break
-        new = dataclasses.replace(new, start=tick)
+        new = new.moved_to(tick)
         if settings.plant == "mujoco":
             new = _with_torque(new, problem.robot)
         plant.run(new, tick, new.end)
@@ -633,8 +659,7 @@ def read_plan(plan_dir: str | Path) -> tuple[ReorientationProblem, PlanRows, int
     if params.get("control", "acceleration") != "acceleration":
         raise InputError("a jerk-controlled plan: the controller follows linear rates; re-solve with "
                          "--control acceleration", source=str(summary_path), field="params.control")
-    rows = plan_rows(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta, traj.torque,
-                     source=str(plan_dir / "trajectory.csv"))
+    rows = plan_rows(traj, source=str(plan_dir / "trajectory.csv"))
     weights = params.get("objective_weights") or {"time": 1.0}
     problem = ReorientationProblem(robot=robot, initial_quaternion=np.asarray(summary["initial_quaternion"], float),
                                    target_quaternion=np.asarray(summary["target_quaternion"], float),
@@ -652,9 +677,10 @@ def track_plan(plan_dir: str | Path, settings: TrackSettings | None = None,
 
 
 def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult, plan_dir: str | Path | None = None,
-                plots: bool = True, tolerance_deg: float = 0.01) -> tuple[dict, list[Path]]:
+                tolerance_deg: float = 0.01) -> tuple[dict, list[Path]]:
     """Write a run: ``trajectory.csv`` (the executed motion, schema 2), ``robot.toml`` (the plant's robot),
-    ``replans.csv``, ``summary.json`` (``track`` holds the run's numbers) and ``tracking.png``.
+    ``replans.csv`` and ``summary.json`` (``track`` holds the run's numbers). The figure
+    (:func:`ocp.viz.plots.plot_tracking`) is the command line's to draw: plots are a leaf.
 
     ``success``: the final attitude within ``tolerance_deg`` of the target and every joint within
     the same angle of the start shape (a PD servo settles to some 1e-5 rad, not to the last bit).
@@ -674,13 +700,12 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")
                + (f"; {stats['failed']} re-plans kept the plan" if stats["failed"] else ""))
-    executed = Result(method="track", robot=run.robot, t=run.t, theta=run.theta, dtheta=run.dtheta,
-                      ddtheta=run.ddtheta, quaternion=run.quaternion, initial_quaternion=problem.initial_quaternion,
+    executed = Result(method="track", robot=run.robot, trajectory=run.executed,
+                      initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=success,
                       status="tracked" if success else "not within tolerance", message=message,
                       limits=problem.limits, iterations=int(sum(r["iterations"] for r in run.replans)),
-                      params={"plan": None if plan_dir is None else str(plan_dir), "scenario": problem.name},
-                      torque=run.torque)
+                      params={"plan": None if plan_dir is None else str(plan_dir), "scenario": problem.name})
     track_info = {
         "plant": settings.plant, "perturb": settings.perturb, "cm_error": settings.cm_error, "delay_s": settings.delay_s,
         "noise_deg": settings.noise_deg, "replan_hz": settings.replan_hz, "seed": settings.seed,
@@ -705,7 +730,4 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
         for row in run.replans:
             writer.writerow({k: row[k] for k in keys})
     files.append(replans_path)
-    if plots:
-        from ocp.viz.plots import plot_tracking  # local: the loop above never needs matplotlib
-        files.append(plot_tracking(run, out / "tracking.png", title=f"{problem.name}: {settings.plant} plant"))
     return summary, files

@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,9 +27,9 @@ from ocp.errors import InputError
 from ocp.model.inverse_dynamics import joint_power, joint_torques
 from ocp.model.robot import Robot, builtin_robots, load_robot, parse_robot, robot_to_toml
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 
-__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory",
-           "TrajectoryFile", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
+__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
            "write_robot_copy", "load_plan_robot"]
 
 SCHEMA_VERSION = 2
@@ -53,33 +52,17 @@ def result_torque(result: Result) -> np.ndarray:
 
 def write_trajectory(path: Path, result: Result) -> None:
     """Write ``result``'s samples as ``trajectory.csv`` (schema 2, with torques)."""
-    data = np.column_stack([result.t, result.quaternion, result.theta, result.dtheta, result.ddtheta,
-                            result_torque(result)])
+    data = result.trajectory.with_torque(result_torque(result)).columns()
     np.savetxt(path, data, delimiter=",", header=",".join(trajectory_header(result.n_joints)),
                comments="", fmt="%.17g")
 
 
-@dataclass(frozen=True)
-class TrajectoryFile:
-    """Contents of a ``trajectory.csv``: arrays with the time grid as first axis.
+def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory:
+    """Read a ``trajectory.csv`` (schema 1 or 2) as a :class:`~ocp.plan.trajectory.Trajectory`, its time
+    counted from the first row; ``torque`` is None for a schema 1 file (no ``tau`` columns).
 
-    ``torque`` (N, j) is None for a schema 1 file (no ``tau`` columns).
+    Raises :class:`InputError` naming the file and the problem.
     """
-
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray | None = None
-
-    @property
-    def n_joints(self) -> int:
-        return self.theta.shape[1]
-
-
-def read_trajectory(path: str | Path, n_joints: int | None = None) -> TrajectoryFile:
-    """Read a ``trajectory.csv`` (schema 1 or 2); raises :class:`InputError` naming the problem."""
     path = Path(path)
     if not path.is_file():
         raise InputError("no such trajectory file", source=str(path))
@@ -101,9 +84,9 @@ def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory
     t = data[:, 0]
     if np.any(np.diff(t) <= 0):
         raise InputError("column t must be strictly increasing", source=str(path), field="t")
-    return TrajectoryFile(t=t - t[0], quaternion=data[:, 1:5], theta=data[:, 5:5 + j],
-                          dtheta=data[:, 5 + j:5 + 2 * j], ddtheta=data[:, 5 + 2 * j:5 + 3 * j],
-                          torque=data[:, 5 + 3 * j:5 + 4 * j] if with_torque else None)
+    return Trajectory(t=t - t[0], quaternion=data[:, 1:5], theta=data[:, 5:5 + j],
+                      dtheta=data[:, 5 + j:5 + 2 * j], ddtheta=data[:, 5 + 2 * j:5 + 3 * j],
+                      torque=data[:, 5 + 3 * j:5 + 4 * j] if with_torque else None)
 
 
 def _clean(value: Any) -> Any:

@@ -7,10 +7,13 @@ from typing import Any, Callable
 
 import numpy as np
 
+from ocp.errors import InputError
 from ocp.model.robot import Robot
+from ocp.plan.trajectory import Trajectory
+from ocp.problem.declaration import ReorientationProblem
 from ocp.problem.limits import Limits
 
-__all__ = ["Limits", "Verification", "Result"]  # Limits: re-exported from ocp.problem
+__all__ = ["Limits", "Verification", "Result", "Trajectory"]  # Limits: re-exported from ocp.problem
 
 
 @dataclass(frozen=True)
@@ -69,13 +72,15 @@ class Result:
     method : str
         ``"ocp"``, ``"sinusoid"``, ``"gradient"``, ...
     robot : Robot
-    t : ndarray, shape (N,)
-        Sample times, ``t[0] = 0`` and ``t[-1] = duration`` exactly.
-    theta, dtheta, ddtheta : ndarray, shape (N, j)
-        Joint angles (rad), rates (rad/s), accelerations (rad/s^2).
-    quaternion : ndarray, shape (N, 4)
-        Attitude of link 1 (scalar first) along the exported motion: the planner's own
-        prediction; for the baselines, a replay of their exported rows.
+    trajectory : Trajectory
+        The exported samples: times ``t`` (N,) with ``t[0] = 0`` and ``t[-1] = duration``
+        exactly; joint angles, rates, accelerations ``theta, dtheta, ddtheta`` (N, j); the
+        attitude of link 1 ``quaternion`` (N, 4, scalar first) along the exported motion (the
+        planner's own prediction; for the baselines, a replay of their exported rows); and the
+        joint torques ``torque`` (N, j, N m), the zero-momentum inverse dynamics
+        (:func:`ocp.model.inverse_dynamics.joint_torques`) of each sample, or None until computed
+        (verification fills it). ``t, theta, dtheta, ddtheta, quaternion, torque`` are read-only
+        properties of the result too.
     initial_quaternion, target_quaternion : ndarray, shape (4,)
     converged : bool
         The method's own success (solver converged, search met its goal).
@@ -93,19 +98,16 @@ class Result:
     interpolant : callable or None
         ``interpolant(t) -> (theta, dtheta, ddtheta)`` following the method's own continuous
         representation (e.g. the collocation polynomials).
-    torque : ndarray, shape (N, j), or None
-        Joint torques of each sample (N m), the zero-momentum inverse dynamics of its
-        ``theta, dtheta, ddtheta`` (:func:`ocp.model.inverse_dynamics.joint_torques`); None until
-        computed (verification fills it).
+    problem : ReorientationProblem or None
+        The problem the plan answers (its start shape, objective, control, duration bounds,
+        ...): set by :func:`ocp.check.verify.verify` to the problem it verified against, and by
+        :func:`ocp.solver.solve.solve` to the problem it was asked. ``summary.json`` writes it as
+        its ``problem`` block (:func:`ocp.plan.io.summary_dict`).
     """
 
     method: str
     robot: Robot
-    t: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    quaternion: np.ndarray
+    trajectory: Trajectory
     initial_quaternion: np.ndarray
     target_quaternion: np.ndarray
     converged: bool
@@ -121,11 +123,48 @@ class Result:
     verification: Verification | None = None
     interpolant: Callable[[float], tuple[np.ndarray, np.ndarray, np.ndarray]] | None = \
         field(default=None, repr=False, compare=False)
-    torque: np.ndarray | None = field(default=None, repr=False)
+    problem: ReorientationProblem | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.trajectory, Trajectory):
+            raise InputError(f"must be a Trajectory (got {type(self.trajectory).__name__})", field="trajectory")
+        if self.trajectory.n_joints != self.robot.n_joints:
+            raise InputError(f"has {self.trajectory.n_joints} joints but robot {self.robot.name} has "
+                             f"{self.robot.n_joints}", field="trajectory")
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times (N,), s."""
+        return self.trajectory.t
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Joint angles (N, j), rad."""
+        return self.trajectory.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        """Joint rates (N, j), rad/s."""
+        return self.trajectory.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        """Joint accelerations (N, j), rad/s^2."""
+        return self.trajectory.ddtheta
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """Attitude of link 1 (N, 4), scalar first."""
+        return self.trajectory.quaternion
+
+    @property
+    def torque(self) -> np.ndarray | None:
+        """Joint torques (N, j), N m, or None until computed."""
+        return self.trajectory.torque
 
     @property
     def duration(self) -> float:
-        return float(self.t[-1] - self.t[0])
+        return self.trajectory.duration
 
     @property
     def success(self) -> bool:
@@ -134,4 +173,4 @@ class Result:
 
     @property
     def n_joints(self) -> int:
-        return self.theta.shape[1]
+        return self.trajectory.n_joints

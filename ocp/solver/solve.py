@@ -27,6 +27,7 @@ from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.solver.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
 from ocp.check.reachability import check_reachable
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 from ocp.transcription.separation import WorkingPairs
 from ocp.check.simulate import INTERPOLATIONS
 from ocp.transcription import make_transcription
@@ -770,10 +771,10 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
         out = sol.sample(np.atleast_1d(s))
         return out[1][0], out[2][0], out[3][0]
 
-    result = Result(method=method, robot=problem.robot, t=t, theta=th, dtheta=dth, ddtheta=ddth, quaternion=q,
+    trajectory = Trajectory(t, q, th, dth, ddth, joint_torques(problem.robot, th, dth, ddth))
+    result = Result(method=method, robot=problem.robot, trajectory=trajectory,
                     initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
                     converged=sol.success, status=sol.status, message=describe_status(sol.status),
                     limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time_s,
-                    solve_time_s=solve_time_s, objective=objective, interpolant=interpolant,
-                    torque=joint_torques(problem.robot, th, dth, ddth))
+                    solve_time_s=solve_time_s, objective=objective, interpolant=interpolant)
     return verify(result, problem, settings.verify_settings)

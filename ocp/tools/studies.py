@@ -648,7 +648,7 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
         raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
     say = progress or _quiet
     started = time.perf_counter()
-    rows = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="the nominal plan")
+    rows = plan_rows(plan.trajectory, source="the nominal plan")
     per = int(plan.params.get("samples_per_interval") or 4)
     per = 4 if per == 1 else per
     rng = np.random.default_rng(seed)

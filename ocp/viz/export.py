@@ -48,8 +48,7 @@ NPZ_SCHEMA_VERSION = 1
 
 def plan_torque(plan: Plan) -> np.ndarray | None:
     """The plan's joint torques (N, j) in N m, or None when its trajectory has none."""
-    torque = getattr(plan.trajectory, "torque", None)
-    return None if torque is None else np.asarray(torque, float)
+    return plan.trajectory.torque
 
 
 def export_rate_hz(plan: Plan) -> float:

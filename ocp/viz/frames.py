@@ -14,7 +14,6 @@ CM and a ``radius``), those capsules; plus the reference body's CM and axes.
 
 from __future__ import annotations
 
-import dataclasses
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -23,7 +22,8 @@ from typing import Any, Iterable
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.plan.io import TrajectoryFile, load_plan_robot, read_trajectory, summary_dict
+from ocp.plan.io import load_plan_robot, read_trajectory, summary_dict
+from ocp.plan.trajectory import Trajectory
 from ocp.model.dynamics import momentum_model
 from ocp.model.geometry import link_polylines
 from ocp.model.robot import Robot, load_robot
@@ -44,15 +44,15 @@ class Plan:
         Name shown with the plan (the method, or the directory name).
     summary : dict
         The ``summary.json`` content.
-    trajectory : TrajectoryFile
-        The exported samples, (N,) times and (N, j) joint arrays.
+    trajectory : Trajectory
+        The exported samples, (N,) times from 0 and (N, j) joint arrays.
     robot : Robot
     directory : Path or None
     """
 
     label: str
     summary: dict[str, Any]
-    trajectory: TrajectoryFile
+    trajectory: Trajectory
     robot: Robot
     directory: Path | None = None
 
@@ -125,12 +125,7 @@ def load_plan(directory: str | Path, robot: str | Path | Robot | None = None, la
 
 def plan_from_result(result: Result, label: str | None = None, extra: dict[str, Any] | None = None) -> Plan:
     """The :class:`Plan` of an in-memory result (its summary as :func:`ocp.plan.io.summary_dict` writes it)."""
-    arrays = {"t": result.t - result.t[0], "quaternion": result.quaternion, "theta": result.theta,
-              "dtheta": result.dtheta, "ddtheta": result.ddtheta}
-    if "torque" in {f.name for f in dataclasses.fields(TrajectoryFile)}:  # files that carry joint torques
-        arrays["torque"] = getattr(result, "torque", None)
-    traj = TrajectoryFile(**arrays)
-    return Plan(label or result.method, summary_dict(result, extra), traj, result.robot)
+    return Plan(label or result.method, summary_dict(result, extra), result.trajectory.from_zero(), result.robot)
 
 
 def frame_times(duration: float, fps: float) -> np.ndarray:
