@@ -8,10 +8,10 @@ The stable public API::
     problem = ocp.load_scenario("planar3-flip")             # or ocp.ReorientationProblem(...)
     result = ocp.solve(problem)                             # verified: result.success, result.verification
 
-Most names are imported on first use (PEP 562). ``solve``, ``simulate`` and ``verify`` are imported
-here: they share their names with their modules, and a lazily imported submodule would replace the
-function on the package (costs 0.3 s of CasADi and NumPy, which every command needs anyway; the
-planner's path imports no SciPy, see ``tests/test_cli.py``).
+Every name is imported on first use (PEP 562), so that importing a lower layer (``ocp.model``,
+``ocp.problem``, ``ocp.plan``) does not load the planner. ``solve``, ``simulate`` and ``verify`` live
+in ``ocp.solver.solve``, ``ocp.check.simulate`` and ``ocp.check.verify``: no submodule of the package
+shares their names, so importing those modules cannot replace the functions on the package.
 """
 
 from __future__ import annotations
@@ -19,16 +19,14 @@ from __future__ import annotations
 import importlib
 from typing import Any
 
-from ocp.check.simulate import simulate
-from ocp.solver.solve import solve
-from ocp.check.verify import verify
-
 _EXPORTS = {
+    "solve": "ocp.solver.solve", "simulate": "ocp.check.simulate", "verify": "ocp.check.verify",
     "MomentumModel": "ocp.model.dynamics", "base_angular_velocity": "ocp.model.dynamics",
     "momentum_model": "ocp.model.dynamics",
     "InputError": "ocp.errors", "ReorientError": "ocp.errors", "RobotFileError": "ocp.errors",
     "ReorientationProblem": "ocp.problem",
     "Limits": "ocp.plan.result", "Result": "ocp.plan.result", "Verification": "ocp.plan.result",
+    "Trajectory": "ocp.plan.trajectory", "Plan": "ocp.plan.plan",
     "Capsule": "ocp.model.robot", "Joint": "ocp.model.robot", "Link": "ocp.model.robot", "Robot": "ocp.model.robot",
     "builtin_robots": "ocp.model.robot", "load_robot": "ocp.model.robot", "lock_joints": "ocp.model.robot",
     "parse_robot": "ocp.model.robot", "robot_to_toml": "ocp.model.robot",
@@ -37,7 +35,7 @@ _EXPORTS = {
     "SolverSettings": "ocp.solver.solve",
 }
 
-__all__ = sorted([*_EXPORTS, "simulate", "solve", "verify"])
+__all__ = sorted(_EXPORTS)
 
 
 def __getattr__(name: str) -> Any:

@@ -16,7 +16,8 @@ from ocp.plan.io import read_trajectory, write_result, write_robot_copy
 from ocp.check.simulate import JointMotion, simulate
 from ocp.viz import animation
 from ocp.viz.animation import AnimationScene, AnimationSettings, animate_plan, gif_durations_ms, view_basis
-from ocp.viz.frames import frame_times, load_plan, resimulate
+from ocp.plan.plan import Plan
+from ocp.viz.frames import frame_times, resimulate
 
 from vizdata import chain_points, sinusoid_result, with_capsules, write_plan
 
@@ -35,7 +36,7 @@ def spatial_dir(tmp_path_factory):
 
 @pytest.mark.parametrize("fps", [10.0, 30.0])
 def test_frame_count_and_gif_duration_match_the_plan(planar_dir, tmp_path, fps):
-    plan = load_plan(planar_dir)
+    plan = Plan.read(planar_dir)
     report = animate_plan(plan, tmp_path / "a.gif", "gif", AnimationSettings(fps=fps, view="top", **SMALL))
     expected = plan.duration * fps
     assert abs(report.n_frames - expected) <= 1
@@ -60,7 +61,7 @@ def test_gif_durations_round_cumulatively():
 @pytest.mark.parametrize("which, view", [("planar", "top"), ("spatial", "iso"), ("spatial", "side")])
 def test_every_frame_draws_the_simulators_geometry(planar_dir, spatial_dir, which, view):
     directory = planar_dir if which == "planar" else spatial_dir
-    plan = load_plan(directory)
+    plan = Plan.read(directory)
     times = frame_times(plan.duration, 20.0)
     scene = AnimationScene(plan, resimulate(plan, times), AnimationSettings(fps=20.0, view=view, **SMALL))
     # the reference: the simulator run here on the exported samples, and forward kinematics from the file
@@ -89,9 +90,9 @@ def test_every_frame_draws_the_simulators_geometry(planar_dir, spatial_dir, whic
 
 def test_capsules_are_drawn_where_the_links_are(spatial_dir):
     """Robots whose links carry capsules: each drawn capsule axis is its link's joint-to-joint segment."""
-    plan = load_plan(spatial_dir)
+    plan = Plan.read(spatial_dir)
     robot = with_capsules(plan.robot)
-    plan = load_plan(spatial_dir, robot=robot)
+    plan = Plan.read(spatial_dir, robot=robot)
     times = frame_times(plan.duration, 10.0)
     motion = resimulate(plan, times)
     scene = AnimationScene(plan, motion, AnimationSettings(fps=10.0, view="iso", **SMALL))
@@ -122,8 +123,8 @@ def test_drawing_ignores_the_csv_quaternion_columns(planar_dir, tmp_path):
         row[1:5] = ["1", "0", "0", "0"]
     (forged / "trajectory.csv").write_text("\n".join([lines[0]] + [",".join(r) for r in rows]) + "\n")
     times = frame_times(1.23, 10.0)
-    a = resimulate(load_plan(planar_dir), times)
-    b = resimulate(load_plan(forged), times)
+    a = resimulate(Plan.read(planar_dir), times)
+    b = resimulate(Plan.read(forged), times)
     assert np.array_equal(a.quaternion, b.quaternion)
     assert np.degrees(2 * np.arccos(min(1.0, abs(a.quaternion[-1, 0])))) > 1.0  # the motion does turn the body
 
@@ -157,7 +158,7 @@ def test_plan_directory_is_self_contained(tmp_path):
 
 
 def test_mp4_or_a_one_line_fallback(planar_dir, tmp_path, monkeypatch):
-    plan = load_plan(planar_dir)
+    plan = Plan.read(planar_dir)
     settings = AnimationSettings(fps=10.0, view="top", **SMALL)
     ffmpeg = animation.find_ffmpeg()
     if ffmpeg is not None:

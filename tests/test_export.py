@@ -13,7 +13,7 @@ import pytest
 import yaml
 
 from ocp.viz.export import UNITS, _yaml_float, export_plan, time_from_start
-from ocp.viz.frames import Plan, load_plan
+from ocp.plan.plan import Plan
 
 from vizdata import write_plan
 
@@ -46,7 +46,7 @@ def _joint_names(plan_dir):
 
 
 def test_ros_yaml_reads_back_as_the_csv(plan_dir):
-    path = export_plan(load_plan(plan_dir), "ros")
+    path = export_plan(Plan.read(plan_dir), "ros")
     assert path == plan_dir / "joint_trajectory.yaml"
     msg = yaml.safe_load(path.read_text())
     t, _, theta, dtheta, ddtheta = _csv(plan_dir)
@@ -79,7 +79,7 @@ def test_time_from_start_carries_into_seconds():
 
 
 def test_npz_reads_back_as_the_csv_with_units(plan_dir):
-    path = export_plan(load_plan(plan_dir), "npz")
+    path = export_plan(Plan.read(plan_dir), "npz")
     with np.load(path, allow_pickle=False) as data:
         t, q, theta, dtheta, ddtheta = _csv(plan_dir)
         for key, column in (("t", t), ("quaternion", q), ("theta", theta), ("dtheta", dtheta), ("ddtheta", ddtheta)):
@@ -93,7 +93,7 @@ def test_npz_reads_back_as_the_csv_with_units(plan_dir):
 
 
 def test_torques_become_efforts(plan_dir, tmp_path):
-    plan = load_plan(plan_dir)
+    plan = Plan.read(plan_dir)
     tr = plan.trajectory
     torque = np.random.default_rng(0).normal(size=tr.theta.shape)
     with_torque = Plan(plan.label, plan.summary, tr.with_torque(torque), plan.robot, None)

@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from ocp.viz.browser import CHROMIUM_FLAGS, find_chromedriver, find_chromium
-from ocp.viz.frames import load_plan
+from ocp.plan.plan import Plan
 from ocp.viz.page import comparison_html, write_viewer
 
 from vizdata import with_capsules, write_plan
@@ -101,9 +101,9 @@ def _assert_clean(driver) -> None:
 def test_viewer_draws_the_robot_and_it_moves(browser, plans, tmp_path, which, capsules):
     """Chains with and without capsules, and a tree (solo12: 13 links, its own capsules)."""
     directory = plans[("planar", "spatial", "tree").index(which)]
-    plan = load_plan(directory)
+    plan = Plan.read(directory)
     if capsules:
-        plan = load_plan(directory, robot=with_capsules(plan.robot))
+        plan = Plan.read(directory, robot=with_capsules(plan.robot))
     page = write_viewer(plan, tmp_path / "view.html")
     _open(browser, page)
     _step_slider(browser, 0.0)
@@ -124,7 +124,7 @@ def test_viewer_draws_the_robot_and_it_moves(browser, plans, tmp_path, which, ca
 
 @needs_browser
 def test_comparison_page_shows_every_plan_on_one_clock(browser, plans, tmp_path):
-    a, b = load_plan(plans[0], label="first"), load_plan(plans[1], label="second")
+    a, b = Plan.read(plans[0], label="first"), Plan.read(plans[1], label="second")
     page = tmp_path / "comparison.html"
     page.write_text(comparison_html([a, b], "two plans", ["method", "duration s"],
                                     [["first", f"{a.duration:.3f}"], ["second", f"{b.duration:.3f}"]]))
@@ -143,7 +143,7 @@ def test_comparison_page_shows_every_plan_on_one_clock(browser, plans, tmp_path)
 
 
 def test_page_is_self_contained(plans, tmp_path):
-    page = write_viewer(load_plan(plans[0]), tmp_path / "view.html").read_text()
+    page = write_viewer(Plan.read(plans[0]), tmp_path / "view.html").read_text()
     # no URL the browser would fetch: no src/href attributes, no http(s) imports
     assert not re.search(r"""<(script|link|img|iframe)[^>]*\s(src|href)=""", page)
     assert "import(" in page and "three.js 0.170.0" in page and "Permission is hereby granted" in page

@@ -149,7 +149,8 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     Returns
     -------
     Result
-        A copy with ``verification`` and ``torque`` set.
+        A copy with ``verification`` and ``torque`` set, and ``problem`` (the plan's problem, written
+        in its summary) when one was given.
     """
     settings = settings or VerifySettings()
     interpolation, tolerance_deg = settings.interpolation, settings.tolerance_deg
@@ -205,5 +206,5 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
                        eta_final=None if sim.eta is None else float(sim.eta[-1]),
                        final_quaternion=q_end, tolerance_deg=tolerance_deg, reasons=tuple(reasons),
                        extra=extra, simulation=sim)
-    return dataclasses.replace(result, verification=ver)
+    return dataclasses.replace(result, verification=ver, problem=result.problem if problem is None else problem)
 

@@ -211,8 +211,8 @@ def write_exports(plan_dir: Path, formats: list[str]) -> list[Path]:
     if not formats:
         return []
     from ocp.viz.export import export_plan
-    from ocp.viz.frames import load_plan
-    plan = load_plan(plan_dir)
+    from ocp.plan.plan import Plan
+    plan = Plan.read(plan_dir)
     paths = [export_plan(plan, fmt) for fmt in dict.fromkeys(formats)]
     print("  exported: " + ", ".join(str(p) for p in paths))
     return paths

@@ -197,7 +197,7 @@ def _run_robustness(args: argparse.Namespace) -> int:
 def _study_page(path: Path, title: str, plans: dict, sweep=None, figure: Path | None = None,
                 table: tuple | None = None) -> Path:
     """A study's page: its figure and table, and the nominal plans it replays, animated side by side."""
-    from ocp.viz.frames import plan_from_result
+    from ocp.plan.plan import Plan
     from ocp.viz.page import comparison_html
 
     if table is None:  # a sweep: one row per grid point
@@ -205,7 +205,7 @@ def _study_page(path: Path, title: str, plans: dict, sweep=None, figure: Path | 
         rows = [[f"{x:.6g}", *(f"{v[k]:.6g}" for v in sweep.series.values())] for k, x in enumerate(sweep.x)]
     else:
         columns, rows = table
-    views = [plan_from_result(result, label=f"nominal {name}", extra={"scenario": title.split(":")[0]})
+    views = [Plan.from_result(result, label=f"nominal {name}", extra={"scenario": title.split(":")[0]})
              for name, result in plans.items()]
     path.write_text(comparison_html(views, title, columns, rows, figures=[figure] if figure else [], caption="Study",
                                     subtitle="The nominal plans the study replays, re-simulated on the nominal robot; "

@@ -44,12 +44,12 @@ def add_parsers(sub) -> None:
 
 def _run_animate(args: argparse.Namespace) -> int:
     from ocp.viz.animation import AnimationSettings, animate_plan, default_view
-    from ocp.viz.frames import load_plan
+    from ocp.plan.plan import Plan
 
     fmt = args.format or (args.out.suffix.lower().lstrip(".") if args.out is not None and
                           args.out.suffix.lower() in (".gif", ".mp4") else "gif")
     out = plan_output(args.plan, args.out, f"animation.{fmt}", (f".{fmt}",), "--out")
-    plan = load_plan(args.plan, robot=args.robot)
+    plan = Plan.read(args.plan, robot=args.robot)
     settings = AnimationSettings(fps=args.fps, view=args.view or default_view(plan))
     report = animate_plan(plan, out, fmt, settings, progress=progress)
     if report.note:
@@ -60,7 +60,7 @@ def _run_animate(args: argparse.Namespace) -> int:
 
 
 def _run_view(args: argparse.Namespace) -> int:
-    from ocp.viz.frames import load_plan
+    from ocp.plan.plan import Plan
     from ocp.viz.page import write_viewer
 
     out = plan_output(args.plan, args.out, "view.html", (".html", ".htm"), "--out")
@@ -68,7 +68,7 @@ def _run_view(args: argparse.Namespace) -> int:
         raise InputError(f"--screenshot {args.screenshot}: the file name must end in .png")
     if args.at is not None and args.screenshot is None:
         raise InputError("--at goes with --screenshot (in a browser, open PAGE.html#t=S)")
-    plan = load_plan(args.plan, robot=args.robot)
+    plan = Plan.read(args.plan, robot=args.robot)
     path = write_viewer(plan, out)
     print(f"  wrote {path} ({path.stat().st_size / 1e6:.2f} MB, self-contained: open it in any browser)")
     if args.screenshot is not None:
@@ -79,11 +79,11 @@ def _run_view(args: argparse.Namespace) -> int:
 
 def _run_export(args: argparse.Namespace) -> int:
     from ocp.viz.export import DEFAULT_NAMES, export_plan
-    from ocp.viz.frames import load_plan
+    from ocp.plan.plan import Plan
 
     suffixes = (".yaml", ".yml", ".json") if args.format == "ros" else (".npz",)
     out = plan_output(args.plan, args.out, DEFAULT_NAMES[args.format], suffixes, "--out")
-    plan = load_plan(args.plan, robot=args.robot)
+    plan = Plan.read(args.plan, robot=args.robot)
     path = export_plan(plan, args.format, out)
     print(f"  wrote {path}: {len(plan.trajectory.t)} points, {plan.robot.n_joints} joints, {plan.duration:.4g} s")
     return EXIT_OK

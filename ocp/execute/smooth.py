@@ -259,7 +259,7 @@ def smooth_trajectory(robot: Robot, traj: Trajectory, problem: ReorientationProb
     # --- verify against the true limits, report ----------------------------------------------
     result = dataclasses.replace(result, limits=limits, method="smooth",
                                  params={**result.params, "smoothing_runs": runs})
-    result = verify(result, problem, settings.verify_settings)
+    result = verify(result, base, settings.verify_settings)   # the problem smoothed: jerk control, its duration bounds
     dev = deviation(traj.t, traj.theta, result.t, result.theta)
     dt = np.diff(result.t)
     jerk_used = np.max(np.abs(np.diff(result.ddtheta, axis=0)) / dt[:, None], axis=0) if len(dt) else np.zeros(robot.n_joints)

@@ -61,7 +61,6 @@ their error is the model error times their small net turn.
 
 from __future__ import annotations
 
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -77,7 +76,6 @@ from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_from_rotvec, quat_multiply
 from ocp.problem import ReorientationProblem
 from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
-from ocp.problem.limits import Limits
 from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
 
@@ -617,55 +615,26 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
 
 
 # --------------------------------------------------------------------------------------------
-# Plan directories (leaves): read a plan, write a run
+# Plan directories: read a plan (ocp.plan.plan), write a run
 # --------------------------------------------------------------------------------------------
 
-def _limits(data: dict | None, robot: Robot) -> Limits:
-    if not data:
-        return Limits.from_robot(robot)
-
-    def arr(values, shape) -> np.ndarray:
-        return np.array([np.inf if v is None else float(v) for v in np.ravel(values)], float).reshape(shape)
-
-    j = robot.n_joints
-    pos = np.array([[-np.inf if row[0] is None else row[0], np.inf if row[1] is None else row[1]]
-                    for row in data["position"]], float).reshape(j, 2)
-    return Limits(pos, arr(data["velocity"], (j,)), arr(data["acceleration"], (j,)),
-                  arr(data.get("torque") or [None] * j, (j,)))
-
-
 def read_plan(plan_dir: str | Path) -> tuple[ReorientationProblem, PlanRows, int]:
-    """The problem, rows and re-plan mesh (ticks per interval) of a plan directory.
+    """The problem (:meth:`ocp.plan.plan.Plan.problem`), rows and re-plan mesh (ticks per interval) of a
+    plan directory (:meth:`ocp.plan.plan.Plan.read`).
 
     Raises :class:`InputError` naming the file and the fix when the directory is not a plan a
     velocity-controlled motor follows exactly (acceleration control, rows consistent under linear
     rates on equal ticks).
     """
-    from ocp.plan.io import load_plan_robot, read_trajectory
+    from ocp.plan.plan import Plan
 
-    plan_dir = Path(plan_dir)
-    summary_path = plan_dir / "summary.json"
-    if not plan_dir.is_dir():
-        raise InputError("no such plan directory", source=str(plan_dir))
-    if not summary_path.is_file():
-        raise InputError("no summary.json: give a directory written by reorient solve", source=str(plan_dir))
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"not readable JSON ({exc})", source=str(summary_path)) from None
-    robot = load_plan_robot(plan_dir, summary)
-    traj = read_trajectory(plan_dir / "trajectory.csv", n_joints=robot.n_joints)
-    params = summary.get("params") or {}
-    if params.get("control", "acceleration") != "acceleration":
+    plan = Plan.read(plan_dir)
+    problem = plan.problem()
+    if problem.control != "acceleration":
         raise InputError("a jerk-controlled plan: the controller follows linear rates; re-solve with "
-                         "--control acceleration", source=str(summary_path), field="params.control")
-    rows = plan_rows(traj, source=str(plan_dir / "trajectory.csv"))
-    weights = params.get("objective_weights") or {"time": 1.0}
-    problem = ReorientationProblem(robot=robot, initial_quaternion=np.asarray(summary["initial_quaternion"], float),
-                                   target_quaternion=np.asarray(summary["target_quaternion"], float),
-                                   joint_start=traj.theta[0], limits=_limits(summary.get("limits"), robot),
-                                   objective=weights, name=str(params.get("scenario") or plan_dir.name))
-    per = int(params.get("samples_per_interval") or 4)
+                         "--control acceleration", source=plan.source, field="problem.control")
+    rows = plan_rows(plan.trajectory, source=str(Path(plan_dir) / "trajectory.csv"))
+    per = int(plan.params.get("samples_per_interval") or 4)
     return problem, rows, max(per, 4) if per == 1 else per
 
 
@@ -705,7 +674,8 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
                       target_quaternion=problem.target_quaternion, converged=success,
                       status="tracked" if success else "not within tolerance", message=message,
                       limits=problem.limits, iterations=int(sum(r["iterations"] for r in run.replans)),
-                      params={"plan": None if plan_dir is None else str(plan_dir), "scenario": problem.name})
+                      params={"plan": None if plan_dir is None else str(plan_dir), "scenario": problem.name},
+                      problem=problem)
     track_info = {
         "plant": settings.plant, "perturb": settings.perturb, "cm_error": settings.cm_error, "delay_s": settings.delay_s,
         "noise_deg": settings.noise_deg, "replan_hz": settings.replan_hz, "seed": settings.seed,

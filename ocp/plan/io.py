@@ -9,6 +9,18 @@ the row's own angles, rates and accelerations. Schema 1 files (no ``tau`` column
 read. ``summary.json`` carries ``schema_version``, and ``peak_torque_nm`` / ``peak_power_w``
 (per joint: max |tau| and max |tau * dtheta| over the rows).
 
+``summary.json``'s ``problem`` block is the :class:`~ocp.problem.ReorientationProblem` the plan
+answers (:attr:`ocp.plan.result.Result.problem`), written when the result carries one (every
+verified result does): ``name``; ``initial_quaternion`` and ``target_quaternion`` (the result's
+own: the attitude its samples start from, the one they aim at); ``joint_start`` (rad);
+``limits`` (the result's, as the top-level ``limits``: null is a free bound); ``duration`` (s, a
+number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``control``;
+``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
+(m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
+and ``initial_rates`` (null for a motion from rest in ``joint_start``).
+:meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
+with the fallbacks described there.
+
 A plan directory is self-contained: :func:`write_result` also writes ``robot.toml``, a copy of the
 robot the plan was made with (checked by reading it back), and names it in the summary's
 ``robot_file``, so that the plan can be re-simulated, animated or exported from the directory alone.
@@ -29,7 +41,7 @@ from ocp.model.robot import Robot, builtin_robots, load_robot, parse_robot, robo
 from ocp.plan.result import Result
 from ocp.plan.trajectory import Trajectory
 
-__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
+__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory", "problem_block", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
            "write_robot_copy", "load_plan_robot"]
 
 SCHEMA_VERSION = 2
@@ -106,8 +118,23 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def problem_block(result: Result) -> dict[str, Any] | None:
+    """The ``problem`` block of ``result``'s summary (module docstring), None when it carries no problem."""
+    problem = result.problem
+    if problem is None:
+        return None
+    return {"name": problem.name, "initial_quaternion": result.initial_quaternion,
+            "target_quaternion": result.target_quaternion, "joint_start": problem.joint_start,
+            "limits": result.limits.to_dict(),
+            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration_bounds),
+            "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
+            "wrap": problem.wrap, "collision_margin": problem.collision_margin,
+            "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
+            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates}
+
+
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The ``summary.json`` content of a result."""
+    """The ``summary.json`` content of a result (with its ``problem`` block when it carries one)."""
     ver = result.verification
     torque = result_torque(result)
     out: dict[str, Any] = {
@@ -138,6 +165,9 @@ def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[st
         "params": result.params,
         "verification": None if ver is None else ver.to_dict(),
     }
+    block = problem_block(result)
+    if block is not None:
+        out["problem"] = block
     bound = result.params.get("bound")
     if bound is not None:  # the planner's lower bound on the duration (ocp/solver/bound.py), at the top level
         out.update({key: bound.get(key) for key in ("lower_bound_s", "lower_bound_kind", "optimality_gap",

@@ -11,6 +11,7 @@ from typing import Any
 
 import numpy as np
 
+from ocp.errors import InputError
 from ocp.model.robot import Robot
 
 __all__ = ["Limits", "Pointing"]
@@ -58,6 +59,33 @@ class Limits:
         return {"position": [clean(row) for row in self.position], "velocity": clean(self.velocity),
                 "acceleration": clean(self.acceleration), "torque": clean(self.torque)}
 
+    @classmethod
+    def from_dict(cls, data: Any, n_joints: int, source: str | None = None, field: str = "limits") -> "Limits":
+        """The inverse of :meth:`to_dict` for ``n_joints`` joints: None (JSON null) is a free bound.
+
+        A missing ``torque`` entry means no torque limits. Raises :class:`InputError` naming
+        ``source`` and ``field`` when an entry is missing, has the wrong length or is not a number.
+        """
+        if not isinstance(data, dict):
+            raise InputError("must be an object with position, velocity and acceleration", source=source, field=field)
+
+        def values(key: str, free: np.ndarray) -> np.ndarray:
+            raw = data.get(key)
+            if raw is None and key == "torque":
+                return np.full(n_joints, np.inf)
+            flat = None if raw is None else np.ravel(np.array(raw, dtype=object))
+            try:
+                if flat is None or flat.size != free.size:
+                    raise ValueError
+                return np.array([lim if v is None else float(v) for v, lim in zip(flat, free.ravel())]).reshape(free.shape)
+            except (TypeError, ValueError):
+                raise InputError(f"needs {free.size} numbers or nulls" + (" ([lo, hi] per joint)" if free.ndim == 2
+                                                                         else " (one per joint)"),
+                                 source=source, field=f"{field}.{key}") from None
+
+        free = np.full(n_joints, np.inf)
+        return cls(values("position", np.column_stack([-free, free])), values("velocity", free),
+                   values("acceleration", free), values("torque", free))
 
 
 @dataclass(frozen=True)
@@ -74,6 +102,20 @@ class Pointing:
 
     body: np.ndarray
     target: np.ndarray
+
+    def to_dict(self) -> dict[str, Any]:
+        return {"body": np.asarray(self.body, float).tolist(), "target": np.asarray(self.target, float).tolist()}
+
+    @classmethod
+    def from_dict(cls, data: Any, n_links: int, source: str | None = None, field: str = "pointing") -> "Pointing":
+        """The inverse of :meth:`to_dict` for ``n_links`` links; :class:`InputError` naming ``field`` when malformed."""
+        try:
+            body, target = (np.asarray(data[key], float) for key in ("body", "target"))
+        except (KeyError, TypeError, ValueError):
+            body = target = None
+        if body is None or body.shape != (n_links, 3) or target.shape != (n_links, 3):
+            raise InputError(f"needs body and target, {n_links} vectors of 3 numbers each", source=source, field=field)
+        return cls(body, target)
 
     @classmethod
     def uniform(cls, n_links: int, body=(0.0, 1.0, 0.0), target=(0.0, -1.0, 0.0)) -> "Pointing":

@@ -288,7 +288,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         verified. Structural impossibilities raise :class:`~ocp.check.reachability.UnreachableError`.
     """
     settings = settings or SolverSettings()
-    result = _solve(problem, settings, guess, progress)
+    result = replace(_solve(problem, settings, guess, progress), problem=problem)   # the problem asked, not a re-solve's
     started = time.perf_counter()
     result.params["bound"] = _bound_of(problem, result, progress)
     result.params["bound_time_s"] = time.perf_counter() - started

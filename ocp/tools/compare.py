@@ -123,9 +123,9 @@ def compare(problem: ReorientationProblem, out: Path, methods=METHODS, seed: int
 
 def write_comparison_page(name: str, methods: list[str], rows: list[dict], notes: list[str], out: Path) -> Path:
     """``comparison.html``: the table and every method's motion side by side, read back from ``out/<method>``."""
-    from ocp.viz.frames import load_plan
+    from ocp.plan.plan import Plan
     from ocp.viz.page import comparison_html
-    plans = [load_plan(out / method, label=method) for method in methods]
+    plans = [Plan.read(out / method, label=method) for method in methods]
     table = [[r[c] if isinstance(r[c], str) else _fmt(r[c]) for c in COLUMNS] for r in rows]
     page = out / "comparison.html"
     page.write_text(comparison_html(plans, f"{name}: method comparison", COLUMNS, table,

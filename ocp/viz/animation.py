@@ -30,7 +30,8 @@ import numpy as np
 from ocp.errors import InputError, ReorientError
 from ocp.model.geometry import is_planar
 from ocp.model.rotations import quat_to_matrix
-from ocp.viz.frames import FrameGeometry, Motion, Plan, frame_geometry, frame_times, resimulate, trail_axis
+from ocp.plan.plan import Plan
+from ocp.viz.frames import FrameGeometry, Motion, frame_geometry, frame_times, resimulate, trail_axis
 
 __all__ = ["VIEWS", "AnimationSettings", "AnimationScene", "AnimationReport", "view_basis", "gif_durations_ms",
            "find_ffmpeg", "animate_plan", "default_view"]

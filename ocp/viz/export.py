@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.viz.frames import Plan
+from ocp.plan.plan import Plan
 
 __all__ = ["FORMATS", "DEFAULT_NAMES", "UNITS", "joint_trajectory", "time_from_start", "ros_yaml", "write_ros",
            "write_npz", "export_plan", "plan_torque", "export_rate_hz"]

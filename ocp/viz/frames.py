@@ -1,6 +1,6 @@
-"""A plan, its re-simulated motion, and the world geometry of every drawn frame (numpy only).
+"""A plan's re-simulated motion, and the world geometry of every drawn frame (numpy only).
 
-Everything drawn (animation frames, the viewer page) comes from :func:`resimulate`, which
+The plan itself is :class:`ocp.plan.plan.Plan` (read with ``Plan.read(directory)``). Everything drawn (animation frames, the viewer page) comes from :func:`resimulate`, which
 integrates the attitude again with :func:`ocp.check.simulate.simulate` from the exported joint samples
 (C1 cubic Hermite through ``theta`` and ``dtheta``), starting at the summary's initial attitude.
 The CSV's own quaternion columns are not used for drawing: they are what the method predicted,
@@ -14,118 +14,20 @@ CM and a ``radius``), those capsules; plus the reference body's CM and axes.
 
 from __future__ import annotations
 
-import json
 from dataclasses import dataclass
-from pathlib import Path
-from typing import Any, Iterable
+from typing import Iterable
 
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.plan.io import load_plan_robot, read_trajectory, summary_dict
-from ocp.plan.trajectory import Trajectory
 from ocp.model.dynamics import momentum_model
 from ocp.model.geometry import link_polylines
-from ocp.model.robot import Robot, load_robot
+from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, quat_to_matrix, turn_axis
-from ocp.plan.result import Result
+from ocp.plan.plan import Plan
 
-__all__ = ["Plan", "Motion", "FrameGeometry", "load_plan", "plan_from_result", "frame_times", "resimulate",
-           "frame_geometry", "link_capsules", "turn_axis", "trail_axis"]
-
-
-@dataclass(frozen=True)
-class Plan:
-    """What a plan directory holds, ready to re-simulate.
-
-    Attributes
-    ----------
-    label : str
-        Name shown with the plan (the method, or the directory name).
-    summary : dict
-        The ``summary.json`` content.
-    trajectory : Trajectory
-        The exported samples, (N,) times from 0 and (N, j) joint arrays.
-    robot : Robot
-    directory : Path or None
-    """
-
-    label: str
-    summary: dict[str, Any]
-    trajectory: Trajectory
-    robot: Robot
-    directory: Path | None = None
-
-    @property
-    def duration(self) -> float:
-        return float(self.trajectory.t[-1])
-
-    @property
-    def initial_quaternion(self) -> np.ndarray:
-        q = self.summary.get("initial_quaternion")
-        return np.asarray(q if q is not None else self.trajectory.quaternion[0], float)
-
-    @property
-    def target_quaternion(self) -> np.ndarray:
-        q = self.summary.get("target_quaternion")
-        return np.asarray(q if q is not None else self.trajectory.quaternion[-1], float)
-
-    def limit(self, kind: str) -> np.ndarray:
-        """Speed (``"velocity"``) or acceleration limits used by the plan, (j,), inf where none."""
-        values = (self.summary.get("limits") or {}).get(kind)
-        if values is None or len(values) != self.robot.n_joints:
-            values = self.robot.velocity_limits if kind == "velocity" else self.robot.acceleration_limits
-        return np.array([np.inf if v is None else float(v) for v in values])
-
-    @property
-    def joint_names(self) -> list[str]:
-        return [joint.name for joint in self.robot.joints]
-
-
-def _read_summary(path: Path) -> dict[str, Any]:
-    if not path.is_file():
-        raise InputError("no summary.json here; give a directory written by reorient solve, baseline, smooth or "
-                         "compare", source=str(path.parent))
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise InputError(f"not valid JSON ({' '.join(str(exc).split())})", source=str(path)) from None
-    if not isinstance(data, dict):
-        raise InputError("must hold a JSON object", source=str(path))
-    return data
-
-
-def load_plan(directory: str | Path, robot: str | Path | Robot | None = None, label: str | None = None) -> Plan:
-    """Read a plan directory (``trajectory.csv``, ``summary.json`` and the robot it names).
-
-    Parameters
-    ----------
-    directory : path
-    robot : str, path or Robot, optional
-        Override the robot (for directories written before plans carried ``robot.toml``).
-    label : str, optional
-        Default: the summary's method.
-
-    Raises
-    ------
-    InputError
-        One line naming the file and the fix when something is missing or malformed.
-    """
-    directory = Path(directory)
-    if not directory.is_dir():
-        raise InputError("no such plan directory", source=str(directory))
-    summary = _read_summary(directory / "summary.json")
-    if robot is None:
-        robot = load_plan_robot(directory, summary)
-    elif not isinstance(robot, Robot):
-        robot = load_robot(robot)
-    trajectory = read_trajectory(directory / "trajectory.csv", n_joints=robot.n_joints)
-    return Plan(label or str(summary.get("method") or directory.name), summary, trajectory, robot, directory)
-
-
-def plan_from_result(result: Result, label: str | None = None, extra: dict[str, Any] | None = None) -> Plan:
-    """The :class:`Plan` of an in-memory result (its summary as :func:`ocp.plan.io.summary_dict` writes it)."""
-    return Plan(label or result.method, summary_dict(result, extra), result.trajectory.from_zero(), result.robot)
+__all__ = ["Motion", "FrameGeometry", "frame_times", "resimulate", "frame_geometry", "link_capsules", "turn_axis",
+           "trail_axis"]
 
 
 def frame_times(duration: float, fps: float) -> np.ndarray:

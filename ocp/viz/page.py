@@ -22,7 +22,8 @@ from typing import Any, Sequence
 import numpy as np
 
 from ocp.model.geometry import is_planar
-from ocp.viz.frames import Plan, frame_geometry, frame_times, resimulate, trail_axis
+from ocp.plan.plan import Plan
+from ocp.viz.frames import frame_geometry, frame_times, resimulate, trail_axis
 from ocp.model.rotations import quat_to_matrix
 
 __all__ = ["PAGE_FPS", "MAX_FRAMES", "THREE_VERSION", "plan_data", "summary_rows", "viewer_html", "write_viewer",
