@@ -49,11 +49,20 @@ def _rows_of(run) -> tuple[np.ndarray, ...]:
 def test_nominal_plant_without_delay_reproduces_the_open_loop_result(flip_dir):
     problem, rows, per = read_plan(flip_dir)
     run = track(problem, rows, TrackSettings(plant="nominal"), samples_per_interval=per)
-    assert len(run.replans) >= 25 and all(r["success"] and r["landed"] for r in run.replans)
-    # every re-plan lands the (exact) model on the target: the end attitude moves by < 1e-4 deg
+    # every re-plan lands the (exact) model on the target, or the plan is kept: the one near the end
+    # (4 intervals) that stops at its iteration cap gives a best-effort plan predicted to end 8e-5 deg
+    # off, where the plan followed ends 1e-6 deg off
+    assert len(run.replans) >= 25 and all((r["success"] and r["landed"]) or r["kept_plan"] for r in run.replans)
+    assert all(r["replan_end_deg"] <= r["plan_end_deg"] for r in run.replans if not r["kept_plan"])
+    # so the end attitude moves by < 1e-4 deg, and the closed loop ends no further off than the open loop
     assert float(attitude_error_deg(run.quaternion[-1], run.open_loop_quaternion[-1])) < 1e-4
     assert abs(run.final_error_deg - run.open_loop_error_deg) < 1e-4
+    assert run.final_error_deg <= run.open_loop_error_deg + 1e-6
     assert run.final_error_deg < 1e-3 and run.final_shape_error < 1e-6
+    # on the nominal plant the prediction is what happens: the last re-plan's says where the run ends
+    last = run.replans[-1]
+    predicted = last["plan_end_deg"] if last["kept_plan"] else last["replan_end_deg"]
+    assert run.end_error_deg == pytest.approx(predicted, abs=1e-8)
     # the re-plans keep to the plan (Bellman: the tail of the plan is the re-plan's optimum)
     assert np.max(np.abs(run.theta - rows.theta)) < 1e-3
     # the executed rows are what a velocity-controlled motor does, and their attitude is what the
@@ -66,6 +75,30 @@ def test_nominal_plant_without_delay_reproduces_the_open_loop_result(flip_dir):
     assert float(attitude_error_deg(again.final_quaternion, run.quaternion[-1])) < 1e-6
     stats = run.replan_stats()
     assert stats["median_iterations"] <= 5     # warm-started from the plan being followed
+
+
+def test_tracking_a_gradient_baseline_plan_is_no_worse_than_open_loop(tmp_path):
+    """The thesis's gradient method does not end in its start shape, so the re-plans (which do) cannot
+    land: their best-effort plans would bring the joints home and un-turn the body (measured before the
+    plan was kept: 180.0 deg off where the plan ends 170.3 deg off, after its first second). They fail
+    or are predicted worse, the plan is kept, and the closed loop is its open-loop replay."""
+    from dataclasses import replace
+
+    from baselines import gradient
+    from ocp.check.verify import verify
+    from ocp.plan.io import write_result
+
+    scenario = load_scenario("planar3-flip")
+    params = replace(gradient.default_params(scenario), t_cap=1.0)     # the first second: a cheap plan
+    write_result(tmp_path / "gradient", verify(gradient.run_gradient(scenario, params), scenario))
+    problem, rows, per = read_plan(tmp_path / "gradient")
+    assert problem.name == "planar3-flip" and np.array_equal(problem.joint_start, scenario.joint_start)
+    run = track(problem, rows, TrackSettings(plant="nominal"), samples_per_interval=per)
+    stats = run.replan_stats()
+    assert stats["count"] == 9 and stats["kept_plan"] == 9 and stats["worse"] >= 1
+    assert run.open_loop_error_deg > 100.0
+    assert run.final_error_deg <= run.open_loop_error_deg + 1e-6
+    assert float(attitude_error_deg(run.quaternion[-1], run.open_loop_quaternion[-1])) < 1e-6
 
 
 def test_perturbed_plant_closes_the_loop_better_than_open_loop(turn_dir):
@@ -182,7 +215,7 @@ def test_track_cli_writes_the_run(turn_dir, tmp_path, capsys):
     assert info["final_attitude_error_deg"] < 0.25 * info["open_loop_attitude_error_deg"]
     assert info["model_errors"]["mass_factor"] and (out / "tracking.png").stat().st_size > 10_000
     header = (out / "replans.csv").read_text().splitlines()[0]
-    assert header.startswith("tick,switch_tick,time_s,drift_deg")
+    assert header.startswith("tick,switch_tick,time_s,drift_deg") and header.endswith("plan_end_deg,replan_end_deg,kept_plan")
     text = capsys.readouterr().out
     assert "re-plans: 12 at 10 Hz" in text and "open loop" in text
 

@@ -120,8 +120,9 @@ def _run_track(args: argparse.Namespace) -> int:
              + (f", PD servos at {settings.bandwidth_hz:g} Hz with torque feed-forward" if settings.plant == "mujoco" else "")
              + f"; delay {settings.delay_s:g} s, attitude noise {settings.noise_deg:g} deg"]
     if stats["count"]:
-        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['failed']} kept the plan, "
-                     f"{sum(1 for r in run.replans if r['success'] and not r['landed'])} best effort); time median "
+        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['kept_plan']} kept the plan: "
+                     f"{stats['failed']} failed, {stats['worse']} would have ended further from the target; "
+                     f"{stats['best_effort']} best effort taken); time median "
                      f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
                      f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
                      f"{run.prepare_s:.2f} s before the run")

@@ -10,9 +10,18 @@ that ticks at the plan's export rate (125 Hz by default) and re-plans now and th
   with noise, the joint angles and rates exactly: encoders), predicts the state at the tick where
   the new plan can take over (``delay`` later, below), and re-plans from there over the remaining
   time: same end time and target, fixed duration, the start state that measured one
-  (:class:`ocp.execute.replan.ShrinkingHorizon`, warm-started from the plan being followed). A re-plan
-  that fails keeps the current plan. Re-planning stops when less than ``min_horizon_s`` would
-  remain after the switch (a few ticks near rest cannot turn the body).
+  (:class:`ocp.execute.replan.ShrinkingHorizon`, warm-started from the plan being followed).
+  Re-planning stops when less than ``min_horizon_s`` would remain after the switch (a few ticks
+  near rest cannot turn the body).
+* **Keeping the plan.** A re-plan is taken only when it comes out and its end attitude, predicted
+  from the state expected at the switch under the controller's model (its rows' rates integrated
+  by the independent simulator), is no further from the target than the predicted end of simply
+  continuing the plan being followed. Otherwise the controller keeps following the plan, and the
+  run says why (``kept_plan`` in ``replans.csv``, counted in the summary). On the nominal plant the
+  prediction is what happens, so the closed loop ends no further from the target than the open
+  loop (to the simulator's tolerance): a best-effort re-plan that misses by more than the plan
+  would, or a plan the re-plans cannot land (a baseline's, which does not end in its start
+  shape), is followed as it is.
 * **Delay** ``d`` (s): the time from a measurement to the moment the new plan reaches the joints
   (sensing, solving, sending), rounded up to whole ticks and shorter than ``1 / replan_hz``. The
   controller keeps following the current plan meanwhile, and plans from the state it predicts at
@@ -75,7 +84,7 @@ from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_from_rotvec, quat_multiply
 from ocp.problem import ReorientationProblem
-from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
+from ocp.execute.replan import PlanRows, Replan, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
 from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
 
@@ -187,7 +196,9 @@ class TrackResult:
         Per re-plan: ``tick``, ``switch_tick``, ``time_s``, ``intervals``, ``iterations``,
         ``solve_s``, ``replan_s`` (the whole re-plan), ``status``, ``success``, ``landed`` (False
         for a best-effort plan that does not reach the target), ``drift_deg`` (how far the measured
-        attitude is from the plan being followed: what the re-plan corrects).
+        attitude is from the plan being followed: what the re-plan corrects), ``plan_end_deg`` and
+        ``replan_end_deg`` (the predicted end errors of continuing the plan and of the re-plan, nan
+        when it failed) and ``kept_plan`` (why the plan was kept, empty when the re-plan was taken).
     final_error_deg, open_loop_error_deg : float
         Final attitude error to the target, closed and open loop (after settling, ``mujoco``).
     end_error_deg : float
@@ -256,11 +267,15 @@ class TrackResult:
         return float(sum(c.get("duration_s", 0.0) for c in self.corrections))
 
     def replan_stats(self) -> dict[str, Any]:
-        """Counts, failures, iterations and times (median, max) of the re-plans."""
+        """Counts, iterations and times (median, max) of the re-plans: ``failed`` (no plan came out),
+        ``worse`` (one came out but would have ended further from the target than the plan followed),
+        ``kept_plan`` (the two together: the plan was kept) and ``best_effort`` (best-effort re-plans taken)."""
         times = np.array([r["replan_s"] for r in self.replans], float)
         iters = np.array([r["iterations"] for r in self.replans], float)
-        ok = [r for r in self.replans if r["success"]]
-        return {"count": len(self.replans), "failed": len(self.replans) - len(ok),
+        failed = sum(not r["success"] for r in self.replans)
+        kept = sum(bool(r["kept_plan"]) for r in self.replans)
+        return {"count": len(self.replans), "failed": failed, "worse": kept - failed, "kept_plan": kept,
+                "best_effort": sum(not r["landed"] and not r["kept_plan"] for r in self.replans),
                 "median_s": float(np.median(times)) if times.size else None,
                 "max_s": float(np.max(times)) if times.size else None,
                 "median_iterations": float(np.median(iters)) if iters.size else None,
@@ -436,6 +451,38 @@ def _predict(model: Robot, rows: PlanRows, measured: int, switch: int, q: np.nda
     return sim.quaternion[-1], sim.theta[-1], sim.dtheta[-1]
 
 
+def _end_attitude(model: Robot, rows: PlanRows, tick: int, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The attitude (4,) at the rows' last tick when the joints follow their rates from ``tick`` on, starting
+    from attitude ``q`` and angles ``theta`` there, integrated with ``model``."""
+    end = rows.end
+    if end <= tick:
+        return np.asarray(q, float)
+    ticks = np.arange(tick, end + 1)
+    t = ticks / rows.rate_hz
+    motion = JointMotion.from_linear_rates(t, rows.dtheta[[rows.row(k) for k in ticks]], theta)
+    return simulate(model, motion, q, t_eval=t[[0, -1]]).quaternion[-1]
+
+
+def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch: int, q: np.ndarray,
+           theta: np.ndarray) -> tuple[str, float, float]:
+    """Whether the controller keeps following ``current`` instead of the re-plan ``rep`` (module docstring).
+
+    Both are predicted from the state ``(q, theta)`` expected at ``switch``, under the controller's
+    model, to the end. Returns the reason the plan is kept (empty: the re-plan is taken), and the
+    predicted end errors to the target (deg) of continuing the plan and of the re-plan (nan when it
+    failed).
+    """
+    target = problem.target_quaternion
+    plan_end = float(attitude_error_deg(_end_attitude(problem.robot, current, switch, q, theta), target))
+    if not rep.success:
+        return "the re-plan failed", plan_end, math.nan
+    replan_end = float(attitude_error_deg(_end_attitude(problem.robot, rep.rows, switch, q, theta), target))
+    if replan_end > plan_end:
+        return (f"the re-plan would end {replan_end:.3g} deg from the target, the plan {plan_end:.3g} deg",
+                plan_end, replan_end)
+    return "", plan_end, replan_end
+
+
 _HORIZONS: dict[tuple, ShrinkingHorizon] = {}
 
 
@@ -537,14 +584,17 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
         tick = switch
         rep = horizon.solve(switch, q_pred, th_pred, dth_pred, current, exact=reachable or not settings.sticky)
         reachable = reachable and rep.landed
-        if rep.success:
+        kept, plan_end, replan_end = _judge(problem, current, rep, switch, q_pred, th_pred)
+        if not kept:
             current = current.joined(_with_torque(rep.rows, problem.robot) if settings.plant == "mujoco" else rep.rows)
         replans.append({"tick": measured, "switch_tick": switch, "time_s": measured / rate,
                         "intervals": rep.intervals, "iterations": rep.iterations, "solve_s": rep.solve_time_s,
                         "replan_s": rep.wall_time_s, "status": rep.status, "success": rep.success,
-                        "landed": rep.landed, "drift_deg": drift})
+                        "landed": rep.landed, "drift_deg": drift, "kept_plan": kept, "plan_end_deg": plan_end,
+                        "replan_end_deg": replan_end})
         say(f"track: re-plan {i + 1}/{len(schedule)} at t = {measured / rate:.3f} s: {rep.status}, "
-            f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)")
+            f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)"
+            + (f"; kept the plan ({kept})" if kept else ""))
     if schedule:
         plant.run(current, tick, end)
     end_error = float(attitude_error_deg(plant.executed(end)[0][-1], problem.target_quaternion))
@@ -668,7 +718,8 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target (open loop {run.open_loop_error_deg:.4g} "
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")
-               + (f"; {stats['failed']} re-plans kept the plan" if stats["failed"] else ""))
+               + (f"; {stats['kept_plan']} re-plans kept the plan ({stats['failed']} failed, {stats['worse']} would "
+                  "have ended further from the target)" if stats["kept_plan"] else ""))
     executed = Result(method="track", robot=run.robot, trajectory=run.executed,
                       initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=success,
@@ -694,7 +745,7 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     replans_path = out / "replans.csv"
     with replans_path.open("w", newline="", encoding="utf-8") as fh:
         keys = ["tick", "switch_tick", "time_s", "drift_deg", "intervals", "iterations", "solve_s", "replan_s", "status",
-                "success", "landed"]
+                "success", "landed", "plan_end_deg", "replan_end_deg", "kept_plan"]
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
         for row in run.replans:

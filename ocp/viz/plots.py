@@ -687,7 +687,8 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
     Top: joint angles, the original plan dashed, the executed motion solid. Middle: how far the
     executed attitude is from the planned one, open loop (the same plant on the original plan)
     and closed loop (against the plan being followed, re-plans included); the legend gives each
-    final error to the target. Bottom: each re-plan's time against the re-plan period.
+    final error to the target. Bottom: each re-plan's time against the re-plan period (crosses: the
+    plan was kept, :mod:`ocp.execute.track`).
     """
     from ocp.model.rotations import attitude_error_deg
 
@@ -722,10 +723,10 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
     if run.replans:
         times = np.array([r["time_s"] for r in run.replans])
         ms = np.array([1000 * r["replan_s"] for r in run.replans])
-        ok = np.array([r["success"] for r in run.replans], bool)
+        ok = np.array([not r["kept_plan"] for r in run.replans], bool)
         axes[2].plot(times[ok], ms[ok], "o", color="C0", label="re-plan time")
         if np.any(~ok):
-            axes[2].plot(times[~ok], ms[~ok], "x", color="C3", markersize=8, label="failed (plan kept)")
+            axes[2].plot(times[~ok], ms[~ok], "x", color="C3", markersize=8, label="plan kept (failed or worse)")
         if run.settings.replan_hz > 0:
             axes[2].axhline(1000 / run.settings.replan_hz, color="0.5", linestyle="--", linewidth=1.0,
                             label=f"re-plan period ({run.settings.replan_hz:g} Hz)")
