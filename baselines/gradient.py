@@ -80,7 +80,6 @@ from ocp.errors import InputError
 from ocp.problem import ReorientationProblem
 from ocp.check.resample import export_rows, stepped_angles
 from ocp.plan.result import Result
-from ocp.plan.trajectory import Trajectory
 from ocp.model.rotations import euler_xyz_from_quat, quat_from_euler_xyz, quat_multiply
 from ocp.check.simulate import eta_series
 
@@ -573,8 +572,7 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
                       "method_duration_s": float(t[-1])}
     eta_rows = None if problem.pointing is None else eta_series(problem.robot, rows.quaternion, rows.theta,
                                                                 problem.pointing)
-    trajectory = Trajectory(rows.t, rows.quaternion, rows.theta, rows.dtheta, rows.ddtheta,
-                            joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
+    trajectory = rows.trajectory.with_torque(joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
     return Result(method=method, robot=problem.robot, trajectory=trajectory, initial_quaternion=q0,
                   target_quaternion=problem.target_quaternion, converged=converged, status=status,
                   message=message, limits=problem.limits, params=info, solve_time_s=solve_time_s,

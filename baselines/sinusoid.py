@@ -37,7 +37,6 @@ from ocp.errors import InputError, ReorientError
 from ocp.warmstart.periodic import cycle_integrator, twist_angle, twist_angle_sx
 from ocp.check.resample import export_rows
 from ocp.plan.result import Result
-from ocp.plan.trajectory import Trajectory
 from ocp.problem.limits import Limits
 from ocp.model.robot import Robot
 from ocp.model.rotations import quat_multiply
@@ -292,8 +291,7 @@ def sinusoid_result(robot: Robot, params: SinusoidParams, initial_quaternion: np
             "theta0": params.theta0, "rate_hz": rate_hz,
             "export": {**rows.report(own_end), "rate_hz": rate_hz, "method_duration_s": duration}}
     info.update(extra_params or {})
-    trajectory = Trajectory(rows.t, rows.quaternion, rows.theta, rows.dtheta, rows.ddtheta,
-                            joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
+    trajectory = rows.trajectory.with_torque(joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
     return Result(method="sinusoid", robot=robot, trajectory=trajectory, initial_quaternion=q0,
                   target_quaternion=np.asarray(target_quaternion, float), converged=converged,
                   status=status, message=message, limits=limits, params=info, solve_time_s=solve_time_s,

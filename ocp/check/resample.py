@@ -49,6 +49,7 @@ import numpy as np
 
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg
+from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
 
 __all__ = ["LinearRateRows", "linear_rate_rows", "export_rows", "replay_attitude", "stepped_angles"]
@@ -62,11 +63,10 @@ class LinearRateRows:
 
     Attributes
     ----------
-    t : ndarray, shape (N,)
-        ``k / rate``, k = 0 .. N - 1.
-    theta, dtheta, ddtheta : ndarray, shape (N, j)
-    quaternion : ndarray, shape (N, 4)
-        Attitude of link 1 replayed under the rows.
+    trajectory : Trajectory
+        The rows: times ``k / rate`` (N,), k = 0 .. N - 1; ``theta, dtheta, ddtheta`` (N, j); the
+        attitude of link 1 replayed under the rows, ``quaternion`` (N, 4); no torques. Each is
+        also a property of the rows.
     time_scale : float
         ``T / T'``: method time per export time (<= 1).
     max_angle_deviation : float
@@ -74,13 +74,29 @@ class LinearRateRows:
         method's own angles at the sample times.
     """
 
-    t: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    quaternion: np.ndarray
+    trajectory: Trajectory
     time_scale: float
     max_angle_deviation: float
+
+    @property
+    def t(self) -> np.ndarray:
+        return self.trajectory.t
+
+    @property
+    def theta(self) -> np.ndarray:
+        return self.trajectory.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        return self.trajectory.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        return self.trajectory.ddtheta
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        return self.trajectory.quaternion
 
     def report(self, method_final_quaternion: np.ndarray | None = None) -> dict[str, float | str | int]:
         """What the export changed, for ``Result.params["export"]``.
@@ -151,7 +167,7 @@ def export_rows(robot: Robot, angles: AngleFunc, duration: float, rate_hz: float
     theta, dtheta, ddtheta = linear_rate_rows(lambda s: angles(np.clip(s * scale, 0.0, duration)), t)
     ref = np.asarray((reference or angles)(np.clip(t * scale, 0.0, duration)), float).reshape(theta.shape)
     quat = replay_attitude(robot, t, theta[0], dtheta, initial_quaternion)
-    return LinearRateRows(t, theta, dtheta, ddtheta, quat, float(scale),
+    return LinearRateRows(Trajectory(t, quat, theta, dtheta, ddtheta), float(scale),
                           float(np.max(np.abs(theta - ref), initial=0.0)))
 
 
