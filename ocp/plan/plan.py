@@ -130,11 +130,8 @@ class Plan:
         return Limits.from_dict(data, self.robot.n_joints, source=self.source)
 
     def limit(self, kind: str) -> np.ndarray:
-        """Speed (``"velocity"``) or acceleration limits used by the plan, (j,), inf where none."""
-        values = (self.summary.get("limits") or {}).get(kind)
-        if values is None or len(values) != self.robot.n_joints:
-            values = self.robot.velocity_limits if kind == "velocity" else self.robot.acceleration_limits
-        return np.array([np.inf if v is None else float(v) for v in values])
+        """Speed (``"velocity"``) or acceleration (``"acceleration"``) limits of :attr:`limits`, (j,), inf where none."""
+        return np.asarray(getattr(self.limits, kind), float)
 
     @property
     def joint_names(self) -> list[str]:
