@@ -572,11 +572,11 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
                       "method_duration_s": float(t[-1])}
     eta_rows = None if problem.pointing is None else eta_series(problem.robot, rows.quaternion, rows.theta,
                                                                 problem.pointing)
-    return Result(method=method, robot=problem.robot, t=rows.t, theta=rows.theta, dtheta=rows.dtheta,
-                  ddtheta=rows.ddtheta, quaternion=rows.quaternion, initial_quaternion=q0,
+    trajectory = rows.trajectory.with_torque(joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
+    return Result(method=method, robot=problem.robot, trajectory=trajectory, initial_quaternion=q0,
                   target_quaternion=problem.target_quaternion, converged=converged, status=status,
                   message=message, limits=problem.limits, params=info, solve_time_s=solve_time_s,
-                  eta=eta_rows, torque=joint_torques(problem.robot, rows.theta, rows.dtheta, rows.ddtheta))
+                  eta=eta_rows)
 
 
 def run_gradient(problem: ReorientationProblem, params: GradientParams,

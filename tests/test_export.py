@@ -7,14 +7,13 @@ import json
 import subprocess
 import sys
 import tomllib
-from dataclasses import dataclass
 
 import numpy as np
 import pytest
 import yaml
 
 from ocp.viz.export import UNITS, _yaml_float, export_plan, time_from_start
-from ocp.viz.frames import Plan, load_plan
+from ocp.plan.plan import Plan
 
 from vizdata import write_plan
 
@@ -47,7 +46,7 @@ def _joint_names(plan_dir):
 
 
 def test_ros_yaml_reads_back_as_the_csv(plan_dir):
-    path = export_plan(load_plan(plan_dir), "ros")
+    path = export_plan(Plan.read(plan_dir), "ros")
     assert path == plan_dir / "joint_trajectory.yaml"
     msg = yaml.safe_load(path.read_text())
     t, _, theta, dtheta, ddtheta = _csv(plan_dir)
@@ -80,7 +79,7 @@ def test_time_from_start_carries_into_seconds():
 
 
 def test_npz_reads_back_as_the_csv_with_units(plan_dir):
-    path = export_plan(load_plan(plan_dir), "npz")
+    path = export_plan(Plan.read(plan_dir), "npz")
     with np.load(path, allow_pickle=False) as data:
         t, q, theta, dtheta, ddtheta = _csv(plan_dir)
         for key, column in (("t", t), ("quaternion", q), ("theta", theta), ("dtheta", dtheta), ("ddtheta", ddtheta)):
@@ -93,22 +92,11 @@ def test_npz_reads_back_as_the_csv_with_units(plan_dir):
     assert meta["rate_hz"] == pytest.approx(125.0) and meta["robot"] == "spatial4"
 
 
-@dataclass(frozen=True)
-class _WithTorque:
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray
-
-
 def test_torques_become_efforts(plan_dir, tmp_path):
-    plan = load_plan(plan_dir)
+    plan = Plan.read(plan_dir)
     tr = plan.trajectory
     torque = np.random.default_rng(0).normal(size=tr.theta.shape)
-    with_torque = Plan(plan.label, plan.summary, _WithTorque(tr.t, tr.quaternion, tr.theta, tr.dtheta, tr.ddtheta,
-                                                             torque), plan.robot, None)
+    with_torque = Plan(plan.label, plan.summary, tr.with_torque(torque), plan.robot, None)
     msg = yaml.safe_load(export_plan(with_torque, "ros", tmp_path / "j.yaml").read_text())
     assert np.array_equal(np.array([p["effort"] for p in msg["points"]]), torque)
     with np.load(export_plan(with_torque, "npz", tmp_path / "a.npz"), allow_pickle=False) as data:

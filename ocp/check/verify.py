@@ -149,7 +149,8 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     Returns
     -------
     Result
-        A copy with ``verification`` and ``torque`` set.
+        A copy with ``verification`` and ``torque`` set, and ``problem`` (the plan's problem, written
+        in its summary) when one was given.
     """
     settings = settings or VerifySettings()
     interpolation, tolerance_deg = settings.interpolation, settings.tolerance_deg
@@ -161,8 +162,8 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
         pointing, theta_start, wrap = problem.pointing, problem.joint_start, problem.wrap
         turn_axis, clearance_margin = problem.turn_axis_world, problem.collision_margin
     if result.torque is None:
-        result = dataclasses.replace(result, torque=joint_torques(result.robot, result.theta, result.dtheta,
-                                                                  result.ddtheta))
+        torque = joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta)
+        result = dataclasses.replace(result, trajectory=result.trajectory.with_torque(torque))
     motion, sim = replay(result, interpolation, result.t, pointing)
     q_end = sim.final_quaternion
     err = float(attitude_error_deg(q_end, result.target_quaternion))
@@ -205,5 +206,5 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
                        eta_final=None if sim.eta is None else float(sim.eta[-1]),
                        final_quaternion=q_end, tolerance_deg=tolerance_deg, reasons=tuple(reasons),
                        extra=extra, simulation=sim)
-    return dataclasses.replace(result, verification=ver)
+    return dataclasses.replace(result, verification=ver, problem=result.problem if problem is None else problem)
 

@@ -110,16 +110,19 @@ def _run_track(args: argparse.Namespace) -> int:
     print(f"reorient track: {args.plan} ({problem.name}, {rows.end / rows.rate_hz:.3f} s at {rows.rate_hz:g} Hz) "
           f"on the {settings.plant} plant, re-planning at {settings.replan_hz:g} Hz", file=sys.stderr)
     run = track(problem, rows, settings, samples_per_interval=per, progress=progress)
-    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, plots=not args.no_plots,
-                                 tolerance_deg=args.tolerance)
+    summary, files = write_track(args.out, problem, run, plan_dir=args.plan, tolerance_deg=args.tolerance)
+    if not args.no_plots:
+        from ocp.viz.plots import plot_tracking
+        files.append(plot_tracking(run, args.out / "tracking.png", title=f"{problem.name}: {settings.plant} plant"))
     stats = run.replan_stats()
     lines = [f"  plant: {settings.plant}" + (f", model errors +-{100 * settings.perturb:g} % (CM {100 * settings.cm_error:g} "
                                              f"% of link size), seed {settings.seed}" if settings.plant == "perturbed" else "")
              + (f", PD servos at {settings.bandwidth_hz:g} Hz with torque feed-forward" if settings.plant == "mujoco" else "")
              + f"; delay {settings.delay_s:g} s, attitude noise {settings.noise_deg:g} deg"]
     if stats["count"]:
-        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['failed']} kept the plan, "
-                     f"{sum(1 for r in run.replans if r['success'] and not r['landed'])} best effort); time median "
+        lines.append(f"  re-plans: {stats['count']} at {settings.replan_hz:g} Hz ({stats['kept_plan']} kept the plan: "
+                     f"{stats['failed']} failed, {stats['worse']} would have ended further from the target; "
+                     f"{stats['best_effort']} best effort taken); time median "
                      f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
                      f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
                      f"{run.prepare_s:.2f} s before the run")

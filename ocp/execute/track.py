@@ -10,9 +10,18 @@ that ticks at the plan's export rate (125 Hz by default) and re-plans now and th
   with noise, the joint angles and rates exactly: encoders), predicts the state at the tick where
   the new plan can take over (``delay`` later, below), and re-plans from there over the remaining
   time: same end time and target, fixed duration, the start state that measured one
-  (:class:`ocp.execute.replan.ShrinkingHorizon`, warm-started from the plan being followed). A re-plan
-  that fails keeps the current plan. Re-planning stops when less than ``min_horizon_s`` would
-  remain after the switch (a few ticks near rest cannot turn the body).
+  (:class:`ocp.execute.replan.ShrinkingHorizon`, warm-started from the plan being followed).
+  Re-planning stops when less than ``min_horizon_s`` would remain after the switch (a few ticks
+  near rest cannot turn the body).
+* **Keeping the plan.** A re-plan is taken only when it comes out and its end attitude, predicted
+  from the state expected at the switch under the controller's model (its rows' rates integrated
+  by the independent simulator), is no further from the target than the predicted end of simply
+  continuing the plan being followed. Otherwise the controller keeps following the plan, and the
+  run says why (``kept_plan`` in ``replans.csv``, counted in the summary). On the nominal plant the
+  prediction is what happens, so the closed loop ends no further from the target than the open
+  loop (to the simulator's tolerance): a best-effort re-plan that misses by more than the plan
+  would, or a plan the re-plans cannot land (a baseline's, which does not end in its start
+  shape), is followed as it is.
 * **Delay** ``d`` (s): the time from a measurement to the moment the new plan reaches the joints
   (sensing, solving, sending), rounded up to whole ticks and shorter than ``1 / replan_hz``. The
   controller keeps following the current plan meanwhile, and plans from the state it predicts at
@@ -61,8 +70,6 @@ their error is the model error times their small net turn.
 
 from __future__ import annotations
 
-import dataclasses
-import json
 import math
 import time
 from dataclasses import dataclass, field
@@ -77,8 +84,8 @@ from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_from_rotvec, quat_multiply
 from ocp.problem import ReorientationProblem
-from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
-from ocp.problem.limits import Limits
+from ocp.execute.replan import PlanRows, Replan, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
+from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
 
 __all__ = ["PLANTS", "TrackSettings", "TrackResult", "track", "track_plan", "plan_rows", "read_plan",
@@ -172,12 +179,13 @@ class TrackResult:
         The plant's robot (the perturbed one for ``perturbed``).
     factors : ndarray, shape (n, 5), or None
         The ``perturbed`` plant's errors per link: mass factor, inertia factor, CM offset (m).
-    t : ndarray, shape (K + 1,)
-        Tick times of the plan, s.
-    quaternion, theta, dtheta, ddtheta, torque : ndarray, (K + 1, 4) and (K + 1, j)
-        The executed motion at the ticks: the plant's attitude and joint state, the commanded
-        accelerations (the rows' on each tick) and the joint torques the plant needed (``mujoco``:
-        applied, averaged over the tick; else the plant robot's zero-momentum inverse dynamics).
+    executed : Trajectory
+        The executed motion at the K + 1 ticks (``t`` (K + 1,), s): the plant's attitude
+        ``quaternion`` (K + 1, 4) and joint state ``theta, dtheta`` (K + 1, j), the commanded
+        accelerations ``ddtheta`` (the rows' on each tick) and the joint torques ``torque`` the
+        plant needed (``mujoco``: applied, averaged over the tick; else the plant robot's
+        zero-momentum inverse dynamics). ``t, quaternion, theta, dtheta, ddtheta, torque`` are
+        properties of the run too.
     open_loop_quaternion : ndarray, shape (K + 1, 4)
         The same plant following the original plan without re-plans.
     planned : PlanRows
@@ -188,7 +196,9 @@ class TrackResult:
         Per re-plan: ``tick``, ``switch_tick``, ``time_s``, ``intervals``, ``iterations``,
         ``solve_s``, ``replan_s`` (the whole re-plan), ``status``, ``success``, ``landed`` (False
         for a best-effort plan that does not reach the target), ``drift_deg`` (how far the measured
-        attitude is from the plan being followed: what the re-plan corrects).
+        attitude is from the plan being followed: what the re-plan corrects), ``plan_end_deg`` and
+        ``replan_end_deg`` (the predicted end errors of continuing the plan and of the re-plan, nan
+        when it failed) and ``kept_plan`` (why the plan was kept, empty when the re-plan was taken).
     final_error_deg, open_loop_error_deg : float
         Final attitude error to the target, closed and open loop (after settling, ``mujoco``).
     end_error_deg : float
@@ -207,12 +217,7 @@ class TrackResult:
     settings: TrackSettings
     robot: Robot
     factors: np.ndarray | None
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray
+    executed: Trajectory
     open_loop_quaternion: np.ndarray
     planned: PlanRows
     executed_plan: PlanRows
@@ -227,16 +232,50 @@ class TrackResult:
     corrections: list = field(default_factory=list)
 
     @property
+    def t(self) -> np.ndarray:
+        """Tick times (K + 1,), s."""
+        return self.executed.t
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """The plant's attitude (K + 1, 4)."""
+        return self.executed.quaternion
+
+    @property
+    def theta(self) -> np.ndarray:
+        """The plant's joint angles (K + 1, j), rad."""
+        return self.executed.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        """The plant's joint rates (K + 1, j), rad/s."""
+        return self.executed.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        """The commanded accelerations (K + 1, j), rad/s^2."""
+        return self.executed.ddtheta
+
+    @property
+    def torque(self) -> np.ndarray:
+        """The joint torques the plant needed (K + 1, j), N m."""
+        return self.executed.torque
+
+    @property
     def overrun_s(self) -> float:
         """Time spent correcting after the plan's end (s)."""
         return float(sum(c.get("duration_s", 0.0) for c in self.corrections))
 
     def replan_stats(self) -> dict[str, Any]:
-        """Counts, failures, iterations and times (median, max) of the re-plans."""
+        """Counts, iterations and times (median, max) of the re-plans: ``failed`` (no plan came out),
+        ``worse`` (one came out but would have ended further from the target than the plan followed),
+        ``kept_plan`` (the two together: the plan was kept) and ``best_effort`` (best-effort re-plans taken)."""
         times = np.array([r["replan_s"] for r in self.replans], float)
         iters = np.array([r["iterations"] for r in self.replans], float)
-        ok = [r for r in self.replans if r["success"]]
-        return {"count": len(self.replans), "failed": len(self.replans) - len(ok),
+        failed = sum(not r["success"] for r in self.replans)
+        kept = sum(bool(r["kept_plan"]) for r in self.replans)
+        return {"count": len(self.replans), "failed": failed, "worse": kept - failed, "kept_plan": kept,
+                "best_effort": sum(not r["landed"] and not r["kept_plan"] for r in self.replans),
                 "median_s": float(np.median(times)) if times.size else None,
                 "max_s": float(np.max(times)) if times.size else None,
                 "median_iterations": float(np.median(iters)) if iters.size else None,
@@ -248,21 +287,21 @@ ROW_CONSISTENCY_RAD = 1e-6
 of their linearly interpolated rates for :func:`plan_rows` to take them as a controller-exact export."""
 
 
-def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
-              torque: np.ndarray | None = None, source: str = "the plan") -> PlanRows:
-    """Exported rows as :class:`~ocp.execute.replan.PlanRows`, checked: whole ticks from 0, consistent under linear rates.
+def plan_rows(trajectory: Trajectory, source: str = "the plan") -> PlanRows:
+    """A plan's exported samples as :class:`~ocp.execute.replan.PlanRows`, checked: whole ticks from 0,
+    consistent under linear rates.
 
     Raises :class:`InputError` (field ``interpolation``) for rows that a velocity-controlled motor
     would not follow exactly (a plan exported for another interpolation): the controller could
     not re-plan from where the plan says it is.
     """
-    t = np.asarray(t, float)
+    t = trajectory.t
     h = np.diff(t)
     rate = 1.0 / float(np.median(h))
     if len(t) < 3 or np.max(np.abs(h * rate - 1.0)) > 1e-6 or abs(t[0]) > 1e-12:
         raise InputError("its rows are not on one grid of equal ticks from t = 0, as a controller-exact export is; "
                          "re-solve it with --interpolation linear (the default)", source=source, field="interpolation")
-    theta, dtheta, ddtheta = (np.asarray(a, float) for a in (theta, dtheta, ddtheta))
+    theta, dtheta = trajectory.theta, trajectory.dtheta
     angle = np.max(np.abs(theta[1:] - theta[:-1] - 0.5 * h[:, None] * (dtheta[1:] + dtheta[:-1])))
     # an aligned plan's rows are its collocation polynomials, exact to IPOPT's tolerance (measured up
     # to 2.3e-8 rad on a spatial4 correction manoeuvre); an unaligned one is off by more (planar3-flip: 2.4e-3 rad)
@@ -270,8 +309,8 @@ def plan_rows(t: np.ndarray, quaternion: np.ndarray, theta: np.ndarray, dtheta: 
         raise InputError(f"its rows are not what a velocity-controlled motor makes of its rates (angles off by "
                          f"{angle:.2g} rad from the rates' integral); re-solve it with --interpolation linear",
                          source=source, field="interpolation")
-    return PlanRows(0, rate, normalize_quat(np.asarray(quaternion, float)), theta, dtheta, ddtheta,
-                    None if torque is None else np.asarray(torque, float))
+    return PlanRows.at_ticks(0, rate, normalize_quat(trajectory.quaternion), theta, dtheta, trajectory.ddtheta,
+                             trajectory.torque)
 
 
 def replan_schedule(end_tick: int, period: int, delay: int, min_ticks: int) -> list[tuple[int, int]]:
@@ -412,6 +451,38 @@ def _predict(model: Robot, rows: PlanRows, measured: int, switch: int, q: np.nda
     return sim.quaternion[-1], sim.theta[-1], sim.dtheta[-1]
 
 
+def _end_attitude(model: Robot, rows: PlanRows, tick: int, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    """The attitude (4,) at the rows' last tick when the joints follow their rates from ``tick`` on, starting
+    from attitude ``q`` and angles ``theta`` there, integrated with ``model``."""
+    end = rows.end
+    if end <= tick:
+        return np.asarray(q, float)
+    ticks = np.arange(tick, end + 1)
+    t = ticks / rows.rate_hz
+    motion = JointMotion.from_linear_rates(t, rows.dtheta[[rows.row(k) for k in ticks]], theta)
+    return simulate(model, motion, q, t_eval=t[[0, -1]]).quaternion[-1]
+
+
+def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch: int, q: np.ndarray,
+           theta: np.ndarray) -> tuple[str, float, float]:
+    """Whether the controller keeps following ``current`` instead of the re-plan ``rep`` (module docstring).
+
+    Both are predicted from the state ``(q, theta)`` expected at ``switch``, under the controller's
+    model, to the end. Returns the reason the plan is kept (empty: the re-plan is taken), and the
+    predicted end errors to the target (deg) of continuing the plan and of the re-plan (nan when it
+    failed).
+    """
+    target = problem.target_quaternion
+    plan_end = float(attitude_error_deg(_end_attitude(problem.robot, current, switch, q, theta), target))
+    if not rep.success:
+        return "the re-plan failed", plan_end, math.nan
+    replan_end = float(attitude_error_deg(_end_attitude(problem.robot, rep.rows, switch, q, theta), target))
+    if replan_end > plan_end:
+        return (f"the re-plan would end {replan_end:.3g} deg from the target, the plan {plan_end:.3g} deg",
+                plan_end, replan_end)
+    return "", plan_end, replan_end
+
+
 _HORIZONS: dict[tuple, ShrinkingHorizon] = {}
 
 
@@ -432,8 +503,7 @@ def shared_horizon(problem: ReorientationProblem, end_tick: int, settings: Repla
 def _with_torque(rows: PlanRows, robot: Robot) -> PlanRows:
     if rows.torque is not None:
         return rows
-    return PlanRows(rows.start, rows.rate_hz, rows.quaternion, rows.theta, rows.dtheta, rows.ddtheta,
-                    joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
+    return rows.with_torque(joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
 
 
 def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings | None = None,
@@ -514,14 +584,17 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
         tick = switch
         rep = horizon.solve(switch, q_pred, th_pred, dth_pred, current, exact=reachable or not settings.sticky)
         reachable = reachable and rep.landed
-        if rep.success:
+        kept, plan_end, replan_end = _judge(problem, current, rep, switch, q_pred, th_pred)
+        if not kept:
             current = current.joined(_with_torque(rep.rows, problem.robot) if settings.plant == "mujoco" else rep.rows)
         replans.append({"tick": measured, "switch_tick": switch, "time_s": measured / rate,
                         "intervals": rep.intervals, "iterations": rep.iterations, "solve_s": rep.solve_time_s,
                         "replan_s": rep.wall_time_s, "status": rep.status, "success": rep.success,
-                        "landed": rep.landed, "drift_deg": drift})
+                        "landed": rep.landed, "drift_deg": drift, "kept_plan": kept, "plan_end_deg": plan_end,
+                        "replan_end_deg": replan_end})
         say(f"track: re-plan {i + 1}/{len(schedule)} at t = {measured / rate:.3f} s: {rep.status}, "
-            f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)")
+            f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)"
+            + (f"; kept the plan ({kept})" if kept else ""))
     if schedule:
         plant.run(current, tick, end)
     end_error = float(attitude_error_deg(plant.executed(end)[0][-1], problem.target_quaternion))
@@ -530,8 +603,9 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     corrections, last = _corrections(problem, plant, current, end, settings, rng, say)
     q, th, dth, ddth, tau = plant.executed(last)
     shape = float(np.max(np.abs(th[-1] - problem.joint_start)))
-    return TrackResult(settings=settings, robot=robot, factors=factors, t=np.arange(last + 1) / rate, quaternion=q,
-                       theta=th, dtheta=dth, ddtheta=ddth, torque=tau, open_loop_quaternion=open_q, planned=plan,
+    executed = Trajectory(np.arange(last + 1) / rate, q, th, dth, ddth, tau)
+    return TrackResult(settings=settings, robot=robot, factors=factors, executed=executed,
+                       open_loop_quaternion=open_q, planned=plan,
                        executed_plan=current, replans=replans,
                        final_error_deg=float(attitude_error_deg(plant.q, problem.target_quaternion)),
                        open_loop_error_deg=open_error, end_error_deg=end_error, final_shape_error=shape,
@@ -572,11 +646,11 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
             out.append(_failed_correction(tick / rows.rate_hz, before, plan.message, compute))
             break
         try:
-            new = plan_rows(plan.t, plan.quaternion, plan.theta, plan.dtheta, plan.ddtheta, source="a correction")
+            new = plan_rows(plan.trajectory, source="a correction")
         except InputError as exc:   # its controller-exact alignment did not converge: the controller cannot follow it
             out.append(_failed_correction(tick / rows.rate_hz, before, str(exc), compute))
             break
-        new = dataclasses.replace(new, start=tick)
+        new = new.moved_to(tick)
         if settings.plant == "mujoco":
             new = _with_torque(new, problem.robot)
         plant.run(new, tick, new.end)
@@ -591,56 +665,26 @@ def _corrections(problem: ReorientationProblem, plant, rows: PlanRows, end: int,
 
 
 # --------------------------------------------------------------------------------------------
-# Plan directories (leaves): read a plan, write a run
+# Plan directories: read a plan (ocp.plan.plan), write a run
 # --------------------------------------------------------------------------------------------
 
-def _limits(data: dict | None, robot: Robot) -> Limits:
-    if not data:
-        return Limits.from_robot(robot)
-
-    def arr(values, shape) -> np.ndarray:
-        return np.array([np.inf if v is None else float(v) for v in np.ravel(values)], float).reshape(shape)
-
-    j = robot.n_joints
-    pos = np.array([[-np.inf if row[0] is None else row[0], np.inf if row[1] is None else row[1]]
-                    for row in data["position"]], float).reshape(j, 2)
-    return Limits(pos, arr(data["velocity"], (j,)), arr(data["acceleration"], (j,)),
-                  arr(data.get("torque") or [None] * j, (j,)))
-
-
 def read_plan(plan_dir: str | Path) -> tuple[ReorientationProblem, PlanRows, int]:
-    """The problem, rows and re-plan mesh (ticks per interval) of a plan directory.
+    """The problem (:meth:`ocp.plan.plan.Plan.problem`), rows and re-plan mesh (ticks per interval) of a
+    plan directory (:meth:`ocp.plan.plan.Plan.read`).
 
     Raises :class:`InputError` naming the file and the fix when the directory is not a plan a
     velocity-controlled motor follows exactly (acceleration control, rows consistent under linear
     rates on equal ticks).
     """
-    from ocp.plan.io import load_plan_robot, read_trajectory
+    from ocp.plan.plan import Plan
 
-    plan_dir = Path(plan_dir)
-    summary_path = plan_dir / "summary.json"
-    if not plan_dir.is_dir():
-        raise InputError("no such plan directory", source=str(plan_dir))
-    if not summary_path.is_file():
-        raise InputError("no summary.json: give a directory written by reorient solve", source=str(plan_dir))
-    try:
-        summary = json.loads(summary_path.read_text(encoding="utf-8"))
-    except (OSError, ValueError) as exc:
-        raise InputError(f"not readable JSON ({exc})", source=str(summary_path)) from None
-    robot = load_plan_robot(plan_dir, summary)
-    traj = read_trajectory(plan_dir / "trajectory.csv", n_joints=robot.n_joints)
-    params = summary.get("params") or {}
-    if params.get("control", "acceleration") != "acceleration":
+    plan = Plan.read(plan_dir)
+    problem = plan.problem()
+    if problem.control != "acceleration":
         raise InputError("a jerk-controlled plan: the controller follows linear rates; re-solve with "
-                         "--control acceleration", source=str(summary_path), field="params.control")
-    rows = plan_rows(traj.t, traj.quaternion, traj.theta, traj.dtheta, traj.ddtheta, traj.torque,
-                     source=str(plan_dir / "trajectory.csv"))
-    weights = params.get("objective_weights") or {"time": 1.0}
-    problem = ReorientationProblem(robot=robot, initial_quaternion=np.asarray(summary["initial_quaternion"], float),
-                                   target_quaternion=np.asarray(summary["target_quaternion"], float),
-                                   joint_start=traj.theta[0], limits=_limits(summary.get("limits"), robot),
-                                   objective=weights, name=str(params.get("scenario") or plan_dir.name))
-    per = int(params.get("samples_per_interval") or 4)
+                         "--control acceleration", source=plan.source, field="problem.control")
+    rows = plan_rows(plan.trajectory, source=str(Path(plan_dir) / "trajectory.csv"))
+    per = int(plan.params.get("samples_per_interval") or 4)
     return problem, rows, max(per, 4) if per == 1 else per
 
 
@@ -652,9 +696,10 @@ def track_plan(plan_dir: str | Path, settings: TrackSettings | None = None,
 
 
 def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult, plan_dir: str | Path | None = None,
-                plots: bool = True, tolerance_deg: float = 0.01) -> tuple[dict, list[Path]]:
+                tolerance_deg: float = 0.01) -> tuple[dict, list[Path]]:
     """Write a run: ``trajectory.csv`` (the executed motion, schema 2), ``robot.toml`` (the plant's robot),
-    ``replans.csv``, ``summary.json`` (``track`` holds the run's numbers) and ``tracking.png``.
+    ``replans.csv`` and ``summary.json`` (``track`` holds the run's numbers). The figure
+    (:func:`ocp.viz.plots.plot_tracking`) is the command line's to draw: plots are a leaf.
 
     ``success``: the final attitude within ``tolerance_deg`` of the target and every joint within
     the same angle of the start shape (a PD servo settles to some 1e-5 rad, not to the last bit).
@@ -673,14 +718,15 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target (open loop {run.open_loop_error_deg:.4g} "
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")
-               + (f"; {stats['failed']} re-plans kept the plan" if stats["failed"] else ""))
-    executed = Result(method="track", robot=run.robot, t=run.t, theta=run.theta, dtheta=run.dtheta,
-                      ddtheta=run.ddtheta, quaternion=run.quaternion, initial_quaternion=problem.initial_quaternion,
+               + (f"; {stats['kept_plan']} re-plans kept the plan ({stats['failed']} failed, {stats['worse']} would "
+                  "have ended further from the target)" if stats["kept_plan"] else ""))
+    executed = Result(method="track", robot=run.robot, trajectory=run.executed,
+                      initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=success,
                       status="tracked" if success else "not within tolerance", message=message,
                       limits=problem.limits, iterations=int(sum(r["iterations"] for r in run.replans)),
                       params={"plan": None if plan_dir is None else str(plan_dir), "scenario": problem.name},
-                      torque=run.torque)
+                      problem=problem)
     track_info = {
         "plant": settings.plant, "perturb": settings.perturb, "cm_error": settings.cm_error, "delay_s": settings.delay_s,
         "noise_deg": settings.noise_deg, "replan_hz": settings.replan_hz, "seed": settings.seed,
@@ -699,13 +745,10 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     replans_path = out / "replans.csv"
     with replans_path.open("w", newline="", encoding="utf-8") as fh:
         keys = ["tick", "switch_tick", "time_s", "drift_deg", "intervals", "iterations", "solve_s", "replan_s", "status",
-                "success", "landed"]
+                "success", "landed", "plan_end_deg", "replan_end_deg", "kept_plan"]
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
         for row in run.replans:
             writer.writerow({k: row[k] for k in keys})
     files.append(replans_path)
-    if plots:
-        from ocp.viz.plots import plot_tracking  # local: the loop above never needs matplotlib
-        files.append(plot_tracking(run, out / "tracking.png", title=f"{problem.name}: {settings.plant} plant"))
     return summary, files

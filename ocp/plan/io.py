@@ -9,6 +9,18 @@ the row's own angles, rates and accelerations. Schema 1 files (no ``tau`` column
 read. ``summary.json`` carries ``schema_version``, and ``peak_torque_nm`` / ``peak_power_w``
 (per joint: max |tau| and max |tau * dtheta| over the rows).
 
+``summary.json``'s ``problem`` block is the :class:`~ocp.problem.ReorientationProblem` the plan
+answers (:attr:`ocp.plan.result.Result.problem`), written when the result carries one (every
+verified result does): ``name``; ``initial_quaternion`` and ``target_quaternion`` (the result's
+own: the attitude its samples start from, the one they aim at); ``joint_start`` (rad);
+``limits`` (the result's, as the top-level ``limits``: null is a free bound); ``duration`` (s, a
+number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``control``;
+``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
+(m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
+and ``initial_rates`` (null for a motion from rest in ``joint_start``).
+:meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
+with the fallbacks described there.
+
 A plan directory is self-contained: :func:`write_result` also writes ``robot.toml``, a copy of the
 robot the plan was made with (checked by reading it back), and names it in the summary's
 ``robot_file``, so that the plan can be re-simulated, animated or exported from the directory alone.
@@ -18,7 +30,6 @@ from __future__ import annotations
 
 import json
 import math
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -28,10 +39,11 @@ from ocp.errors import InputError
 from ocp.model.inverse_dynamics import joint_power, joint_torques
 from ocp.model.robot import Robot, builtin_robots, load_robot, parse_robot, robot_to_toml
 from ocp.plan.result import Result
+from ocp.plan.trajectory import Trajectory
 
-__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory",
-           "TrajectoryFile", "summary_dict", "write_summary", "write_result", "result_torque", "ROBOT_COPY",
-           "write_robot_copy", "load_plan_robot", "write_refusal"]
+__all__ = ["SCHEMA_VERSION", "trajectory_header", "write_trajectory", "read_trajectory", "problem_block", "summary_dict",
+           "write_summary", "write_result", "result_torque", "ROBOT_COPY", "write_robot_copy", "load_plan_robot",
+           "write_refusal"]
 
 SCHEMA_VERSION = 2
 
@@ -53,33 +65,17 @@ def result_torque(result: Result) -> np.ndarray:
 
 def write_trajectory(path: Path, result: Result) -> None:
     """Write ``result``'s samples as ``trajectory.csv`` (schema 2, with torques)."""
-    data = np.column_stack([result.t, result.quaternion, result.theta, result.dtheta, result.ddtheta,
-                            result_torque(result)])
+    data = result.trajectory.with_torque(result_torque(result)).columns()
     np.savetxt(path, data, delimiter=",", header=",".join(trajectory_header(result.n_joints)),
                comments="", fmt="%.17g")
 
 
-@dataclass(frozen=True)
-class TrajectoryFile:
-    """Contents of a ``trajectory.csv``: arrays with the time grid as first axis.
+def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory:
+    """Read a ``trajectory.csv`` (schema 1 or 2) as a :class:`~ocp.plan.trajectory.Trajectory`, its time
+    counted from the first row; ``torque`` is None for a schema 1 file (no ``tau`` columns).
 
-    ``torque`` (N, j) is None for a schema 1 file (no ``tau`` columns).
+    Raises :class:`InputError` naming the file and the problem.
     """
-
-    t: np.ndarray
-    quaternion: np.ndarray
-    theta: np.ndarray
-    dtheta: np.ndarray
-    ddtheta: np.ndarray
-    torque: np.ndarray | None = None
-
-    @property
-    def n_joints(self) -> int:
-        return self.theta.shape[1]
-
-
-def read_trajectory(path: str | Path, n_joints: int | None = None) -> TrajectoryFile:
-    """Read a ``trajectory.csv`` (schema 1 or 2); raises :class:`InputError` naming the problem."""
     path = Path(path)
     if not path.is_file():
         raise InputError("no such trajectory file", source=str(path))
@@ -101,9 +97,9 @@ def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory
     t = data[:, 0]
     if np.any(np.diff(t) <= 0):
         raise InputError("column t must be strictly increasing", source=str(path), field="t")
-    return TrajectoryFile(t=t - t[0], quaternion=data[:, 1:5], theta=data[:, 5:5 + j],
-                          dtheta=data[:, 5 + j:5 + 2 * j], ddtheta=data[:, 5 + 2 * j:5 + 3 * j],
-                          torque=data[:, 5 + 3 * j:5 + 4 * j] if with_torque else None)
+    return Trajectory(t=t - t[0], quaternion=data[:, 1:5], theta=data[:, 5:5 + j],
+                      dtheta=data[:, 5 + j:5 + 2 * j], ddtheta=data[:, 5 + 2 * j:5 + 3 * j],
+                      torque=data[:, 5 + 3 * j:5 + 4 * j] if with_torque else None)
 
 
 def _clean(value: Any) -> Any:
@@ -123,8 +119,23 @@ def _clean(value: Any) -> Any:
     return value
 
 
+def problem_block(result: Result) -> dict[str, Any] | None:
+    """The ``problem`` block of ``result``'s summary (module docstring), None when it carries no problem."""
+    problem = result.problem
+    if problem is None:
+        return None
+    return {"name": problem.name, "initial_quaternion": result.initial_quaternion,
+            "target_quaternion": result.target_quaternion, "joint_start": problem.joint_start,
+            "limits": result.limits.to_dict(),
+            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration_bounds),
+            "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
+            "wrap": problem.wrap, "collision_margin": problem.collision_margin,
+            "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
+            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates}
+
+
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
-    """The ``summary.json`` content of a result."""
+    """The ``summary.json`` content of a result (with its ``problem`` block when it carries one)."""
     ver = result.verification
     torque = result_torque(result)
     out: dict[str, Any] = {
@@ -155,6 +166,9 @@ def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[st
         "params": result.params,
         "verification": None if ver is None else ver.to_dict(),
     }
+    block = problem_block(result)
+    if block is not None:
+        out["problem"] = block
     bound = result.params.get("bound")
     if bound is not None:  # the planner's lower bound on the duration (ocp/solver/bound.py), at the top level
         out.update({key: bound.get(key) for key in ("lower_bound_s", "lower_bound_kind", "optimality_gap",
@@ -284,7 +298,8 @@ def write_refusal(out_dir: str | Path, problem, error: Exception, extra: dict[st
                    "scenario": problem.name, "success": False, "converged": False, "status": "refused",
                    "message": str(error), "field": getattr(error, "field", None), "duration": None,
                    "initial_quaternion": problem.initial_quaternion, "target_quaternion": problem.target_quaternion,
-                   "limits": problem.limits.to_dict(), "robot_file": copy, "robot_source": problem.robot.source,
+                   "limits": problem.limits.to_dict(), "problem": problem_block(problem), "robot_file": copy,
+                   "robot_source": problem.robot.source,
                    **(extra or {})})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")
     return data

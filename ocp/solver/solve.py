@@ -55,7 +55,7 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
         verified. Structural impossibilities raise :class:`~ocp.check.reachability.UnreachableError`.
     """
     settings = settings or SolverSettings()
-    result = Session(problem, settings, progress).run(guess)
+    result = replace(Session(problem, settings, progress).run(guess), problem=problem)  # the problem asked
     started = time.perf_counter()
     result.params["bound"] = _bound_of(problem, result, progress)
     result.params["bound_time_s"] = time.perf_counter() - started

@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 
 from ocp.errors import InputError
-from ocp.viz.frames import Plan
+from ocp.plan.plan import Plan
 
 __all__ = ["FORMATS", "DEFAULT_NAMES", "UNITS", "joint_trajectory", "time_from_start", "ros_yaml", "write_ros",
            "write_npz", "export_plan", "plan_torque", "export_rate_hz"]
@@ -48,8 +48,7 @@ NPZ_SCHEMA_VERSION = 1
 
 def plan_torque(plan: Plan) -> np.ndarray | None:
     """The plan's joint torques (N, j) in N m, or None when its trajectory has none."""
-    torque = getattr(plan.trajectory, "torque", None)
-    return None if torque is None else np.asarray(torque, float)
+    return plan.trajectory.torque
 
 
 def export_rate_hz(plan: Plan) -> float:
