@@ -47,8 +47,7 @@ def _stored_plan(problem, settings, progress=None):
     traj = read_trajectory(ROOT / "results" / "planar3-flip" / "ocp" / "trajectory.csv", n_joints=2)
     if progress is not None:
         progress(f"stored plan, seed {settings.seed}")
-    return Result(method="stored", robot=problem.robot, t=traj.t, theta=traj.theta, dtheta=traj.dtheta,
-                  ddtheta=traj.ddtheta, quaternion=traj.quaternion, initial_quaternion=problem.initial_quaternion,
+    return Result(method="stored", robot=problem.robot, trajectory=traj, initial_quaternion=problem.initial_quaternion,
                   target_quaternion=problem.target_quaternion, converged=True, status="file", message="read back",
                   limits=problem.limits)
 

@@ -121,12 +121,17 @@ def _clean(value: Any) -> Any:
 
 def problem_block(result: Result) -> dict[str, Any] | None:
     """The ``problem`` block of ``result``'s summary (module docstring), None when it carries no problem."""
-    problem = result.problem
-    if problem is None:
+    if result.problem is None:
         return None
-    return {"name": problem.name, "initial_quaternion": result.initial_quaternion,
-            "target_quaternion": result.target_quaternion, "joint_start": problem.joint_start,
-            "limits": result.limits.to_dict(),
+    return problem_dict(result.problem, result.initial_quaternion, result.target_quaternion, result.limits)
+
+
+def problem_dict(problem, initial_quaternion=None, target_quaternion=None, limits=None) -> dict[str, Any]:
+    """A problem as the summary's ``problem`` block holds it (the attitudes and limits default to the problem's)."""
+    return {"name": problem.name,
+            "initial_quaternion": problem.initial_quaternion if initial_quaternion is None else initial_quaternion,
+            "target_quaternion": problem.target_quaternion if target_quaternion is None else target_quaternion,
+            "joint_start": problem.joint_start, "limits": (problem.limits if limits is None else limits).to_dict(),
             "duration": problem.duration if problem.is_fixed_duration else list(problem.duration_bounds),
             "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
             "wrap": problem.wrap, "collision_margin": problem.collision_margin,
@@ -298,7 +303,7 @@ def write_refusal(out_dir: str | Path, problem, error: Exception, extra: dict[st
                    "scenario": problem.name, "success": False, "converged": False, "status": "refused",
                    "message": str(error), "field": getattr(error, "field", None), "duration": None,
                    "initial_quaternion": problem.initial_quaternion, "target_quaternion": problem.target_quaternion,
-                   "limits": problem.limits.to_dict(), "problem": problem_block(problem), "robot_file": copy,
+                   "limits": problem.limits.to_dict(), "problem": problem_dict(problem), "robot_file": copy,
                    "robot_source": problem.robot.source,
                    **(extra or {})})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")

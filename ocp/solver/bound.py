@@ -431,7 +431,12 @@ def plan_bound(problem: ReorientationProblem, duration: float, progress: Progres
         seconds, note = bound.seconds, "certified: the speed-limit relaxation solved as a linear program (ocp/solver/bound.py)"
     except InputError:
         try:
-            gait = cached_gait(problem, constrain_axis=False, progress=progress,
+            # the fastest gait under acceleration control bounds jerk-controlled plans too (their motions
+            # are among its candidates), and one gait serves both: the bound does not depend on which
+            # of the two was searched and cached first
+            relaxed = problem if problem.control == "acceleration" else problem.replace(
+                control="acceleration", jerk_limit=None, objective={"time": 1.0})
+            gait = cached_gait(relaxed, constrain_axis=False, progress=progress,
                                search=problem.n_joints <= SUMMARY_GAIT_MAX_JOINTS)
         except (InputError, ReorientError) as exc:
             return {**empty, "lower_bound_note": f"no bound: {exc}"}
