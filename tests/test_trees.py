@@ -182,6 +182,159 @@ def test_fixed_joints_merge_like_pinocchio():
                     np.asarray(getattr(ocp.momentum_model(merged), f)(th))) <= 1e-11
 
 
+# --- URDFs as they come: placeholder roots, massless frames (Pinocchio parses the same text) ------
+
+# A quadruped leg pair written the way public URDFs are: a root frame whose placeholder inertia
+# (1e-6 * ones(3, 3), singular) is fixed to the trunk; sensor and "shoulder" frames with an explicit
+# <mass value="0"/> and zero inertia fixed to links; a massless frame between two revolute joints
+# (a 2-axis hip); a foot of zero mass but non-zero inertia fixed to the shin (Bolt's); a massless
+# leaf on a revolute joint (a gripper without inertial data), which carries no momentum.
+PLACEHOLDERS = """<?xml version="1.0" encoding="utf-8"?>
+<robot name="placeholders">
+  <link name="base"><inertial><origin xyz="0 0 0" rpy="0 0 0"/><mass value="0.000001"/>
+    <inertia ixx="0.000001" ixy="0.000001" ixz="0.000001" iyy="0.000001" iyz="0.000001" izz="0.000001"/>
+  </inertial></link>
+  <joint name="floating_base" type="fixed"><parent link="base"/><child link="trunk"/>
+    <origin xyz="0 0 0" rpy="0 0 0"/></joint>
+  <link name="trunk"><inertial><origin xyz="0.012 0.002 -0.004" rpy="0.1 -0.2 0.3"/><mass value="5.2"/>
+    <inertia ixx="0.016" ixy="0.0001" ixz="-0.0002" iyy="0.037" iyz="0.00003" izz="0.045"/></inertial></link>
+  <link name="imu"><inertial><origin xyz="0 0 0"/><mass value="0"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="imu_joint" type="fixed"><parent link="trunk"/><child link="imu"/>
+    <origin xyz="-0.01 0.02 0.03" rpy="0.5 0 1.0"/></joint>
+  <link name="L_hip"><inertial><origin xyz="0 0 0"/><mass value="0"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="L_hip_x" type="revolute"><parent link="trunk"/><child link="L_hip"/>
+    <origin xyz="0.18 0.05 0" rpy="0 0 0.2"/><axis xyz="1 0 0"/>
+    <limit lower="-0.8" upper="0.8" effort="20" velocity="20"/></joint>
+  <link name="L_thigh"><inertial><origin xyz="-0.003 0.02 -0.03" rpy="0 0.4 0"/><mass value="0.7"/>
+    <inertia ixx="0.002" ixy="-0.00001" ixz="0.0001" iyy="0.002" iyz="0.00002" izz="0.0006"/></inertial></link>
+  <joint name="L_hip_y" type="revolute"><parent link="L_hip"/><child link="L_thigh"/>
+    <origin xyz="0 0.08 0" rpy="0 0 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1.0" upper="3.0" effort="20" velocity="20"/></joint>
+  <link name="L_thigh_shoulder"><inertial><origin xyz="0 0 0"/><mass value="0"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="L_thigh_shoulder_fixed" type="fixed"><parent link="L_thigh"/><child link="L_thigh_shoulder"/>
+    <origin xyz="0 0.03 0"/></joint>
+  <link name="L_calf"><inertial><origin xyz="0.004 0 -0.1"/><mass value="0.15"/>
+    <inertia ixx="0.001" ixy="0" ixz="0.00001" iyy="0.001" iyz="0" izz="0.00003"/></inertial></link>
+  <joint name="L_knee" type="continuous"><parent link="L_thigh"/><child link="L_calf"/>
+    <origin xyz="0 0 -0.2" rpy="0.3 0 0"/><axis xyz="0 0.6 0.8"/><limit effort="20" velocity="20"/></joint>
+  <link name="L_foot"><inertial><origin xyz="0 0 0"/><mass value="0"/>
+    <inertia ixx="5.3e-07" ixy="0" ixz="0" iyy="5.7e-07" iyz="0" izz="8.4e-07"/></inertial></link>
+  <joint name="L_foot_fixed" type="fixed"><parent link="L_calf"/><child link="L_foot"/>
+    <origin xyz="0 0 -0.2"/></joint>
+  <link name="R_thigh"><inertial><origin xyz="0 -0.02 -0.03"/><mass value="0.7"/>
+    <inertia ixx="0.002" ixy="0" ixz="0" iyy="0.002" iyz="0" izz="0.0006"/></inertial></link>
+  <joint name="R_hip" type="revolute"><parent link="trunk"/><child link="R_thigh"/>
+    <origin xyz="0.18 -0.13 0" rpy="0 0.1 0"/><axis xyz="0 1 0"/>
+    <limit lower="-1.0" upper="3.0" effort="20" velocity="20"/></joint>
+  <link name="R_gripper"/>
+  <joint name="R_gripper_joint" type="revolute"><parent link="R_thigh"/><child link="R_gripper"/>
+    <origin xyz="0 0 -0.2"/><axis xyz="1 0 0"/><limit lower="0.2" upper="1.0" effort="1" velocity="1"/></joint>
+  <link name="R_finger"><inertial><origin xyz="0 0 0"/><mass value="0"/>
+    <inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" izz="0"/></inertial></link>
+  <joint name="R_finger_joint" type="revolute"><parent link="R_gripper"/><child link="R_finger"/>
+    <origin xyz="0 0 -0.02"/><axis xyz="0 1 0"/><limit lower="-1.0" upper="1.0" effort="1" velocity="1"/></joint>
+</robot>
+"""
+
+
+def _held_joints(robot: ocp.Robot, pin_model) -> dict[str, float]:
+    """Pinocchio's joints that our import holds at rest (0, or the limit nearest it)."""
+    held = {}
+    for name in pin_model.names[2:]:
+        if name not in robot.joint_names:
+            jid = pin_model.getJointId(name)
+            iq = pin_model.joints[jid].idx_q
+            lo, hi = pin_model.lowerPositionLimit[iq], pin_model.upperPositionLimit[iq]
+            held[name] = float(min(max(0.0, lo), hi)) if pin_model.joints[jid].nq == 1 else 0.0
+    return held
+
+
+def _check_against_pinocchio(robot: ocp.Robot, model, tol: float) -> None:
+    held = _held_joints(robot, model)
+    assert robot.total_mass == pytest.approx(sum(i.mass for i in model.inertias), rel=1e-12)
+    assert _compare(robot, model, held) <= tol
+    # a held joint moves massless links only: its column of Pinocchio's centroidal map is zero
+    data = model.createData()
+    q = pin.randomConfiguration(model, -np.ones(model.nq), np.ones(model.nq))
+    ag = pin.computeCentroidalMap(model, data, q)
+    for name in held:
+        v = model.joints[model.getJointId(name)].idx_v
+        assert np.max(np.abs(ag[:, v])) <= 1e-14 * np.max(np.abs(ag)), name
+
+
+def test_placeholder_roots_and_massless_frames_match_pinocchio():
+    robot = parse_urdf(PLACEHOLDERS.encode("utf-8"), source="placeholders.urdf",
+                       overrides=Overrides(max_acceleration=300.0))
+    assert robot.joint_names == ["L_hip_x", "L_hip_y", "L_knee", "R_hip"]
+    assert robot.links[0].name == "base" and set(robot.links[0].merged) == {"trunk", "imu"}
+    assert robot.links[1].mass == 0.0 and not np.any(robot.links[1].inertia)   # the 2-axis hip's frame
+    assert "R_gripper_joint, R_finger_joint" in robot.description
+    model = pin.buildModelFromXML(PLACEHOLDERS, pin.JointModelFreeFlyer())
+    assert set(_held_joints(robot, model)) == {"R_gripper_joint", "R_finger_joint"}
+    _check_against_pinocchio(robot, model, REL_TOL)
+
+
+def test_placeholder_errors_name_the_element():
+    def fails(edit, needle, *more):
+        text = PLACEHOLDERS
+        for old, new in (edit, *more):
+            assert old in text
+            text = text.replace(old, new, 1)
+        with pytest.raises(RobotFileError) as info:
+            parse_urdf(text.encode("utf-8"), source="p.urdf", overrides=Overrides(max_acceleration=300.0))
+        msg = str(info.value)
+        assert "\n" not in msg and msg.startswith("p.urdf: ") and needle in msg, msg
+
+    # the merged body must be physical: here the trunk's tensor is the one that breaks it
+    fails(('ixx="0.016"', 'ixx="-0.016"'), "link[trunk].inertial.inertia: must be positive semi-definite")
+    fails(('<mass value="5.2"/>', '<mass value="0.0"/>'), "link[base].inertial.mass (merged with trunk, imu): "
+                                                           "must be > 0 kg when the inertia is not zero",
+          ('<mass value="0.000001"/>', '<mass value="0"/>'))
+    fails(('<mass value="0.7"/>', '<mass value="-0.7"/>'), "link[L_thigh].inertial.mass: must be > 0 kg, or 0")
+    # a massless frame with inertia that moves on its own joint: a rotor without mass is not physical
+    fails(('<link name="R_gripper"/>', '<link name="R_gripper"><inertial><mass value="0"/><inertia ixx="1e-6" '
+                                       'ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>'),
+          "link[R_gripper].inertial.mass (merged with R_finger): must be > 0 kg when the inertia is not zero")
+    # a leg so light that its merged body breaks the triangle inequality
+    fails(('iyy="0.002" iyz="0" izz="0.0006"', 'iyy="0.0001" iyz="0" izz="0.0006"'),
+          "link[R_thigh].inertial.inertia (merged with R_gripper, R_finger): violates the triangle inequality")
+
+
+def _erd_robots() -> Path | None:
+    """example-robot-data's robots directory, when installed (``pip install example-robot-data``)
+    or named by EXAMPLE_ROBOT_DATA (the ``.../share/example-robot-data/robots`` directory)."""
+    import os
+    import sysconfig
+    candidates = [Path(os.environ["EXAMPLE_ROBOT_DATA"])] if os.environ.get("EXAMPLE_ROBOT_DATA") else []
+    for key in ("purelib", "platlib", "data"):
+        candidates.append(Path(sysconfig.get_paths()[key]) / "cmeel.prefix" / "share" / "example-robot-data" / "robots")
+    candidates.append(Path("/opt/openrobots/share/example-robot-data/robots"))
+    return next((c for c in candidates if (c / "a1_description").is_dir()), None)
+
+
+ERD = _erd_robots()
+ERD_URDFS = {  # legged robots of example-robot-data 6.0.0 with placeholder roots or massless frames
+    "a1": "a1_description/urdf/a1.urdf", "go1": "go1_description/urdf/go1.urdf",
+    "go2": "go2_description/urdf/go2.urdf", "b1": "b1_description/urdf/b1.urdf",
+    "anymal_b": "anymal_b_simple_description/robots/anymal.urdf", "anymal_c": "anymal_c_simple_description/urdf/anymal.urdf",
+    "hyq": "hyq_description/robots/hyq_no_sensors.urdf", "laikago": "laikago_description/urdf/laikago.urdf",
+    "bolt": "bolt_description/robots/bolt.urdf", "alex": "alex_description/urdf/alex_nub_hands.urdf",
+    "alexander": "alexander_description/urdf/alexander_v1.lowerBodyOnly.urdf",
+}
+
+
+@pytest.mark.skipif(ERD is None, reason="example-robot-data is not installed (pip install example-robot-data)")
+@pytest.mark.parametrize("name", list(ERD_URDFS))
+def test_public_urdfs_match_pinocchio(name):
+    path = ERD / ERD_URDFS[name]
+    robot = ocp.load_robot(str(path), max_acceleration=300.0)
+    model = pin.buildModelFromUrdf(str(path), pin.JointModelFreeFlyer())
+    _check_against_pinocchio(robot, model, REL_TOL)
+
+
 # --- locked joints ------------------------------------------------------------------------------
 
 

@@ -16,6 +16,7 @@ import pytest
 
 import ocp
 from ocp.cli import main
+from ocp.model.urdf import Overrides, parse_urdf
 
 GOOD = """<?xml version="1.0"?>
 <robot name="three">
@@ -121,11 +122,73 @@ def test_urdf_errors(tmp_path, capsys, edit, needle):
     assert needle in err and "three.urdf" in err, err
 
 
-def test_missing_inertial_on_a_moving_leaf(tmp_path, capsys):
-    start = GOOD.index('<link name="tip">')
-    end = GOOD.index("</link>", start) + len("</link>")
-    err = _import_fails(tmp_path, capsys, GOOD[:start] + '<link name="tip"/>' + GOOD[end:])
-    assert "link[tip].inertial: missing" in err
+def _tip_inertial(text: str, inertial: str) -> str:
+    """``text`` with the tip link's <inertial> element replaced."""
+    start = text.index("<inertial>", text.index('<link name="tip">'))
+    return text[:start] + inertial + text[text.index("</inertial>", start) + len("</inertial>"):]
+
+
+ZERO_INERTIAL = ('<inertial><origin xyz="0 0 0"/><mass value="0"/><inertia ixx="0" ixy="0" ixz="0" iyy="0" iyz="0" '
+                 'izz="0"/></inertial>')
+
+
+@pytest.mark.parametrize("inertial", ["", ZERO_INERTIAL])
+def test_massless_moving_leaf_is_held_at_rest(tmp_path, inertial):
+    """A massless leaf on a revolute joint carries no momentum: the joint is held (at 0, or at its
+    limit nearest 0) and the leaf merges into its parent, keeping its collision geometry."""
+    robot = ocp.load_robot(_write(tmp_path, _tip_inertial(GOOD, inertial)))
+    assert robot.joint_names == ["j1"] and robot.links[1].merged == ("tip",)
+    assert robot.description == "imported from three.urdf; held at rest (they move massless links only): j2"
+    # the tip's sphere, 0.08 m beyond j2 (0.1 m from mid's frame, whose CM is at 0.05 m)
+    np.testing.assert_allclose(robot.links[1].capsules[-1].a, [0.13, 0, 0], atol=1e-15)
+    # at 0.5 rad when 0 is outside the joint's range [0.5, 1.0]
+    text = GOOD.replace('type="continuous"', 'type="revolute"').replace(
+        '<limit velocity="5" effort="1"/>', '<limit lower="0.5" upper="1.0" velocity="5" effort="1"/>')
+    robot = ocp.load_robot(_write(tmp_path, _tip_inertial(text, inertial)))
+    np.testing.assert_allclose(robot.links[1].capsules[-1].a, [0.05 + 0.08 * np.cos(0.5), 0.08 * np.sin(0.5), 0],
+                               atol=1e-15)
+
+
+def test_massless_leaf_with_inertia_is_an_error(tmp_path, capsys):
+    err = _import_fails(tmp_path, capsys, _tip_inertial(GOOD, ZERO_INERTIAL.replace('ixx="0"', 'ixx="1e-6"')))
+    assert "three.urdf: link[tip].inertial.mass: must be > 0 kg when the inertia is not zero" in err
+
+
+@pytest.mark.parametrize("declaration, encoding", [
+    ('<?xml version="1.0" encoding="utf-8"?>', "utf-8"),
+    ('<?xml version="1.0" encoding="UTF-8"?>', "utf-8-sig"),             # with a byte-order mark
+    ("<?xml version='1.0' encoding='ISO-8859-1'?>", "latin-1"),
+    ('<?xml version="1.0" encoding="windows-1252"?>', "cp1252"),
+    ('<?xml version="1.0" encoding="utf-16"?>', "utf-16"),
+    ("", "latin-1"),                                                     # undeclared, not UTF-8
+])
+def test_urdf_in_any_declared_encoding(tmp_path, declaration, encoding):
+    text = GOOD.replace('<?xml version="1.0"?>', declaration).replace('<robot name="three">',
+                                                                       '<robot name="three"><!-- bras articulé -->')
+    path = tmp_path / "three.urdf"
+    path.write_bytes(text.encode(encoding))
+    (tmp_path / "three.overrides.toml").write_text(OVERRIDES)
+    (tmp_path / "ref").mkdir()
+    reference = ocp.load_robot(_write(tmp_path / "ref", GOOD))
+    robot = ocp.load_robot(path)
+    assert robot == reference and robot.name == "three" and robot.joint_names == ["j1", "j2"]
+    if encoding == "utf-8":  # the same text as a Python string (a declared encoding is then moot)
+        assert parse_urdf(text, source="three.urdf", overrides=Overrides(max_acceleration=300.0)) == reference
+
+
+def test_mimic_joints_are_accepted_when_locked_or_fixed(tmp_path, capsys):
+    mimic = GOOD.replace('<limit velocity="5" effort="1"/>', '<limit velocity="5" effort="1"/><mimic joint="j1"/>')
+    err = _import_fails(tmp_path, capsys, mimic)
+    assert "joint[j2].mimic: mimic joints are not supported" in err and "(locked = {j2 = 0.0} in three.overrides.toml)" in err
+    robot = ocp.load_robot(_write(tmp_path, mimic, OVERRIDES + "locked = {j2 = 0.0}\n"))
+    assert robot.joint_names == ["j1"]
+    fixed = mimic.replace('<joint name="j2" type="continuous">', '<joint name="j2" type="fixed">')
+    assert ocp.load_robot(_write(tmp_path, fixed)).joint_names == ["j1"]
+
+
+def test_zero_velocity_limit_is_no_limit(tmp_path):
+    robot = ocp.load_robot(_write(tmp_path, GOOD.replace('velocity="7"', 'velocity="0"')))
+    assert robot.joints[0].max_velocity is None and robot.joints[1].max_velocity == 5.0
 
 
 def test_massless_frames_between_joints_and_fixed_leaves_are_fine(tmp_path):

@@ -23,7 +23,8 @@ Conventions (SI units, radians)
 * Fixed joints, and joints locked at an angle, merge their links into one rigid body: masses
   add, the CM is the mass-weighted mean and the inertia about it follows the parallel-axis
   theorem (:func:`assemble_tree`). The merged link keeps the name of the body nearest the root;
-  ``Link.merged`` lists the names it absorbed.
+  ``Link.merged`` lists the names it absorbed. Only merged bodies must be physical: a piece with
+  a singular or zero inertia (a URDF's placeholder root frame, a massless sensor frame) is fine.
 """
 
 from __future__ import annotations
@@ -371,7 +372,8 @@ def check_inertia(inertia: np.ndarray, fld: str, fail: Fail, rigid: bool) -> Non
         raise fail(fld, "must be symmetric (I[r][c] == I[c][r])")
     moments = np.linalg.eigvalsh(0.5 * (inertia + inertia.T))
     if moments[0] <= 1e-12 * scale:
-        raise fail(fld, f"must be positive definite (principal moments {moments.tolist()})")
+        raise fail(fld, f"must be positive definite (principal moments {moments.tolist()}): no rigid body has it; "
+                        "fix the tensor")
     tol = 1e-9 * scale
     if rigid and moments[0] + moments[1] < moments[2] - tol:
         raise fail(fld, "violates the triangle inequality of principal moments "
@@ -403,6 +405,9 @@ class BodySpec:
     reflected_rotor_inertia : bool
     where : str
         The field that described it, for messages (e.g. ``link[3]``).
+    inertial : str
+        The field that gave its mass and inertia, for messages (e.g. URDF's ``link[thigh].inertial``);
+        empty: ``where``.
     """
 
     name: str
@@ -412,6 +417,7 @@ class BodySpec:
     capsules: tuple[Capsule, ...] = ()
     reflected_rotor_inertia: bool = False
     where: str = ""
+    inertial: str = ""
 
 
 @dataclass(frozen=True, eq=False)
@@ -443,13 +449,15 @@ class JointSpec:
 def assemble_tree(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], name: str, fail: Fail,
                   description: str = "", source: str = "<memory>",
                   locked: Mapping[str, float] | None = None,
-                  allowed_collisions: Sequence[tuple[str, str]] = ()) -> Robot:
+                  allowed_collisions: Sequence[tuple[str, str]] = (), hold_massless: bool = False) -> Robot:
     """Build a :class:`Robot` from bodies and joints given in their own frames.
 
     Steps: check the graph (one root, no cycle, every body reached); place every body in the
     root's frame at the *reference configuration* (movable joints at 0, locked joints at their
     angle); merge the bodies joined by fixed or locked joints (mass, CM, parallel-axis inertia,
-    capsules); express every link in a frame at its CM parallel to the root's, with joint
+    capsules); check each merged body (so a singular or massless piece, such as a URDF root
+    frame with a placeholder inertia fixed to the trunk, is fine when the body it belongs to is
+    physical); express every link in a frame at its CM parallel to the root's, with joint
     vectors and axes rotated accordingly; order the links parents first, keeping the given joint
     order wherever it already is parents first.
 
@@ -463,12 +471,16 @@ def assemble_tree(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], name:
         Movable joints to hold at an angle; they merge their links like fixed joints.
     allowed_collisions : sequence of (str, str)
         Body names whose links' capsules may touch (names of merged bodies are accepted).
+    hold_massless : bool
+        Hold every movable joint that moves massless bodies only (no mass and no inertia in its
+        child's subtree: it has no dynamics) at rest, at 0 or the limit nearest to it, so that its
+        bodies merge into its parent like a locked joint's. Otherwise such a leaf is an error.
 
     Raises
     ------
     InputError
         (through ``fail``) for an unknown or repeated name, a cycle, a body with two parents,
-        more than one root, an unknown locked joint, a massless leaf, a non-physical inertia.
+        more than one root, an unknown locked joint, a massless leaf, a non-physical merged body.
     """
     locked = dict(locked or {})
     index = {}
@@ -524,6 +536,8 @@ def assemble_tree(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], name:
         pending.remove(k)
         order.append(k)
         placed.add(index[joints[k].child])
+    if hold_massless:
+        locked.update(_massless_ends(bodies, joints, index, order, locked))
 
     # each body in the root frame at the reference configuration: rotation q, frame origin p
     q = {root: np.eye(3)}
@@ -576,17 +590,21 @@ def assemble_tree(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], name:
         com_w[t] = cm
         capsules = tuple(cap.moved(q[b], p[b] - cm) for b in parts for cap in bodies[b].capsules)
         reflected = any(bodies[b].reflected_rotor_inertia for b in parts)
-        where = bodies[t].where
+        where = bodies[t].inertial or bodies[t].where
+        merged = "" if len(parts) == 1 else f" (merged with {', '.join(bodies[b].name for b in parts[1:])})"
         if total == 0.0:
+            if float(np.max(np.abs(inertia))) > 0.0:
+                raise fail(f"{where}.mass{merged}", "must be > 0 kg when the inertia is not zero (got 0.0): a "
+                                                    "massless frame has zero inertia")
             if t not in has_children:
                 raise fail(f"{where}.mass", f"link {bodies[t].name!r} has no mass and no child link; a massless "
                                             "link is allowed only between joints (give its mass and inertia)")
-            if float(np.max(np.abs(inertia))) > 0.0:
-                raise fail(f"{where}.inertia", f"a massless link must have zero inertia (link {bodies[t].name!r})")
         else:
-            fld = f"{where}.inertia" if len(parts) == 1 else f"{where}.inertia (merged with " \
-                                                             f"{', '.join(bodies[b].name for b in parts[1:])})"
-            check_inertia(inertia, fld, fail, rigid=not reflected)
+            try:
+                check_inertia(inertia, f"{where}.inertia{merged}", fail, rigid=not reflected)
+            except InputError:
+                _name_the_bad_piece([bodies[b] for b in parts[1:]], fail)
+                raise
         links[t] = Link(name=bodies[t].name, mass=total, inertia=inertia, capsules=capsules,
                         merged=tuple(bodies[b].name for b in parts[1:]), reflected_rotor_inertia=reflected)
 
@@ -621,6 +639,34 @@ def assemble_tree(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], name:
             pairs.append((ids[0], ids[1]))
     return Robot(name=name, links=tuple(ordered), joints=tuple(out_joints), description=description, source=source,
                  allowed_collisions=tuple(pairs))
+
+
+def _name_the_bad_piece(pieces: Sequence[BodySpec], fail: Fail) -> None:
+    """A merged body is not physical: when one of the pieces merged into it has a clearly negative
+    principal moment (a sign typo, not a placeholder's round-off), name that piece instead."""
+    for body in pieces:
+        moments = np.linalg.eigvalsh(0.5 * (body.inertia + body.inertia.T))
+        if moments[0] < -1e-9 * float(np.max(np.abs(moments))):
+            raise fail(f"{body.inertial or body.where}.inertia", f"must be positive semi-definite (principal moments "
+                                                             f"{moments.tolist()}); fix the tensor")
+
+
+def _massless_ends(bodies: Sequence[BodySpec], joints: Sequence[JointSpec], index: dict[str, int],
+                   order: list[int], locked: Mapping[str, float]) -> dict[str, float]:
+    """The movable joints (not locked) whose child's subtree has neither mass nor inertia, each
+    with the angle it is held at: 0, or the limit nearest to 0 when 0 is outside its range."""
+    empty = {b: bodies[b].mass == 0.0 and not np.any(bodies[b].inertia) for b in range(len(bodies))}
+    for k in reversed(order):  # children before parents
+        jt = joints[k]
+        if not empty[index[jt.child]]:
+            empty[index[jt.parent]] = False
+    held = {}
+    for k in order:
+        jt = joints[k]
+        if jt.kind != "fixed" and jt.name not in locked and empty[index[jt.child]]:
+            lo, hi = jt.limits if jt.limits is not None else (-math.inf, math.inf)
+            held[jt.name] = float(min(max(0.0, lo), hi))
+    return held
 
 
 def _joint_vector(rot: np.ndarray, local: np.ndarray, body_cm: np.ndarray, link_cm: np.ndarray) -> np.ndarray:

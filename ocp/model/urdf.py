@@ -11,6 +11,16 @@ stack) for users who only want to plan. The frame conversion is ours, in
 the root at zero angles (inertias, joint vectors and axes rotated by each link's
 zero-configuration rotation); fixed joints merge their links.
 
+Files are read as they come: the bytes are decoded as the XML declaration or byte-order mark
+says. Inertials are checked on the merged bodies, not on each link, as Pinocchio and MuJoCo do:
+a root frame with a placeholder inertia (``1e-6 * ones(3, 3)``, singular) fixed to the trunk, or
+a frame of mass 0 (no ``<inertial>``, or ``<mass value="0"/>`` with a zero tensor) fixed to a
+link or between two joints, is fine when the body it belongs to is physical. A joint that moves
+massless links only (a gripper or finger without inertial data) carries no momentum: it is held
+at rest (0, or the limit nearest 0) and its links merge into its parent; the robot's description
+names such joints. ``velocity="0"``, like ``effort="0"``, means "no figure". Mimic joints must be
+fixed, or locked in the overrides.
+
 What URDF does not carry comes from an *overrides* TOML next to the file
 (``robot.urdf`` -> ``robot.overrides.toml``) or from the caller::
 
@@ -31,8 +41,8 @@ What URDF does not carry comes from an *overrides* TOML next to the file
     b = [-0.1, 0, 0]
     radius = 0.05
 
-Messages name the file and the element, e.g. ``robot.urdf: link[thigh].inertial.mass: must be
-> 0 kg (got 0.0)``.
+Messages name the file and the element, e.g. ``robot.urdf: link[thigh].inertial.inertia (merged
+with thigh_shoulder): must be positive definite (...)``.
 """
 
 from __future__ import annotations
@@ -48,7 +58,7 @@ import numpy as np
 
 from ocp.errors import InputError, RobotFileError
 from ocp.model.fields import number, parse_capsules, vector
-from ocp.model.tree import (BodySpec, Capsule, JointSpec, Robot, assemble_tree, check_inertia, replace_joint,
+from ocp.model.tree import (BodySpec, Capsule, JointSpec, Robot, assemble_tree, replace_joint,
                             unsupported_type_message)
 
 __all__ = ["load_urdf", "parse_urdf", "read_overrides", "overrides_path", "Overrides", "fit_capsule",
@@ -175,7 +185,8 @@ def load_urdf(path: str | Path, overrides: Overrides | str | Path | None = None,
     ------
     RobotFileError
         One line naming the file and the element: missing file, malformed XML, unsupported
-        joint types, missing or non-physical inertials, joints without an acceleration limit.
+        joint types, missing inertial elements or non-physical merged bodies, joints without an
+        acceleration limit.
     """
     source = str(path)
     file = Path(path)
@@ -187,10 +198,10 @@ def load_urdf(path: str | Path, overrides: Overrides | str | Path | None = None,
     elif not isinstance(overrides, Overrides):
         overrides = read_overrides(overrides)
     try:
-        text = file.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as exc:
+        data = file.read_bytes()  # the XML declaration (or a byte-order mark) says how to decode it
+    except OSError as exc:
         raise RobotFileError(f"cannot read the file ({' '.join(str(exc).split())})", source=source) from None
-    return parse_urdf(text, source=source, overrides=overrides, max_acceleration=max_acceleration,
+    return parse_urdf(data, source=source, overrides=overrides, max_acceleration=max_acceleration,
                       base_dir=file.parent, fit_meshes=fit_meshes)
 
 
@@ -203,10 +214,12 @@ def _yourdfpy():
     return yourdfpy
 
 
-def parse_urdf(text: str, source: str = "<urdf>", overrides: Overrides | None = None,
+def parse_urdf(text: str | bytes, source: str = "<urdf>", overrides: Overrides | None = None,
                max_acceleration: float | None = None, base_dir: str | Path | None = None,
                fit_meshes: bool = False) -> Robot:
-    """Parse URDF text (see :func:`load_urdf`)."""
+    """Parse URDF text (see :func:`load_urdf`): a string, or the file's bytes in whatever encoding
+    its XML declaration or byte-order mark gives (UTF-8 without either; undeclared bytes that are
+    not UTF-8 are read as Latin-1)."""
     import io
     import logging
 
@@ -215,27 +228,21 @@ def parse_urdf(text: str, source: str = "<urdf>", overrides: Overrides | None = 
     def fail(fld: str | None, msg: str) -> RobotFileError:
         return RobotFileError(msg, source=source, field=fld)
 
-    try:  # yourdfpy falls back to a lenient parser and prints when the XML is broken: check it first
-        root = ET.fromstring(text)
-    except ET.ParseError as exc:
-        raise fail(None, f"not valid XML ({exc})") from None
+    # yourdfpy falls back to a lenient parser and prints when the XML is broken: check it first
+    root = _xml_root(text, fail)
     if root.tag != "robot":
         raise fail(None, f"not a URDF file: the root element is <{root.tag}>, not <robot>")
-    _check_elements(root, fail)
+    _check_elements(root, fail, overrides.locked, overrides_path(source).name)
     yourdfpy = _yourdfpy()
     logging.getLogger("yourdfpy").setLevel(logging.ERROR)
-    try:
-        urdf = yourdfpy.URDF.load(io.StringIO(text), build_scene_graph=False, load_meshes=False,
-                                  load_collision_meshes=False)
+    try:  # re-serialised as UTF-8 bytes: its XML reader takes neither declared strings nor other encodings
+        urdf = yourdfpy.URDF.load(io.BytesIO(ET.tostring(root, encoding="utf-8")), build_scene_graph=False,
+                                  load_meshes=False, load_collision_meshes=False)
     except Exception as exc:  # noqa: BLE001  yourdfpy raises bare KeyError/ValueError on bad input
         raise fail(None, f"cannot parse the URDF ({type(exc).__name__}: {' '.join(str(exc).split())})") from None
     robot = urdf.robot
 
-    child_joints: dict[str, list] = {}
-    for jt in robot.joints:
-        child_joints.setdefault(jt.parent, []).append(jt)
-    parent_kind = {jt.child: jt.type for jt in robot.joints}
-    bodies = [_body(link, child_joints, parent_kind, overrides, base_dir, fit_meshes, fail) for link in robot.links]
+    bodies = [_body(link, overrides, base_dir, fit_meshes, fail) for link in robot.links]
     joints = [_joint(jt, overrides, fail) for jt in robot.joints]
     for name in overrides.joints:
         if name not in {jt.name for jt in robot.joints}:
@@ -255,11 +262,14 @@ def parse_urdf(text: str, source: str = "<urdf>", overrides: Overrides | None = 
         if spec is not None and spec.limits is not None and not spec.limits[0] <= angle <= spec.limits[1]:
             raise fail_locked(f"locked.{name}", f"{angle:g} rad is outside the joint's limits "
                                                 f"[{spec.limits[0]:g}, {spec.limits[1]:g}]")
-    description = overrides.description if overrides.description is not None else \
-        f"imported from {Path(source).name}"
     name = overrides.name or robot.name or Path(source).stem
-    out = assemble_tree(bodies, joints, name, fail_locked, description, source,
-                        locked=overrides.locked, allowed_collisions=overrides.allowed_collisions)
+    out = assemble_tree(bodies, joints, name, fail_locked, "", source, locked=overrides.locked,
+                        allowed_collisions=overrides.allowed_collisions, hold_massless=True)
+    held = [j.name for j in joints if j.kind != "fixed" and j.name not in overrides.locked
+            and j.name not in out.joint_names]
+    description = overrides.description if overrides.description is not None else \
+        f"imported from {Path(source).name}" + (f"; held at rest (they move massless links only): "
+                                                f"{', '.join(held)}" if held else "")
     missing = [jt.name for jt in out.joints if jt.max_acceleration is None]
     if missing:
         if max_acceleration is None:
@@ -271,12 +281,29 @@ def parse_urdf(text: str, source: str = "<urdf>", overrides: Overrides | None = 
         joints_out = tuple(replace_joint(jt, max_acceleration=float(max_acceleration))
                            if jt.max_acceleration is None else jt for jt in out.joints)
         out = Robot(out.name, out.links, joints_out, out.description, out.source, out.allowed_collisions)
-    return out
+    return Robot(out.name, out.links, out.joints, description, out.source, out.allowed_collisions)
 
 
-def _check_elements(root: ET.Element, fail) -> None:
+def _xml_root(data: str | bytes, fail) -> ET.Element:
+    """The parsed document; bytes are decoded as their declaration or byte-order mark says."""
+    try:
+        return ET.fromstring(data)
+    except ET.ParseError as exc:
+        error = exc
+    if isinstance(data, bytes):
+        try:
+            data.decode("utf-8")
+        except UnicodeDecodeError:  # undeclared and not UTF-8: a legacy 8-bit file
+            try:
+                return ET.fromstring(data.decode("latin-1"))
+            except ET.ParseError:
+                pass
+    raise fail(None, f"not valid XML ({error})") from None
+
+
+def _check_elements(root: ET.Element, fail, locked: Mapping[str, float], side: str) -> None:
     """The checks yourdfpy does not make (it fills defaults in silently)."""
-    for el in root.iter("link"):
+    for el in root.findall("link"):
         name = el.get("name")
         inertial = el.find("inertial")
         if inertial is None:
@@ -287,14 +314,18 @@ def _check_elements(root: ET.Element, fail) -> None:
         if inertial.find("inertia") is None:
             raise fail(f"link[{name}].inertial.inertia", "missing; give <inertia ixx=... iyy=... izz=... "
                                                          "ixy=... ixz=... iyz=.../> in kg m^2")
-    for el in root.iter("joint"):
+    for el in root.findall("joint"):
         name = el.get("name")
         kind = el.get("type")
         if kind in ("revolute", "prismatic") and el.find("limit") is None:
             raise fail(f"joint[{name}].limit", "missing; a revolute joint needs <limit lower upper velocity effort>")
-        if el.find("mimic") is not None:
-            raise fail(f"joint[{name}].mimic", "mimic joints are not supported: every joint must move on its own; "
-                                               "remove the mimic element, make the joint fixed or lock it")
+    mimics = [el.get("name") for el in root.findall("joint") if el.find("mimic") is not None
+              and el.get("type") != "fixed" and el.get("name") not in locked]  # a fixed joint mimics nothing
+    if mimics:
+        them = ", ".join(f"{name} = 0.0" for name in mimics)
+        raise fail(f"joint[{mimics[0]}].mimic", "mimic joints are not supported: every joint must move on its own; "
+                                                "remove the mimic elements, make the joints fixed, or lock them "
+                                                f"(locked = {{{them}}} in {side})")
 
 
 def _matrix(origin) -> tuple[np.ndarray, np.ndarray]:
@@ -307,25 +338,20 @@ def _matrix(origin) -> tuple[np.ndarray, np.ndarray]:
     return rot, m[:3, 3].copy()
 
 
-def _body(link, child_joints, parent_kind, overrides: Overrides, base_dir, fit_meshes: bool, fail) -> BodySpec:
+def _body(link, overrides: Overrides, base_dir, fit_meshes: bool, fail) -> BodySpec:
     where = f"link[{link.name}]"
     inertial = link.inertial
-    if inertial is None:
-        leaf = not child_joints.get(link.name)
-        if leaf and parent_kind.get(link.name, "fixed") != "fixed":
-            raise fail(f"{where}.inertial", "missing; give <inertial> with <mass> and <inertia> (a link without "
-                                            "one is allowed only between joints or fixed to another link)")
+    if inertial is None:  # a massless frame; the merged body it belongs to is checked in assemble_tree
         mass, com, inertia = 0.0, np.zeros(3), np.zeros((3, 3))
     else:
         mass = float(inertial.mass)
-        if not math.isfinite(mass) or mass <= 0:
-            raise fail(f"{where}.inertial.mass", f"must be > 0 kg (got {mass})")
+        if not math.isfinite(mass) or mass < 0:
+            raise fail(f"{where}.inertial.mass", f"must be > 0 kg, or 0 for a massless frame (got {mass})")
         rot, com = _matrix(inertial.origin)
         tensor = np.asarray(inertial.inertia, float)
         if not np.all(np.isfinite(tensor)):
             raise fail(f"{where}.inertial.inertia", f"must be finite (got {tensor.tolist()})")
-        reflected = link.name in overrides.reflected_rotor_inertia
-        check_inertia(tensor, f"{where}.inertial.inertia", fail, rigid=not reflected)
+        # only the merged bodies must be physical (assemble_tree): a placeholder piece fixed to one is fine
         inertia = tensor if rot is np.eye(3) or np.array_equal(rot, np.eye(3)) else rot @ tensor @ rot.T
     if link.name in overrides.capsules:
         capsules = overrides.capsules[link.name]
@@ -333,7 +359,7 @@ def _body(link, child_joints, parent_kind, overrides: Overrides, base_dir, fit_m
         capsules = tuple(c for geom in (link.collisions or link.visuals or [])
                          for c in _geometry_capsules(geom, base_dir, fit_meshes))
     return BodySpec(link.name, mass, com, inertia, capsules, link.name in overrides.reflected_rotor_inertia,
-                    where=where)
+                    where=where, inertial=f"{where}.inertial")
 
 
 def _joint(jt, overrides: Overrides, fail) -> JointSpec:
@@ -356,10 +382,11 @@ def _joint(jt, overrides: Overrides, fail) -> JointSpec:
             if not limit.lower < limit.upper:
                 raise fail(f"{where}.limit", f"needs lower < upper (got {limit.lower}, {limit.upper})")
             limits = (float(limit.lower), float(limit.upper))
-        if limit.velocity is not None:
-            if not limit.velocity > 0:
-                raise fail(f"{where}.limit.velocity", f"must be > 0 rad/s (got {limit.velocity})")
-            velocity = float(limit.velocity)
+        if limit.velocity is not None:  # velocity="0", like effort="0", is a placeholder: no figure
+            if not (limit.velocity >= 0 and math.isfinite(limit.velocity)):
+                raise fail(f"{where}.limit.velocity", f"must be > 0 rad/s, or 0 for no speed limit (got "
+                                                      f"{limit.velocity})")
+            velocity = float(limit.velocity) if limit.velocity > 0 else None
         if limit.effort is not None:  # effort="0" is the usual way of writing "no figure"
             if limit.effort < 0 or not math.isfinite(limit.effort):
                 raise fail(f"{where}.limit.effort", f"must be >= 0 N m (0: no torque limit; got {limit.effort})")
