@@ -295,8 +295,8 @@ def test_placeholder_errors_name_the_element():
           ('<mass value="0.000001"/>', '<mass value="0"/>'))
     fails(('<mass value="0.7"/>', '<mass value="-0.7"/>'), "link[L_thigh].inertial.mass: must be > 0 kg, or 0")
     # a massless frame with inertia that moves on its own joint: a rotor without mass is not physical
-    fails(('<link name="R_gripper"/>', '<link name="R_gripper"><inertial><mass value="0"/><inertia ixx="1e-6" '
-                                       'ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>'),
+    fails(('<link name="R_gripper"/>', ('<link name="R_gripper"><inertial><mass value="0"/><inertia ixx="1e-6" '
+                                        'ixy="0" ixz="0" iyy="1e-6" iyz="0" izz="1e-6"/></inertial></link>')),
           "link[R_gripper].inertial.mass (merged with R_finger): must be > 0 kg when the inertia is not zero")
     # a leg so light that its merged body breaks the triangle inequality
     fails(('iyy="0.002" iyz="0" izz="0.0006"', 'iyy="0.0001" iyz="0" izz="0.0006"'),

@@ -78,16 +78,60 @@ def test_good_urdf_imports(tmp_path, capsys):
     np.testing.assert_array_equal(robot.velocity_limits, [7.0, 5.0])
     np.testing.assert_array_equal(robot.acceleration_limits, [300.0, 300.0])
     np.testing.assert_array_equal(robot.torque_limits, [2.0, 1.0])
-    # primitives became capsules, in the link frame about the CM
+    # primitives became capsules, in the link frame about the CM (ocp/model/capsule_fit.py; its
+    # tests check enclosure and the excess by brute force)
     base, mid, tip = robot.links
-    assert len(base.capsules) == 1 and base.capsules[0].radius == pytest.approx(0.5 * np.hypot(0.04, 0.02))
-    np.testing.assert_allclose(sorted([mid.capsules[0].a[0], mid.capsules[0].b[0]]), [-0.04, 0.04], atol=1e-15)
-    assert mid.capsules[0].radius == 0.01
+    assert len(base.capsules) == 2   # the 100 x 40 x 20 mm box: two capsules side by side, 10 mm out
+    assert all(abs(c.a[1]) == pytest.approx(0.01, abs=2e-3) and c.radius <= 0.0151 for c in base.capsules)
+    cap, = mid.capsules              # the 10 mm x 80 mm rod along x: one capsule, a little shorter
+    ends = sorted([cap.a[0], cap.b[0]])
+    assert -0.04 < ends[0] < -0.03 and 0.03 < ends[1] < 0.04 and 0.01 <= cap.radius <= 0.0103
+    np.testing.assert_allclose(np.r_[cap.a[1:], cap.b[1:]], 0.0, atol=1e-12)
     np.testing.assert_allclose(tip.capsules[0].a, [0.03, 0, 0], atol=1e-15)
+    assert tip.capsules[0].radius == 0.015
     # refuses to overwrite
     assert main(["robot", "import", str(path), "--out", str(out)]) == 2
     assert "--force" in capsys.readouterr().err
     assert main(["robot", "import", str(path), "--out", str(out), "--force"]) == 0
+
+
+def test_squat_primitives_get_enclosing_capsules_in_the_link_frame(tmp_path):
+    """A rotor cylinder (r 35 mm, l 20 mm) turned and moved by its <origin>, on the tip: its
+    capsules, in the tip's frame about its CM, cover points sampled on the rotor's faces and
+    rims (brute force here; tests/test_capsule_fit.py measures the excess)."""
+    from scipy.spatial.transform import Rotation
+
+    rpy, xyz = (0.3, -0.5, 1.1), np.array([0.09, 0.01, -0.02])
+    rotor = (f'<collision><origin xyz="{xyz[0]} {xyz[1]} {xyz[2]}" rpy="{rpy[0]} {rpy[1]} {rpy[2]}"/>'
+             '<geometry><cylinder radius="0.035" length="0.02"/></geometry></collision>')
+    text = GOOD.replace('<geometry><sphere radius="0.015"/></geometry></collision>',
+                        '<geometry><sphere radius="0.015"/></geometry></collision>' + rotor)
+    tip = ocp.load_robot(_write(tmp_path, text)).links[2]
+    assert len(tip.capsules) == 1 + 4
+    rng = np.random.default_rng(3)
+    a = rng.uniform(0, 2 * np.pi, 20000)
+    r = 0.035 * np.sqrt(rng.uniform(0, 1, 20000))
+    faces = np.column_stack([r * np.cos(a), r * np.sin(a), rng.choice([-0.01, 0.01], 20000)])
+    rims = np.column_stack([0.035 * np.cos(a), 0.035 * np.sin(a), rng.uniform(-0.01, 0.01, 20000)])
+    rims[:2000, 2] = np.sign(rims[:2000, 2]) * 0.01
+    local = np.vstack([faces, rims])
+    # URDF's rpy is extrinsic x-y-z; the tip's CM sits 0.05 m along x in its URDF frame
+    points = local @ Rotation.from_euler("xyz", rpy).as_matrix().T + xyz - [0.05, 0.0, 0.0]
+    gaps = []
+    for cap in tip.capsules[1:]:
+        d = cap.b - cap.a
+        t = np.clip((points - cap.a) @ d / max(float(d @ d), 1e-300), 0.0, 1.0)
+        gaps.append(np.linalg.norm(points - cap.a - t[:, None] * d, axis=1) - cap.radius)
+    assert float(np.max(np.min(gaps, axis=0))) <= 1e-12
+    # ... and stick out at most 8.5 mm (7 mm is the target; one capsule stuck out 35 mm): points of
+    # spheres swept along each capsule, taken back to the rotor's frame
+    u = rng.normal(size=(20000, 3))
+    u /= np.linalg.norm(u, axis=1, keepdims=True)
+    s = rng.uniform(0, 1, 20000)[:, None]
+    swept = np.vstack([cap.a + s * (cap.b - cap.a) + cap.radius * u for cap in tip.capsules[1:]])
+    back = (swept + [0.05, 0.0, 0.0] - xyz) @ Rotation.from_euler("xyz", rpy).as_matrix()
+    out = np.hypot(np.maximum(np.hypot(back[:, 0], back[:, 1]) - 0.035, 0), np.maximum(np.abs(back[:, 2]) - 0.01, 0))
+    assert 0.007 < float(out.max()) <= 0.0085
 
 
 @pytest.mark.parametrize("edit, needle", [

@@ -51,18 +51,20 @@ import math
 import tomllib
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any, Mapping
 
 import numpy as np
 
 from ocp.errors import InputError, RobotFileError
+from ocp.model import capsule_fit
 from ocp.model.fields import number, parse_capsules, vector
 from ocp.model.tree import (BodySpec, Capsule, JointSpec, Robot, assemble_tree, replace_joint,
                             unsupported_type_message)
 
 __all__ = ["load_urdf", "parse_urdf", "read_overrides", "overrides_path", "Overrides", "fit_capsule",
-           "capsule_of_shape"]
+           "capsules_of_shape", "capsules_of_points"]
 
 _OVERRIDE_KEYS = {"name", "description", "max_acceleration", "locked", "allowed_collisions", "joint", "link"}
 _JOINT_OVERRIDE_KEYS = {"max_acceleration", "max_velocity", "limits", "max_torque"}
@@ -403,71 +405,73 @@ def _joint(jt, overrides: Overrides, fail) -> JointSpec:
 # --------------------------------------------------------------------------------------------
 
 
-def capsule_of_shape(kind: str, size) -> Capsule:
-    """The capsule of a primitive in its own frame: ``"cylinder"`` (radius, length along z),
-    ``"sphere"`` (radius), ``"box"`` (x, y, z sizes: the capsule along the longest side that
-    encloses the box)."""
+def capsules_of_shape(kind: str, size) -> tuple[Capsule, ...]:
+    """The capsules of a primitive in its own frame: ``"sphere"`` (radius) is one exactly;
+    ``"cylinder"`` (radius, length along z) and ``"box"`` (x, y, z sizes) get the fewest (1 to 4)
+    that enclose them within ``max(5 mm, 10 %)`` of their size, or the tightest 4
+    (:mod:`ocp.model.capsule_fit`)."""
+    return _primitive_capsules(kind, tuple(float(v) for v in size))
+
+
+@lru_cache(maxsize=256)
+def _primitive_capsules(kind: str, size: tuple[float, ...]) -> tuple[Capsule, ...]:
     if kind == "sphere":
-        return Capsule(np.zeros(3), np.zeros(3), float(size[0]))
+        return (Capsule(np.zeros(3), np.zeros(3), size[0]),)
     if kind == "cylinder":
-        r, length = float(size[0]), float(size[1])
-        half = np.array([0.0, 0.0, 0.5 * length])
-        return Capsule(-half, half, r)
+        return capsule_fit.fit_capsules(capsule_fit.cylinder(size[0], size[1]), axes=np.eye(3)).capsules
     if kind == "box":
-        half = 0.5 * np.asarray(size, float)
-        corners = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)]) * half
-        return fit_capsule(corners)
+        return capsule_fit.fit_capsules(capsule_fit.box(size), axes=np.eye(3)).capsules
     raise ValueError(kind)
 
 
+def capsules_of_points(points: np.ndarray, max_capsules: int = capsule_fit.MAX_CAPSULES) -> tuple[Capsule, ...]:
+    """The capsules (1 to ``max_capsules``) that enclose the convex hull of ``points`` (N, 3),
+    e.g. a mesh's vertices, within ``max(5 mm, 10 %)`` of its size when they can
+    (:mod:`ocp.model.capsule_fit`, along the axes of the hull's smallest box)."""
+    shape = _hull(np.asarray(points, float).reshape(-1, 3))
+    return capsule_fit.fit_capsules(shape, max_capsules=max_capsules).capsules
+
+
 def fit_capsule(points: np.ndarray) -> Capsule:
-    """The capsule along the points' principal axis that encloses them all.
+    """The one capsule that encloses ``points`` (N, 3) with the least excess over their hull
+    (:func:`capsules_of_points` with one capsule)."""
+    return capsules_of_points(points, max_capsules=1)[0]
 
-    The axis is the direction of largest spread (SVD of the centred points), the radius the
-    largest distance of a point from that axis, and the segment the shortest along the axis
-    that keeps every point within the radius of it (a sphere when the points are compact).
 
-    Parameters
-    ----------
-    points : ndarray, shape (N, 3)
+def _hull(points: np.ndarray) -> capsule_fit.Convex:
+    """The hull of ``points``; flat or straight sets are first thickened by 1e-4 of their size
+    along their thin directions (a superset, so the capsules still enclose them)."""
+    from scipy.spatial import QhullError
 
-    Returns
-    -------
-    Capsule
-    """
-    p = np.asarray(points, float).reshape(-1, 3)
-    centre = p.mean(axis=0)
-    _, _, vt = np.linalg.svd(p - centre, full_matrices=False)
-    u = vt[0]
-    t = (p - centre) @ u
-    radial = np.linalg.norm((p - centre) - np.outer(t, u), axis=1)
-    radius = float(radial.max())
-    reach = np.sqrt(np.maximum(radius * radius - radial * radial, 0.0))
-    hi = float(np.max(t - reach))
-    lo = float(np.min(t + reach))
-    if lo > hi:  # compact: the tightest sphere about the mid point of the spread
-        mid = centre + 0.5 * (t.min() + t.max()) * u
-        return Capsule(mid, mid.copy(), float(np.max(np.linalg.norm(p - mid, axis=1))))
-    return Capsule(centre + lo * u, centre + hi * u, radius)
+    try:
+        return capsule_fit.hull(points)
+    except (QhullError, ValueError):
+        pass
+    centre = points.mean(axis=0)
+    _, sv, vt = np.linalg.svd(points - centre, full_matrices=False)
+    size = float(np.ptp(points @ vt.T, axis=0).max()) or 1e-6
+    thin = [vt[k] for k in range(3) if sv[k] <= 1e-9 * max(sv[0], 1e-300)] or [vt[2]]
+    offsets = [np.zeros(3)] + [sign * 1e-4 * size * d for d in thin for sign in (-1.0, 1.0)]
+    return capsule_fit.hull(np.vstack([points + o for o in offsets]))
 
 
 def _geometry_capsules(geom, base_dir, fit_meshes: bool) -> list[Capsule]:
     rot, pos = _matrix(geom.origin)
     g = geom.geometry
     if g.cylinder is not None:
-        cap = capsule_of_shape("cylinder", (g.cylinder.radius, g.cylinder.length))
+        caps = capsules_of_shape("cylinder", (g.cylinder.radius, g.cylinder.length))
     elif g.sphere is not None:
-        cap = capsule_of_shape("sphere", (g.sphere.radius,))
+        caps = capsules_of_shape("sphere", (g.sphere.radius,))
     elif g.box is not None:
-        cap = capsule_of_shape("box", g.box.size)
+        caps = capsules_of_shape("box", g.box.size)
     elif g.mesh is not None and fit_meshes:
         points = _mesh_points(g.mesh.filename, g.mesh.scale, base_dir)
         if points is None:
             return []
-        cap = fit_capsule(points)
+        caps = capsules_of_points(points)
     else:
         return []
-    return [cap.moved(rot, pos)]
+    return [cap.moved(rot, pos) for cap in caps]
 
 
 def resolve_mesh(filename: str, base_dir) -> Path | None:
