@@ -417,6 +417,13 @@ def build_parser() -> argparse.ArgumentParser:
                        help="with --scaling: numbers of links, each >= 3 (default 3 4 5 6 7 8 9 10; none: skip)")
     bench.add_argument("--seed", type=int, help="with --scaling: seed of the random chains (default 0)")
     bench.add_argument("--out-dir", type=Path, help="with --scaling or --optimality: output directory (default results)")
+    bench.add_argument("--corpus", action="store_true", help="the robot corpus instead (ocp/tools/corpus.py): seeded "
+                       "random chains and trees and public URDFs, seeded turns, each solved by reorient solve; writes "
+                       "corpus.md and corpus.csv (into --out-dir, default results; --seed, --jobs, --scheduler apply)")
+    bench.add_argument("--only", metavar="PATTERN", help="with --corpus: robots whose name matches (e.g. 'chain*,a1')")
+    bench.add_argument("--quick", action="store_true", help="with --corpus: a smoke subset (3 chains, 1 tree, 90 deg)")
+    bench.add_argument("--timeout", type=_positive, metavar="S", help="with --corpus: seconds per run (default 900)")
+    bench.add_argument("--work-dir", type=Path, help="with --corpus: keep every run's files and plan here")
     bench.set_defaults(handler=_run_bench)
     return parser
 
@@ -891,6 +898,9 @@ def _run_export(args: argparse.Namespace) -> int:
 
 
 def _run_bench(args: argparse.Namespace) -> int:
+    if args.corpus or args.only is not None or args.quick or args.timeout is not None or args.work_dir is not None:
+        from ocp.tools.corpus import run_corpus_command
+        return run_corpus_command(args, progress=_progress)
     if args.optimality:
         from ocp.tools.optimality import optimality_table, run_optimality
         if args.starts < 1 or args.jobs < 1:
