@@ -7,6 +7,7 @@ Cheap: the URDF checks take well under a second each; one solve of a 3-link chai
 from __future__ import annotations
 
 import math
+import time
 import tomllib
 from importlib import resources
 
@@ -174,10 +175,13 @@ def test_runner_verifies_a_three_link_chain_and_times_out(tmp_path):
     row, = run_corpus([_planar3_run()], timeout_s=300.0, work_dir=tmp_path, progress=lines.append)
     assert row["outcome"] == "verified" and row["exit_code"] == 0 and row["reason"] == ""
     assert row["duration_s"] > row["lower_bound_s"] > 0 and row["iterations"] > 0 and row["wall_s"] > 0
-    assert lines == [f"corpus: 1/1 done: planar3 90 deg: verified, {row['wall_s']:.1f} s"]
+    assert lines == [f"corpus: 1/1 done: planar3 90 deg: verified, wall {row['wall_s']:.1f} s, CPU {row['cpu_s']:.1f} s"]
+    assert 0 < row["cpu_s"] < 2 * row["wall_s"]
     assert (tmp_path / "planar3-90" / "plan" / "summary.json").is_file()
-    late, = run_corpus([_planar3_run()], timeout_s=0.2)
+    started = time.perf_counter()
+    late, = run_corpus([_planar3_run()], timeout_s=0.5)
     assert (late["outcome"], late["exit_code"]) == ("failed", None) and late["reason"].startswith("timeout")
+    assert time.perf_counter() - started < 5.0 and late["wall_s"] < 1.0
 
 
 def test_reason_of_a_refused_import_names_the_file_not_the_directory(tmp_path):
@@ -199,11 +203,11 @@ def test_reason_of_a_refused_import_names_the_file_not_the_directory(tmp_path):
 
 def test_report_files(tmp_path):
     rows = [{"group": "chains", "robot": "chain03", "joints": 2, "turn_deg": 90.0, "axis": "[1.000, 0.000, 0.000]",
-             "outcome": "verified", "exit_code": 0, "reason": "", "wall_s": 3.2, "duration_s": 1.5,
+             "outcome": "verified", "exit_code": 0, "reason": "", "wall_s": 3.2, "cpu_s": 3.0, "duration_s": 1.5,
              "lower_bound_s": 1.2, "gap": 0.25, "min_clearance_m": 0.012, "iterations": 40, "run": "chain03-90"},
             {"group": "quadrupeds", "robot": "a1", "joints": 12, "turn_deg": 180.0, "axis": "[0.000, 1.000, 0.000]",
              "outcome": "failed", "exit_code": 2, "reason": "a1.urdf: link[x].inertial.mass: must be > 0 kg (got 0.0)",
-             "wall_s": 2.0, "duration_s": None, "lower_bound_s": None, "gap": None, "min_clearance_m": None,
+             "wall_s": 2.0, "cpu_s": 1.9, "duration_s": None, "lower_bound_s": None, "gap": None, "min_clearance_m": None,
              "iterations": None, "run": "a1-180"}]
     assert success_line(rows) == "1 of 2 runs verified, 0 refused (structural), 1 failed"
     md, table = write_corpus(rows, tmp_path, "reorient bench --corpus", "on a test machine")

@@ -99,7 +99,7 @@ STRUCTURAL = re.compile(r"\bunreachable\b|\bin collision\b|\bcollid|\boverlap|\b
 a start shape in collision, limits that forbid the turn), as opposed to an input the planner
 should have taken (a valid URDF its importer refuses) or a crash."""
 
-CSV_COLUMNS = ("group", "robot", "joints", "turn_deg", "axis", "outcome", "exit_code", "reason", "wall_s",
+CSV_COLUMNS = ("group", "robot", "joints", "turn_deg", "axis", "outcome", "exit_code", "reason", "wall_s", "cpu_s",
                "duration_s", "lower_bound_s", "gap", "min_clearance_m", "iterations", "run")
 
 Vec3 = tuple[float, float, float]
@@ -356,8 +356,8 @@ def _solve_run(task: tuple[CorpusRun, float, tuple[tuple[str, str], ...], str | 
         if run.package_folder:
             root = package_robots_dir()
             if root is None:
-                code, stderr, wall = 2, f"example-robot-data is not installed here; {CORPUS_HINT}", 0.0
-                return {**row, **_outcome(code, stderr, None, timeout_s, wall, base)}
+                stderr = f"example-robot-data is not installed here; {CORPUS_HINT}"
+                return {**row, **_outcome(2, stderr, None, timeout_s, 0.0, base), "cpu_s": None}
             shutil.copytree(root / run.package_folder, base / run.package_folder)
         for rel, text in run.files:
             path = base / rel
@@ -367,29 +367,43 @@ def _solve_run(task: tuple[CorpusRun, float, tuple[tuple[str, str], ...], str | 
         env = dict(os.environ)
         env.update(dict(env_extra))
         command = [sys.executable, "-m", "ocp.cli", "solve", run.scenario, "--no-plots", "--out", str(out)]
+        code, wall, cpu = _run_solve(command, base, env, timeout_s)
+        stderr = (base / "stderr.txt").read_text(encoding="utf-8", errors="replace")
+        summary = None
+        if (out / "summary.json").is_file():
+            summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
+        return {**row, **_outcome(code, stderr, summary, timeout_s, wall, base), "cpu_s": cpu}
+    finally:
+        if not keep:
+            shutil.rmtree(base, ignore_errors=True)
+
+
+def _run_solve(command: list[str], cwd: Path, env: dict, timeout_s: float) -> tuple[int | None, float, float]:
+    """Run a solve with its output in ``cwd/stdout.txt`` and ``stderr.txt``; (exit code or None on a
+    timeout, wall s, CPU s). The CPU time (user + system, the solve and what it waited for, such as
+    the compiler) is the child's own resource usage (``os.wait4``), so it is exact wherever the task
+    runs, also beside other tasks in one Dask worker."""
+    with open(cwd / "stdout.txt", "w") as out, open(cwd / "stderr.txt", "w") as err:
         started = time.perf_counter()
-        proc = subprocess.Popen(command, cwd=base, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                                env=env, start_new_session=True)
+        proc = subprocess.Popen(command, cwd=cwd, stdout=out, stderr=err, env=env, start_new_session=True)
+        timed_out = False
         try:
-            stdout, stderr = proc.communicate(timeout=timeout_s)
-            code: int | None = proc.returncode
-        except subprocess.TimeoutExpired:
-            _stop(proc)
-            stdout, stderr = proc.communicate()
-            code = None
+            while True:
+                pid, status, usage = os.wait4(proc.pid, os.WNOHANG)
+                if pid:
+                    break
+                if time.perf_counter() - started > timeout_s:
+                    _stop(proc)
+                    pid, status, usage = os.wait4(proc.pid, 0)
+                    timed_out = True
+                    break
+                time.sleep(0.1)
         except BaseException:  # interrupted: the solve has a session of its own, so stop it too
             _stop(proc)
             raise
         wall = time.perf_counter() - started
-        if keep:
-            (base / "solve.log").write_text(stdout + stderr, encoding="utf-8")
-        summary = None
-        if (out / "summary.json").is_file():
-            summary = json.loads((out / "summary.json").read_text(encoding="utf-8"))
-        return {**row, **_outcome(code, stderr, summary, timeout_s, wall, base)}
-    finally:
-        if not keep:
-            shutil.rmtree(base, ignore_errors=True)
+    proc.returncode = os.waitstatus_to_exitcode(status)  # reaped here, not by Popen
+    return (None if timed_out else proc.returncode), wall, usage.ru_utime + usage.ru_stime
 
 
 def _stop(proc: subprocess.Popen) -> None:
@@ -453,7 +467,7 @@ def run_corpus(runs: Sequence[CorpusRun], jobs: int = 1, scheduler: str | None =
             return
         what = row["outcome"] + (f" ({row['reason']})" if row["reason"] else "")
         report(f"corpus: {item.done}/{item.total} done: {row['robot']} {row['turn_deg']:g} deg: {what}, "
-               f"{row['wall_s']:.1f} s")
+               f"wall {row['wall_s']:.1f} s, CPU {row['cpu_s'] or 0.0:.1f} s")
 
     results = run_tasks(_solve_run, tasks, jobs=jobs, scheduler=scheduler, progress=done)
     rows = []
@@ -464,6 +478,7 @@ def run_corpus(runs: Sequence[CorpusRun], jobs: int = 1, scheduler: str | None =
             rows.append({"group": run.group, "robot": run.robot, "joints": run.joints, "turn_deg": run.turn_deg,
                          "axis": "[" + ", ".join(f"{v:.3f}" for v in run.axis) + "]", "run": run.run_id,
                          "exit_code": None, "outcome": "failed", "reason": _one_line(value), "wall_s": None,
+                         "cpu_s": None,
                          "duration_s": None, "lower_bound_s": None, "gap": None, "min_clearance_m": None,
                          "iterations": None})
     return rows
@@ -490,8 +505,8 @@ def _fmt(value, digits: int = 3) -> str:
 
 
 def _table(rows: Sequence[dict]) -> str:
-    head = ("| robot | joints | turn | axis | outcome | exit | wall s | T s | lower bound s | gap | min clearance mm |\n"
-            "|---|---|---|---|---|---|---|---|---|---|---|\n")
+    head = ("| robot | joints | turn | axis | outcome | exit | wall s | CPU s | T s | lower bound s | gap | "
+            "min clearance mm |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n")
     body = ""
     for r in rows:
         gap = "-" if r["gap"] is None else f"{100.0 * r['gap']:.1f} %"
@@ -499,7 +514,7 @@ def _table(rows: Sequence[dict]) -> str:
         exit_code = "timeout" if r["exit_code"] is None else str(r["exit_code"])
         outcome = r["outcome"] if r["outcome"] == "verified" else f"**{r['outcome']}**"
         body += (f"| {r['robot']} | {r['joints']} | {r['turn_deg']:g} deg | {r['axis']} | {outcome} | {exit_code} | "
-                 f"{_fmt(r['wall_s'], 1)} | {_fmt(r['duration_s'])} | {_fmt(r['lower_bound_s'])} | {gap} | "
+                 f"{_fmt(r['wall_s'], 1)} | {_fmt(r['cpu_s'], 1)} | {_fmt(r['duration_s'])} | {_fmt(r['lower_bound_s'])} | {gap} | "
                  f"{clearance} |\n")
     return head + body
 
@@ -511,7 +526,8 @@ def corpus_markdown(rows: Sequence[dict], command: str, where: str, notes: Seque
     out = ["# Robot corpus", "",
            f"Generated by `{command}` {where}. Wall times are from this machine (2 cores shared with other work "
            "when measured): indicative only. Each run is `reorient solve SCENARIO --no-plots --out DIR` with the "
-           "defaults, timed from outside (what the user waits). See `ocp/tools/corpus.py` for the robots, turns and "
+           "defaults, timed from outside: *wall* is what the user waits, *CPU* the solve's own processor time (user + "
+           "system), which a loaded machine inflates less. See `ocp/tools/corpus.py` for the robots, turns and "
            "start shapes, and the outcome classes.", "",
            f"**{success_line(rows)}.** Target: every run verified, or refused before solving with a structural "
            "reason.", ""]
