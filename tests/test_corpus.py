@@ -9,6 +9,7 @@ from __future__ import annotations
 import math
 import time
 import tomllib
+import xml.etree.ElementTree as ET
 from importlib import resources
 
 import numpy as np
@@ -134,6 +135,9 @@ def test_public_robot_overrides_name_real_joints():
         overrides = read_overrides(path)
         names = {name for name, kind, _ in corpus_robots.urdf_joints(root / robot.folder / robot.urdf) if kind != "fixed"}
         assert set(overrides.joints) <= names and set(overrides.locked) <= names
+        links = {el.get("name") for el in ET.fromstring((root / robot.folder / robot.urdf).read_bytes()).findall("link")}
+        assert {name for pair in overrides.allowed_collisions for name in pair} <= links
+        assert bool(overrides.allowed_collisions) == (robot.srdf is not None or robot.name == "talos")
         free = names - set(overrides.locked)
         assert set(overrides.joints) == free  # every moving joint has its acceleration limit
         if robot.group == "humanoids":
