@@ -196,6 +196,9 @@ def test_reason_of_a_refused_import_names_the_file_not_the_directory(tmp_path):
     crash = corpus._outcome(1, "Traceback (most recent call last):\n  File ...\nKeyError: 'x'\n", None, 900.0, 1.0,
                             tmp_path)
     assert (crash["outcome"], crash["reason"]) == ("failed", "traceback: KeyError: 'x'")
+    late = corpus._outcome(None, "reorient solve: ...\n  mesh 259 iter   10  objective 3.1  infeasibility 2e-01  5.0 s\n",
+                           None, 900.0, 900.1, tmp_path)
+    assert late["reason"] == "timeout (no answer within 900 s); last: mesh 259 iter 10 objective 3.1 infeasibility 2e-01 5.0 s"
     summary = {"success": False, "message": "IPOPT converged", "duration": 2.0,
                "verification": {"reasons": ["attitude error 0.02 deg > 0.01 deg"], "min_clearance_m": 0.004},
                "params": {"bound": {"lower_bound_s": 1.5, "optimality_gap": 0.33}}, "iterations": 12}

@@ -315,8 +315,9 @@ def _one_line(text: str) -> str:
 
 
 def _reason(code: int | None, stderr: str, summary: dict | None, timeout_s: float) -> str:
-    if code is None:
-        return f"timeout (no answer within {timeout_s:g} s)"
+    if code is None:  # where it was: the solve's last progress line
+        last = next((line.strip() for line in reversed(stderr.splitlines()) if line.strip()), "")
+        return f"timeout (no answer within {timeout_s:g} s)" + (f"; last: {_one_line(last)}" if last else "")
     if code == 0:
         return ""
     lines = [line for line in stderr.splitlines() if line.strip()]
