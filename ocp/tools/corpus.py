@@ -533,15 +533,22 @@ def corpus_markdown(rows: Sequence[dict], command: str, where: str, notes: Seque
            f"**{success_line(rows)}.** Target: every run verified, or refused before solving with a structural "
            "reason.", ""]
     groups = [g for g in GROUPS if any(r["group"] == g for r in rows)]
-    composition = ", ".join(f"{sum(r['group'] == g for r in rows)} {g} runs" for g in groups)
-    out.append(f"{len(rows)} runs: {composition}" + (f"; public URDFs from example-robot-data {version}" if version and
-                                                     any(r['group'] in ('quadrupeds', 'humanoids') for r in rows)
-                                                     else "") + (f"; {elapsed_s / 60:.0f} min in all" if elapsed_s
-                                                                 else "") + ".")
-    out += [f"- {note}" for note in notes]
-    out.append("")
+    public = version and any(r["group"] in ("quadrupeds", "humanoids") for r in rows)
+    out.append(f"{len(rows)} runs" + (f", {elapsed_s / 60:.0f} min in all" if elapsed_s else "") +
+               (f"; public URDFs from example-robot-data {version}" if public else "") + ":")
     for group in groups:
-        out += [f"## {group.capitalize()}", "", _table([r for r in rows if r["group"] == group])]
+        mine = [r for r in rows if r["group"] == group]
+        robots = list(dict.fromkeys(r["robot"] for r in mine))
+        joints = sorted({r["joints"] for r in mine})
+        span = f"{joints[0]}" if len(joints) == 1 else f"{joints[0]}-{joints[-1]}"
+        turns = "/".join(f"{t:g}" for t in sorted({r["turn_deg"] for r in mine}))
+        out.append(f"- {group}: {', '.join(robots)} ({span} moving joints), turned {turns} deg: {len(mine)} runs")
+    out += [f"- {note}" for note in notes]
+    out += ["", "*T*: the plan's duration; *lower bound*, *gap*: the planner's bound where it computes one (`-`: "
+            "none); *min clearance*: the closest capsules along the verified plan (robots with capsules).", ""]
+    for group in groups:
+        mine = [r for r in rows if r["group"] == group]
+        out += [f"## {group.capitalize()}: {success_line(mine)}", "", _table(mine)]
     failed = [r for r in rows if r["outcome"] != "verified"]
     out += ["## Not verified", ""]
     if not failed:
@@ -550,8 +557,8 @@ def corpus_markdown(rows: Sequence[dict], command: str, where: str, notes: Seque
         exit_code = "timeout" if r["exit_code"] is None else f"exit {r['exit_code']}"
         out.append(f"- {r['outcome']}: `{r['robot']}` {r['turn_deg']:g} deg ({exit_code}): {r['reason']}")
     if failed:
-        out += ["", "By reason (paths and numbers left in; robots that share a cause share a row only when the "
-                "message is the same up to the robot's own names):", "", "| reason | runs |", "|---|---|"]
+        out += ["", "By cause (the reasons with file names, element names and numbers blurred):", "",
+                "| reason | runs |", "|---|---|"]
         by: dict[str, list[str]] = {}
         for r in failed:
             key = _reason_kind(r["reason"])
@@ -565,6 +572,7 @@ def _reason_kind(reason: str) -> str:
     """A reason with its file names, element names and numbers blurred, to group runs by cause."""
     text = re.sub(r"\S+\.(urdf|toml)", "FILE", reason)
     text = re.sub(r"\[[^\]]*\]", "[...]", text)
+    text = re.sub(r" iter .*", "", text)  # a timeout's last progress line: its stage only
     text = re.sub(r"-?\d+(\.\d+)?(e-?\d+)?", "#", text)
     return text[:160]
 
