@@ -105,7 +105,7 @@ def test_corpus_is_deterministic_for_a_seed():
 
 def test_quick_and_only_subsets():
     quick, notes = corpus_runs(0, quick=True)
-    assert [r.run_id for r in quick] == ["chain03-90", "chain04-90", "chain05-90", "tree0-90"] and not notes
+    assert [r.run_id for r in quick] == ["chain04-90", "chain05-90", "chain07-90", "tree4-90"] and not notes
     only, _ = corpus_runs(0, only="chain1*,tree2", package_root=None)
     assert sorted({r.robot for r in only}) == ["chain10", "chain11", "chain12", "tree2"]
 

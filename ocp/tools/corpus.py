@@ -83,8 +83,10 @@ DEFAULT_TIMEOUT_S = 900.0
 TURNS_DEG = (90.0, 180.0)
 CHAIN_LINKS = tuple(range(3, 13))
 TREES = 6
-QUICK_CHAINS = (3, 4, 5)
-QUICK_TREES = 1
+QUICK_CHAINS = (4, 5, 7)
+QUICK_TREES = (4,)
+"""``--quick``: a smoke run of the plumbing, not a measure. Three chains and a tree whose 90 deg turn
+verified in 1-3 minutes each in the baseline (chain03's times out), so that it ends in minutes."""
 START_CLEARANCE_M = 0.02
 START_PERTURBATION_RAD = 0.1
 CORPUS_HINT = "pip install 'reorient[corpus]'"
@@ -258,7 +260,7 @@ def corpus_runs(seed: int = DEFAULT_SEED, quick: bool = False, only: str | None 
     seed : int
         Seed of every draw (robots, axes, start shapes).
     quick : bool
-        A smoke subset: chains of :data:`QUICK_CHAINS` links and :data:`QUICK_TREES` tree(s),
+        A smoke subset: chains of :data:`QUICK_CHAINS` links and the trees :data:`QUICK_TREES`,
         90 deg only, no public robots.
     only : str, optional
         Keep robots whose name matches (:func:`_matches`).
@@ -272,7 +274,7 @@ def corpus_runs(seed: int = DEFAULT_SEED, quick: bool = False, only: str | None 
     for n in (QUICK_CHAINS if quick else CHAIN_LINKS):
         if _matches(f"chain{n:02d}", only):
             runs += _generated_runs(random_chain_urdf(n, seed), seed, turns)
-    for k in range(QUICK_TREES if quick else TREES):
+    for k in (QUICK_TREES if quick else range(TREES)):
         if _matches(f"tree{k}", only):
             runs += _generated_runs(random_tree_urdf(k, seed), seed, turns)
     if quick:
