@@ -15,7 +15,6 @@ from importlib import resources
 import numpy as np
 import pytest
 
-from ocp.errors import RobotFileError
 from ocp.tools import corpus, corpus_robots
 from ocp.tools.corpus import CORPUS_HINT, CorpusRun, classify, corpus_runs, run_corpus, success_line, write_corpus
 from ocp.tools.corpus_robots import random_chain_urdf, random_tree_urdf
@@ -55,10 +54,7 @@ def _ours(robot, tmp_path):
     return load_urdf(_write(robot, tmp_path))
 
 
-@pytest.mark.parametrize("robot", [pytest.param(r, marks=pytest.mark.xfail(
-    r.group == "trees" and int(r.name[4:]) in ZERO_MASS_TREES, raises=RobotFileError, strict=False,
-    reason='the importer refuses <mass value="0"/> frames (being fixed elsewhere)')) for r in _robots()],
-    ids=lambda r: r.name)
+@pytest.mark.parametrize("robot", _robots(), ids=lambda r: r.name)
 def test_generated_urdf_imports_as_stated(robot, tmp_path):
     from ocp.model.collision import clearances
 
