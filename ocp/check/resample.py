@@ -49,7 +49,7 @@ import numpy as np
 
 from ocp.model.robot import Robot
 from ocp.model.rotations import attitude_error_deg
-from ocp.plan.trajectory import Trajectory
+from ocp.plan.trajectory import Trajectory, TrajectoryView
 from ocp.check.simulate import JointMotion, simulate
 
 __all__ = ["LinearRateRows", "linear_rate_rows", "export_rows", "replay_attitude", "stepped_angles"]
@@ -58,7 +58,7 @@ AngleFunc = Callable[[np.ndarray], np.ndarray]
 
 
 @dataclass(frozen=True)
-class LinearRateRows:
+class LinearRateRows(TrajectoryView):
     """Rows consistent under linear rate interpolation, with their replayed attitude.
 
     Attributes
@@ -78,25 +78,10 @@ class LinearRateRows:
     time_scale: float
     max_angle_deviation: float
 
-    @property
-    def t(self) -> np.ndarray:
-        return self.trajectory.t
 
-    @property
-    def theta(self) -> np.ndarray:
-        return self.trajectory.theta
 
-    @property
-    def dtheta(self) -> np.ndarray:
-        return self.trajectory.dtheta
 
-    @property
-    def ddtheta(self) -> np.ndarray:
-        return self.trajectory.ddtheta
 
-    @property
-    def quaternion(self) -> np.ndarray:
-        return self.trajectory.quaternion
 
     def report(self, method_final_quaternion: np.ndarray | None = None) -> dict[str, float | str | int]:
         """What the export changed, for ``Result.params["export"]``.

@@ -45,7 +45,7 @@ import numpy as np
 
 from ocp.errors import InputError
 from ocp.model.rotations import normalize_quat, quat_conjugate, quat_multiply
-from ocp.plan.trajectory import Trajectory
+from ocp.plan.trajectory import Trajectory, TrajectoryView
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
 from ocp.transcription.nlp import NLP, Layout, dynamics_function, interval_function, scales, terminal_attitude, variable_bounds
 from ocp.problem import ReorientationProblem
@@ -118,7 +118,7 @@ class ReplanSettings:
 
 
 @dataclass(frozen=True)
-class PlanRows:
+class PlanRows(TrajectoryView):
     """A plan as the controller holds it: rows at its ticks, consistent under linear rates.
 
     Row ``k`` is at tick ``start + k``, time ``(start + k) / rate_hz``; between rows the rates
@@ -152,36 +152,6 @@ class PlanRows:
         """Rows from tick ``start`` on: ``quaternion`` (K, 4), ``theta, dtheta, ddtheta`` and ``torque`` (K, j)."""
         t = (int(start) + np.arange(len(theta))) / rate_hz
         return cls(int(start), float(rate_hz), Trajectory(t, quaternion, theta, dtheta, ddtheta, torque))
-
-    @property
-    def t(self) -> np.ndarray:
-        """Row times (K,), s."""
-        return self.trajectory.t
-
-    @property
-    def quaternion(self) -> np.ndarray:
-        """The plan's attitude (K, 4)."""
-        return self.trajectory.quaternion
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Joint angles (K, j), rad."""
-        return self.trajectory.theta
-
-    @property
-    def dtheta(self) -> np.ndarray:
-        """Joint rates (K, j), rad/s."""
-        return self.trajectory.dtheta
-
-    @property
-    def ddtheta(self) -> np.ndarray:
-        """Joint accelerations (K, j), rad/s^2."""
-        return self.trajectory.ddtheta
-
-    @property
-    def torque(self) -> np.ndarray | None:
-        """Feed-forward joint torques (K, j), N m, or None."""
-        return self.trajectory.torque
 
     @property
     def end(self) -> int:

@@ -9,7 +9,7 @@ import numpy as np
 
 from ocp.errors import InputError
 from ocp.model.robot import Robot
-from ocp.plan.trajectory import Trajectory
+from ocp.plan.trajectory import Trajectory, TrajectoryView
 from ocp.problem.declaration import ReorientationProblem
 from ocp.problem.limits import Limits
 
@@ -64,7 +64,7 @@ class Verification:
 
 
 @dataclass(frozen=True)
-class Result:
+class Result(TrajectoryView):
     """A joint trajectory from any method, sampled on an export grid, with its verification.
 
     Attributes
@@ -131,36 +131,6 @@ class Result:
         if self.trajectory.n_joints != self.robot.n_joints:
             raise InputError(f"has {self.trajectory.n_joints} joints but robot {self.robot.name} has "
                              f"{self.robot.n_joints}", field="trajectory")
-
-    @property
-    def t(self) -> np.ndarray:
-        """Sample times (N,), s."""
-        return self.trajectory.t
-
-    @property
-    def theta(self) -> np.ndarray:
-        """Joint angles (N, j), rad."""
-        return self.trajectory.theta
-
-    @property
-    def dtheta(self) -> np.ndarray:
-        """Joint rates (N, j), rad/s."""
-        return self.trajectory.dtheta
-
-    @property
-    def ddtheta(self) -> np.ndarray:
-        """Joint accelerations (N, j), rad/s^2."""
-        return self.trajectory.ddtheta
-
-    @property
-    def quaternion(self) -> np.ndarray:
-        """Attitude of link 1 (N, 4), scalar first."""
-        return self.trajectory.quaternion
-
-    @property
-    def torque(self) -> np.ndarray | None:
-        """Joint torques (N, j), N m, or None until computed."""
-        return self.trajectory.torque
 
     @property
     def duration(self) -> float:

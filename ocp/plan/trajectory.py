@@ -17,7 +17,7 @@ import numpy as np
 
 from ocp.errors import InputError
 
-__all__ = ["Trajectory"]
+__all__ = ["Trajectory", "TrajectoryView"]
 
 
 @dataclass(frozen=True)
@@ -119,3 +119,40 @@ class Trajectory:
         """``t, quaternion, theta, dtheta, ddtheta[, torque]`` side by side, (N, 5 + 3 j [+ j]): the CSV's rows."""
         parts = [self.t[:, None], self.quaternion, self.theta, self.dtheta, self.ddtheta]
         return np.hstack(parts + ([self.torque] if self.torque is not None else []))
+
+
+class TrajectoryView:
+    """The samples of an object that holds a :class:`Trajectory` as ``self.trajectory``, as read-only
+    attributes: a result, a controller's rows, a baseline's export rows read like the record they hold."""
+
+    trajectory: Trajectory
+
+    @property
+    def t(self) -> np.ndarray:
+        """Sample times (N,), s."""
+        return self.trajectory.t
+
+    @property
+    def quaternion(self) -> np.ndarray:
+        """Attitude of link 1 (N, 4), scalar first."""
+        return self.trajectory.quaternion
+
+    @property
+    def theta(self) -> np.ndarray:
+        """Joint angles (N, j), rad."""
+        return self.trajectory.theta
+
+    @property
+    def dtheta(self) -> np.ndarray:
+        """Joint rates (N, j), rad/s."""
+        return self.trajectory.dtheta
+
+    @property
+    def ddtheta(self) -> np.ndarray:
+        """Joint accelerations (N, j), rad/s^2."""
+        return self.trajectory.ddtheta
+
+    @property
+    def torque(self) -> np.ndarray | None:
+        """Joint torques (N, j), N m, or None."""
+        return self.trajectory.torque
