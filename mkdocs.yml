@@ -64,6 +64,17 @@ plugins:
 
 nav:
   - Home: index.md
+  - Getting started: getting-started.md
+  - Concepts: concepts.md
+  - Robots and URDF: robots.md
+  - Scenarios: scenarios.md
+  - Commands: commands.md
+  - Plan files and exports: plan-files.md
+  - On the robot: on-the-robot.md
+  - The thesis's methods: baselines.md
+  - Performance: performance.md
+  - How it works: how-it-works.md
+  - Python: python.md
   - API reference:
       - Overview: api/index.md
       - Problem and scenarios: api/problem.md
