@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, add_executor, check_out, floats, positive,
-                            print_summary, progress, rotate, standard_figures, write_exports)
+from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, ROBOT_HELP, Parser, add_executor, check_out, floats,
+                            positive, print_summary, progress, rotate, standard_figures, write_exports)
 from ocp.errors import InputError
 
 __all__ = ["add_parsers", "add_studies"]
@@ -28,7 +28,7 @@ def add_parsers(sub) -> None:
     base = sub.add_parser("baseline", help="run one of the thesis's methods")
     methods = base.add_subparsers(dest="method", required=True, parser_class=Parser)
     sin = methods.add_parser("sinusoid", help="repeated sinusoidal joint cycles (thesis section 2.2)")
-    sin.add_argument("--robot", default="planar3", help="built-in robot name or robot TOML file (default planar3)")
+    sin.add_argument("--robot", default="planar3", help=f"{ROBOT_HELP} (default planar3)")
     sin.add_argument("--amplitude", type=floats, help="amplitude(s) A_i in rad, one for all joints or one per joint "
                                                        "(default: searched, eq. 2.24)")
     sin.add_argument("--omega", type=positive, help="joint-1 frequency w_1 in rad/s (default: fastest the limits allow)")

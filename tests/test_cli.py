@@ -124,3 +124,48 @@ def test_the_planners_path_imports_no_scipy():
             "print(sorted({m.split('.')[0] for m in sys.modules if m.split('.')[0] in ('scipy', 'matplotlib')}))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip()
     assert out == "[]"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["track", "no-plan", "--perturb", "-5%", "--out", "x"], "must be a percentage in [0, 100), got '-5%'"),
+    (["study", "robustness", "--perturb", "-5", "--out", "x"], "must be a percentage in [0, 100), got '-5'"),
+    (["study", "robustness", "--cm-error", "-0.5%", "--out", "x"], "must be a percentage in [0, 100)"),
+])
+def test_negative_looking_values_reach_their_option(args, needle, capsys):
+    """``-5%`` is the option's value (refused by its type with the range), not an unknown option
+    (argparse alone says ``expected one argument``)."""
+    assert main(args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and needle in err and "expected one argument" not in err, err
+
+
+def test_a_negative_range_reaches_the_study(tmp_path, capsys):
+    assert main(["study", "delay", "--range", "-1,0", "--out", str(tmp_path / "o")]) == 2
+    assert "delays must be >= 0" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("cells", ["0", "3", "-2"])
+def test_bound_refuses_too_few_cells(cells, tmp_path, capsys):
+    # planar3-flip's certified bound does not apply: --cells used to pass unread, exit 0
+    assert main(["bound", "planar3-flip", "--cells", cells, "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--cells must be an integer >= 4" in err and f"got {cells}" in err, err
+    assert not (tmp_path / "o").exists()
+
+
+def _subcommands(parser, prefix=""):
+    import argparse
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield f"{prefix}{name}", sub
+                yield from _subcommands(sub, f"{prefix}{name} ")
+
+
+def test_every_robot_option_says_urdf_works():
+    from ocp.cli import build_parser
+    helps = {name: action.help for name, sub in _subcommands(build_parser()) for action in sub._actions
+             if "--robot" in action.option_strings}
+    assert {"solve", "gait", "bound", "smooth", "animate", "view", "export", "baseline sinusoid"} <= set(helps)
+    stale = {name: text for name, text in helps.items() if "URDF" not in text}
+    assert not stale, stale

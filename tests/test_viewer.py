@@ -165,6 +165,17 @@ def test_view_cli(plans, tmp_path):
     assert proc.returncode == 2 and len(proc.stderr.strip().splitlines()) == 1 and ".html" in proc.stderr
 
 
+@pytest.mark.parametrize("at", ["99", "-1", "1.2301", "nan"])
+def test_view_at_outside_the_plan_is_refused_with_the_range(plans, tmp_path, at, capsys):
+    from ocp.cli import main
+    code = main(["view", str(plans[0]), "--out", str(tmp_path / "v.html"), "--screenshot", str(tmp_path / "v.png"),
+                 "--at", at])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert f"--at {at} is outside the plan; give a time in [0, 1.23] s" in err
+    assert not (tmp_path / "v.html").exists()   # refused before anything is written
+
+
 @needs_browser
 def test_view_screenshot_at_a_time(plans, tmp_path):
     from PIL import Image

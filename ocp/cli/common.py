@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -16,11 +17,20 @@ from ocp.errors import InputError, PluginError
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
 
+ROBOT_HELP = "built-in robot name, robot TOML or URDF file"
+
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 
 
 class Parser(argparse.ArgumentParser):
-    """argparse that reports usage errors on one line, exit code 2."""
+    """argparse that reports usage errors on one line, exit code 2, and takes ``-5%``, ``-1,2`` or
+    ``-1e-3`` as an option's value (plain argparse takes only ``-5`` and ``-.5`` and reads the rest as an
+    unknown option: ``expected one argument``). No option of ours starts with a digit, so a dash and a
+    digit is always a value, which the option's type then accepts or refuses with its own range."""
+
+    def __init__(self, *args, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self._negative_number_matcher = re.compile(r"^-\.?\d")   # what argparse asks "a value, not an option?"
 
     def error(self, message: str) -> None:  # type: ignore[override]
         raise InputError(f"{message} (see '{self.prog} --help')")

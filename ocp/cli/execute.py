@@ -7,8 +7,8 @@ import sys
 import time
 from pathlib import Path
 
-from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_HELP, add_plant_options, check_out,
-                            positive, print_summary, progress, standard_figures, track_settings, write_exports)
+from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_HELP, ROBOT_HELP, add_plant_options,
+                            check_out, positive, print_summary, progress, standard_figures, track_settings, write_exports)
 from ocp.errors import InputError
 
 
@@ -16,7 +16,7 @@ def add_parsers(sub) -> None:
     """Register this module's commands on the ``reorient`` subparsers ``sub``."""
     smo = sub.add_parser("smooth", help="turn any joint trajectory into a smooth (jerk-limited, C2) verified one")
     smo.add_argument("trajectory", type=Path, help="input trajectory.csv (any method's)")
-    smo.add_argument("--robot", required=True, help="built-in robot name or robot TOML file")
+    smo.add_argument("--robot", required=True, help=ROBOT_HELP)
     smo.add_argument("--scenario", help="take target, start shape and limits from this scenario (built-in name or "
                                         "TOML file); default: from the file, keeping its own end attitude")
     smo.add_argument("--jerk-limit", type=positive, metavar="RAD_S3",

@@ -10,9 +10,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_CHOICES, INTERPOLATION_HELP, add_executor,
-                            check_out, curvature_map, floats, ipopt_options, objective_weights, percent, positive,
-                            print_summary, problem_from_args, progress, standard_figures, write_exports)
+from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_CHOICES, INTERPOLATION_HELP, ROBOT_HELP,
+                            add_executor, check_out, curvature_map, floats, ipopt_options, objective_weights, percent,
+                            positive, print_summary, problem_from_args, progress, standard_figures, write_exports)
 from ocp.errors import InputError, ReorientError
 
 
@@ -21,7 +21,7 @@ def add_parsers(sub) -> None:
     gait = sub.add_parser("gait", help="the fastest gait: the periodic joint loop that turns the body fastest "
                                        "about the scenario's turn axis")
     gait.add_argument("scenario", help="built-in scenario name or scenario TOML file (robot, limits, start shape, axis)")
-    gait.add_argument("--robot", help="use this robot instead of the scenario's (built-in name, TOML or URDF file)")
+    gait.add_argument("--robot", help=f"use this robot instead of the scenario's ({ROBOT_HELP})")
     gait.add_argument("--starts", type=int, default=6, metavar="K", help="seeded starts: ellipses and figure-eights "
                                                                         "both ways round (default 6)")
     gait.add_argument("--intervals", type=int, default=40, metavar="N", help="mesh intervals per cycle (default 40)")
@@ -38,7 +38,7 @@ def add_parsers(sub) -> None:
     bnd = sub.add_parser("bound", help="lower bounds on the minimum reorientation time: certified (two-joint robots "
                                        "whose attitude is one angle) and the gait estimate")
     bnd.add_argument("scenario", help="built-in scenario name or scenario TOML file")
-    bnd.add_argument("--robot", help="use this robot instead of the scenario's (built-in name, TOML or URDF file)")
+    bnd.add_argument("--robot", help=f"use this robot instead of the scenario's ({ROBOT_HELP})")
     bnd.add_argument("--cells", type=int, default=48, metavar="N",
                      help="grid cells per joint of the certified bound's linear program (default 48)")
     bnd.add_argument("--certified", action="store_true", help="require the certified bound (exit 2 where it does not "
@@ -51,7 +51,7 @@ def add_parsers(sub) -> None:
 
     sol = sub.add_parser("solve", help="plan an optimal reorientation (direct collocation + IPOPT)")
     sol.add_argument("scenario", help="built-in scenario name or scenario TOML file")
-    sol.add_argument("--robot", help="use this robot instead of the scenario's (built-in name or TOML file)")
+    sol.add_argument("--robot", help=f"use this robot instead of the scenario's ({ROBOT_HELP})")
     sol.add_argument("--objective", type=objective_weights, help="time | energy | acceleration | jerk, or weights "
                                                           "like time=1,energy=0.01")
     sol.add_argument("--duration", type=floats, metavar="S", help="fixed duration S, or bounds LO,HI (s)")
@@ -215,6 +215,8 @@ def _run_bound(args: argparse.Namespace) -> int:
     from ocp.solver.bound import certified_bound, check_certified_applies, curvature_grid, gait_estimate, joint_box
 
     started = time.perf_counter()
+    if args.cells < 4:   # checked before anything runs: the certified bound may not apply and never read it
+        raise InputError(f"--cells must be an integer >= 4 (got {args.cells}; default 48)")
     problem = problem_from_args(args)
     if args.out is not None:
         check_out(args.out, [])

@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ocp.cli.common import EXIT_OK, plan_output, positive, progress
+from ocp.cli.common import EXIT_OK, ROBOT_HELP, plan_output, positive, progress
 from ocp.errors import InputError
 
 
@@ -19,25 +19,26 @@ def add_parsers(sub) -> None:
     anim.add_argument("--view", choices=("top", "side", "iso"),
                       help="top (down the world z axis), side (along y) or iso (default: top for robots moving in x-y "
                            "planes, else iso)")
-    anim.add_argument("--robot", help="robot of the plan (default: the directory's robot.toml)")
+    anim.add_argument("--robot", help=f"robot of the plan, {ROBOT_HELP} (default: the directory's robot.toml)")
     anim.add_argument("--out", type=Path, help="movie file (default PLAN/animation.gif or .mp4)")
     anim.set_defaults(handler=_run_animate)
 
     view = sub.add_parser("view", help="one self-contained HTML page of a plan: 3D view, curves, summary (opens offline)")
     view.add_argument("plan", type=Path, help="plan directory (trajectory.csv, summary.json, robot.toml)")
-    view.add_argument("--robot", help="robot of the plan (default: the directory's robot.toml)")
+    view.add_argument("--robot", help=f"robot of the plan, {ROBOT_HELP} (default: the directory's robot.toml)")
     view.add_argument("--out", type=Path, help="page file (default PLAN/view.html)")
     view.add_argument("--screenshot", type=Path, metavar="PNG",
                       help="also take a 1280x900 screenshot of the page with headless Chromium")
-    view.add_argument("--at", type=float, metavar="S", help="time the screenshot shows, s (default 0; a browser opens "
-                                                           "the page at a time with PAGE.html#t=S)")
+    view.add_argument("--at", type=float, metavar="S", help="time the screenshot shows, s, from 0 to the plan's "
+                                                           "duration (default 0; a browser opens the page at a time "
+                                                           "with PAGE.html#t=S)")
     view.set_defaults(handler=_run_view)
 
     exp = sub.add_parser("export", help="write a plan directory for robot software (ROS JointTrajectory YAML, NPZ)")
     exp.add_argument("plan", type=Path, help="plan directory (trajectory.csv, summary.json, robot.toml)")
     exp.add_argument("--format", choices=("ros", "npz"), required=True,
                      help="ros: trajectory_msgs/JointTrajectory-shaped YAML; npz: the arrays with units in 'meta'")
-    exp.add_argument("--robot", help="robot of the plan (default: the directory's robot.toml)")
+    exp.add_argument("--robot", help=f"robot of the plan, {ROBOT_HELP} (default: the directory's robot.toml)")
     exp.add_argument("--out", type=Path, help="output file (default PLAN/joint_trajectory.yaml or PLAN/trajectory.npz)")
     exp.set_defaults(handler=_run_export)
 
@@ -69,6 +70,8 @@ def _run_view(args: argparse.Namespace) -> int:
     if args.at is not None and args.screenshot is None:
         raise InputError("--at goes with --screenshot (in a browser, open PAGE.html#t=S)")
     plan = Plan.read(args.plan, robot=args.robot)
+    if args.at is not None and not 0.0 <= args.at <= plan.duration:   # the page would show the nearest end
+        raise InputError(f"--at {args.at:g} is outside the plan; give a time in [0, {plan.duration:.4g}] s")
     path = write_viewer(plan, out)
     print(f"  wrote {path} ({path.stat().st_size / 1e6:.2f} MB, self-contained: open it in any browser)")
     if args.screenshot is not None:
