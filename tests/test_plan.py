@@ -62,6 +62,43 @@ def test_trajectory_refuses_bad_shapes_and_values_in_one_line(change, field):
     assert info.value.field == field and "\n" not in str(info.value)
 
 
+def _damaged_csv(tmp_path, change) -> Path:
+    """A written trajectory.csv with its fourth line (the third row) changed by ``change(values)``."""
+    write_result(tmp_path / "plan", sinusoid_result("planar3", 0.2))
+    path = tmp_path / "plan" / "trajectory.csv"
+    lines = path.read_text().splitlines()
+    lines[3] = ",".join(change(lines[3].split(",")))
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+@pytest.mark.parametrize("change, message", [
+    (lambda v: v[:10], "line 4 has 10 of the 13 values (no ddtheta_2, tau_1, tau_2): a truncated row? complete or "
+                       "delete it"),
+    (lambda v: v + ["1"], "line 4 has 14 values but the header names 13 columns; remove the extra values"),
+    (lambda v: v[:6] + ["nan"] + v[7:], "line 4, column theta_2: nan is not a finite number"),
+    (lambda v: v[:2] + ["inf"] + v[3:], "line 4, column qx: inf is not a finite number"),
+    (lambda v: v[:12] + ["2.x"], "line 4, column tau_2: '2.x' is not a number"),
+])
+def test_a_bad_csv_row_is_named_by_its_line_and_column(tmp_path, change, message, capsys):
+    from ocp.plan.io import read_trajectory
+    path = _damaged_csv(tmp_path, change)
+    with pytest.raises(ocp.InputError) as err:
+        read_trajectory(path)
+    assert str(err.value) == f"{path}: {message}" + ("; every value must be one" if "finite" in message else "")
+    assert "usecols" not in str(err.value)
+    assert main(["smooth", str(path), "--robot", "planar3", "--out", str(tmp_path / "o")]) == 2   # and in one line
+    assert capsys.readouterr().err.strip() == f"reorient: error: {err.value}"
+
+
+def test_a_csv_with_one_row_says_how_many_it_has(tmp_path):
+    from ocp.plan.io import read_trajectory
+    path = _damaged_csv(tmp_path, lambda v: v)
+    path.write_text("\n".join(path.read_text().splitlines()[:2]) + "\n\n")
+    with pytest.raises(ocp.InputError, match=r"needs at least 2 rows of 13 numbers after the header \(has 1\)"):
+        read_trajectory(path)
+
+
 def test_result_reads_through_its_trajectory():
     res = sinusoid_result("planar3", 0.4)
     assert res.t is res.trajectory.t and res.theta is res.trajectory.theta and res.torque is None

@@ -74,7 +74,8 @@ def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory
     """Read a ``trajectory.csv`` (schema 1 or 2) as a :class:`~ocp.plan.trajectory.Trajectory`, its time
     counted from the first row; ``torque`` is None for a schema 1 file (no ``tau`` columns).
 
-    Raises :class:`InputError` naming the file and the problem.
+    Raises :class:`InputError` naming the file and the problem; a bad row by its line (the header is
+    line 1) and what it lacks, a bad value by its line and column.
     """
     path = Path(path)
     if not path.is_file():
@@ -90,16 +91,59 @@ def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory
         raise InputError(f"has {j} joints but the robot has {n_joints}", source=str(path), field="header")
     try:
         data = np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
-    except ValueError as exc:
-        raise InputError(f"malformed row ({exc})", source=str(path)) from None
-    if data.shape[0] < 2 or data.shape[1] != len(header) or not np.all(np.isfinite(data)):
-        raise InputError(f"needs at least 2 rows of {len(header)} finite numbers", source=str(path))
+    except ValueError:
+        raise _bad_row(path, header) from None
+    if data.shape[1] != len(header):
+        raise _bad_row(path, header)
+    bad = np.argwhere(~np.isfinite(data))
+    if bad.size:
+        row, col = bad[0]
+        raise InputError(f"line {_line_of_row(path, int(row))}, column {header[col]}: {data[row, col]:g} is not a finite "
+                         "number; every value must be one", source=str(path))
+    if data.shape[0] < 2:
+        raise InputError(f"needs at least 2 rows of {len(header)} numbers after the header (has {data.shape[0]})",
+                         source=str(path))
     t = data[:, 0]
     if np.any(np.diff(t) <= 0):
         raise InputError("column t must be strictly increasing", source=str(path), field="t")
     return Trajectory(t=t - t[0], quaternion=data[:, 1:5], theta=data[:, 5:5 + j],
                       dtheta=data[:, 5 + j:5 + 2 * j], ddtheta=data[:, 5 + 2 * j:5 + 3 * j],
                       torque=data[:, 5 + 3 * j:5 + 4 * j] if with_torque else None)
+
+
+def _data_lines(path: Path):
+    """``(line number, text)`` of the rows after the header, blank lines skipped (as ``numpy.loadtxt`` does)."""
+    with path.open(encoding="utf-8") as fh:
+        for number, line in enumerate(fh, start=1):
+            if number > 1 and line.strip():
+                yield number, line.strip()
+
+
+def _line_of_row(path: Path, row: int) -> int:
+    """The file's line number of data row ``row`` (from 0)."""
+    for k, (number, _) in enumerate(_data_lines(path)):
+        if k == row:
+            return number
+    return row + 2
+
+
+def _bad_row(path: Path, header: list[str]) -> InputError:
+    """The first row that is not one number per header column, named by its line and what it lacks."""
+    for number, line in _data_lines(path):
+        values = line.split(",")
+        if len(values) < len(header):
+            missing = header[len(values):]
+            return InputError(f"line {number} has {len(values)} of the {len(header)} values (no "
+                              f"{', '.join(missing)}): a truncated row? complete or delete it", source=str(path))
+        if len(values) > len(header):
+            return InputError(f"line {number} has {len(values)} values but the header names {len(header)} columns; "
+                              "remove the extra values", source=str(path))
+        for name, value in zip(header, values):
+            try:
+                float(value)
+            except ValueError:
+                return InputError(f"line {number}, column {name}: {value.strip()!r} is not a number", source=str(path))
+    return InputError(f"every row needs {len(header)} numbers, one per header column", source=str(path))
 
 
 def _clean(value: Any) -> Any:
