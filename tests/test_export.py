@@ -104,6 +104,19 @@ def test_torques_become_efforts(plan_dir, tmp_path):
         assert json.loads(str(data["meta"]))["units"]["torque"] == "N m"
 
 
+def test_the_yaml_header_says_what_effort_holds(plan_dir, tmp_path):
+    plan = Plan.read(plan_dir)
+    text = export_plan(plan, "ros", tmp_path / "with.yaml").read_text()
+    efforts = [p["effort"] for p in yaml.safe_load(text)["points"]]
+    assert all(len(e) == plan.robot.n_joints for e in efforts)   # every point carries torques ...
+    units = text.splitlines()[1]
+    assert "effort N m (the plan's joint torques" in units and "empty" not in units   # ... and the header says so
+    without = Plan(plan.label, plan.summary, plan.trajectory.with_torque(None), plan.robot, None)
+    text = export_plan(without, "ros", tmp_path / "without.yaml").read_text()
+    assert all(p["effort"] == [] for p in yaml.safe_load(text)["points"])
+    assert "effort empty (the plan has no joint torques" in text.splitlines()[1]
+
+
 def run_cli(*args: str) -> subprocess.CompletedProcess:
     return subprocess.run([sys.executable, "-m", "ocp.cli", *args], capture_output=True, text=True, timeout=300)
 

@@ -99,7 +99,9 @@ def ros_yaml(plan: Plan) -> str:
     rate = export_rate_hz(plan)
     lines = [f"# trajectory_msgs/JointTrajectory: {plan.summary.get('method', plan.label)} on {plan.robot.name}, "
              f"{len(msg['points'])} points at {rate:g} Hz, {plan.duration:.6g} s",
-             "# positions rad, velocities rad/s, accelerations rad/s^2, effort N m (empty: no torques in the plan)",
+             "# positions rad, velocities rad/s, accelerations rad/s^2, "
+             + ("effort N m (the plan's joint torques: zero-momentum inverse dynamics, no gravity)"
+                if plan_torque(plan) is not None else "effort empty (the plan has no joint torques: a schema 1 file)"),
              "header:", "  stamp: {sec: 0, nanosec: 0}", '  frame_id: ""',
              "joint_names: [" + ", ".join(json.dumps(name) for name in msg["joint_names"]) + "]", "points:"]
     for point in msg["points"]:
