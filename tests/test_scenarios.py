@@ -73,6 +73,22 @@ def test_builtin_list():
                                    "spatial4-flip"]
 
 
+def test_scenarios_command_lists_every_builtin_with_its_description(capsys):
+    import tomllib
+
+    from ocp.cli import main
+    from ocp.problem.scenario import scenario_directory
+    assert main(["scenarios"]) == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert lines[0].split() == ["scenario", "robot", "description"]
+    listed = [line.split()[0] for line in lines[1:] if line.strip() and not line[0].isdigit()]
+    assert listed == builtin_scenarios()
+    for name, line in zip(listed, lines[1:]):
+        data = tomllib.loads((scenario_directory() / f"{name}.toml").read_text(encoding="utf-8"))
+        assert data["description"] and line.split(maxsplit=2) == [name, data["robot"], data["description"]]
+    assert lines[-1].startswith(f"{len(listed)} built-in scenarios, the files in {scenario_directory()}")
+
+
 @pytest.mark.parametrize("name", ["planar3-flip", "planar3-flip-limited", "spatial4-flip"])
 def test_builtin_files_cite_the_thesis(name):
     text = resources.files("ocp.scenarios").joinpath(f"{name}.toml").read_text(encoding="utf-8")

@@ -58,7 +58,8 @@ from ocp.model.robot import Robot, builtin_names, builtin_robots, load_robot, lo
 from ocp.model.rotations import quat_from_euler_xyz, quat_to_matrix
 from ocp.problem.limits import Pointing
 
-__all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "default_pointing"]
+__all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "scenario_catalogue", "scenario_directory",
+           "default_pointing"]
 
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
@@ -70,6 +71,25 @@ _DEFAULT_BODY = (0.0, 1.0, 0.0)
 def builtin_scenarios() -> list[str]:
     """Names of the scenarios shipped with the package."""
     return builtin_names("ocp.scenarios")
+
+
+def scenario_catalogue() -> list[tuple[str, str, str]]:
+    """``(name, robot, description)`` of every built-in scenario, by name, from the files' own keys.
+
+    Only the TOML text is read (no robot is loaded), so listing is instant; a file without a
+    ``description`` gets ``""``.
+    """
+    package = resources.files("ocp.scenarios")
+    rows = []
+    for name in builtin_scenarios():
+        data = tomllib.loads(package.joinpath(f"{name}.toml").read_text(encoding="utf-8"))
+        rows.append((name, str(data.get("robot", "")), str(data.get("description", ""))))
+    return rows
+
+
+def scenario_directory() -> Path:
+    """Where the built-in scenario files are (to copy one and edit it)."""
+    return Path(str(resources.files("ocp.scenarios")))
 
 
 def load_scenario(name_or_path: str | Path, max_acceleration: float | None = None) -> ReorientationProblem:
