@@ -171,3 +171,23 @@ def test_strobe_draws_a_tree_with_capsules(tmp_path):
         np.c_[ring, np.zeros(len(ring))], np.c_[ring, np.zeros(len(ring))],
         np.r_[caps[0][1][:2], 0.0], np.r_[caps[0][2][:2], 0.0])
     np.testing.assert_allclose(d, caps[0][3], rtol=1e-12)
+
+
+def test_strobe_start_pose_is_drawn_on_top_of_an_identical_end_pose():
+    """A closed joint loop from rest at zero attitude change ends in its start pose: the first frame
+    is drawn dashed above every other frame, so the last frame cannot hide it."""
+    robot = ocp.load_robot("planar3")
+    t = np.linspace(0.0, 1.0, 21)
+    theta = np.column_stack([np.sin(2 * np.pi * t), np.zeros_like(t)])   # out and back: the end pose is the start
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    fig = plots.strobe_figure(robot, t, q, theta, n_frames=5)
+    lines = {line.get_gid(): line for line in fig.axes[0].get_lines() if line.get_gid()}
+    first, last = [lines[f"frame {k} link 0"] for k in (0, 4)]
+    np.testing.assert_allclose(first.get_xydata(), last.get_xydata(), atol=1e-12)   # the same place ...
+    top = max(line.get_zorder() for gid, line in lines.items() if not gid.startswith("frame 0 "))
+    assert all(lines[f"frame 0 link {i}"].get_zorder() > top for i in range(robot.n_links))   # ... the start above
+    assert first.get_linestyle() == "--" and last.get_linestyle() == "-"
+    words = [text.get_text() for text in fig.axes[0].texts]
+    assert words == ["start = end"]
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert any(label.startswith("start, t = 0 s (dashed, on top)") for label in labels)

@@ -30,6 +30,7 @@ from ocp.check.simulate import eta_series
 from ocp.problem.limits import Pointing
 
 __all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
+           "strobe_figure",
            "plot_joint_path", "save_figure_set"]
 
 DPI = 120
@@ -398,8 +399,9 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
 
     At ``n_frames`` evenly spaced times (attitude slerped, joints interpolated between
     samples) every link is drawn by :func:`link_polylines`, lighter early and darker late;
-    the first and last frames are drawn thicker and opaque, and link 1 has its own colour so
-    that its rotation is visible. Joints are dots, the system CM a cross; links with capsules
+    the first and last frames are drawn thicker, opaque and outlined, the first one dashed and
+    on top of all (so that a motion ending where it started still shows its start pose), each
+    named at link 1's free end; link 1 has its own colour so that its rotation is visible. Joints are dots, the system CM a cross; links with capsules
     have their outlines shaded (each capsule's orthographic projection). A planar robot (all
     joint axes along z) is drawn in top view (x-y); otherwise in two panels, x-y and x-z.
 
@@ -420,6 +422,12 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
     -------
     Path
     """
+    return _save(strobe_figure(robot, t, quaternion, theta, n_frames, title), path)
+
+
+def strobe_figure(robot: Robot, t, quaternion, theta, n_frames: int = 10, title: str | None = None) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_strobe` (same arguments, no file); each frame's
+    link lines carry the gid ``frame K link I``."""
     t = _time(t)
     quaternion = _series(t, quaternion, "quaternion", 4)
     theta = _series(t, theta, "theta", robot.n_joints)
@@ -437,39 +445,59 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
     base_map = _faded(colormaps["Reds"])    # link 1
     body_map = _faded(colormaps["Blues"])   # the other links and the joints
     span = max(t[-1] - t[0], 1e-300)
+    last = len(times) - 1
+    # the first frame is drawn last, dashed: a motion that ends where it started (a turn in place,
+    # a closed joint loop) would otherwise hide its start pose under the last frame
+    order = list(range(1, last + 1)) + [0]
     for ax, (a, b, xlabel, ylabel) in zip(axes, views):
-        for k, (time, lines) in enumerate(zip(times, frames)):
-            edge = k in (0, len(times) - 1)
-            width, alpha, z = (2.6, 1.0, 3) if edge else (1.2, 0.6, 2)
+        for k in order:
+            time, lines = times[k], frames[k]
+            edge, start = k in (0, last), k == 0
+            width, alpha, z = ((2.0, 1.0, 4) if start else (2.6, 1.0, 3)) if edge else (1.2, 0.6, 2)
             level = (time - t[0]) / span
             for i, pts in enumerate(lines):
                 colour = (base_map if i == 0 else body_map)(level)
                 lw = width + (0.8 if i == 0 else 0.0)
                 outline = [patheffects.withStroke(linewidth=lw + 1.6, foreground="0.15")] if edge else None
-                ax.plot(pts[:, a], pts[:, b], "-", color=colour, linewidth=lw, alpha=alpha, zorder=z,
-                        solid_capstyle="round", path_effects=outline)
+                ax.plot(pts[:, a], pts[:, b], color=colour, linewidth=lw, alpha=alpha, zorder=z,
+                        linestyle=(0, (3.0, 1.6)) if start else "-", solid_capstyle="round", dash_capstyle="butt",
+                        path_effects=outline, gid=f"frame {k} link {i}")
             joints = joint_points[k]
             for i, p0, p1, radius in capsules[k]:  # the collision geometry, as its outline in this view
                 ring = stadium(p0[[a, b]], p1[[a, b]], radius)
                 colour = (base_map if i == 0 else body_map)(level)
                 ax.fill(ring[:, 0], ring[:, 1], color=colour, alpha=0.18 if edge else 0.06, linewidth=0, zorder=1)
                 if edge:
-                    ax.plot(ring[:, 0], ring[:, 1], "-", color=colour, linewidth=0.6, alpha=0.7, zorder=1)
-            ax.plot(joints[:, a], joints[:, b], "o", color=body_map(level), markersize=5 if edge else 3,
-                    markeredgecolor="k" if edge else "none", markeredgewidth=0.6, alpha=alpha, zorder=z + 1)
+                    ax.plot(ring[:, 0], ring[:, 1], "--" if start else "-", color=colour, linewidth=0.6, alpha=0.7,
+                            zorder=1)
+            ax.plot(joints[:, a], joints[:, b], "o", color="w" if start else body_map(level),
+                    markersize=5 if edge else 3, markeredgecolor="k" if edge else "none", markeredgewidth=0.6,
+                    alpha=alpha, zorder=z + 1)
+        tips = [frames[0][0][0][[a, b]], frames[last][0][0][[a, b]]]   # link 1's free end
+        reach = max(float(np.max(np.abs(np.vstack([np.vstack(f) for f in frames])[:, [a, b]]))), 1e-300)
+        same = np.linalg.norm(tips[0] - tips[1]) < 0.05 * reach
+        for tip, word in ([(tips[0], "start = end")] if same else list(zip(tips, ("start", "end")))):
+            away = tip / (np.linalg.norm(tip) or 1.0)   # outwards, away from the CM
+            ax.annotate(word, tip, xytext=(8 * away[0], 8 * away[1]), textcoords="offset points",
+                        ha="left" if away[0] >= 0 else "right", va="bottom" if away[1] > 0.5 else
+                        "top" if away[1] < -0.5 else "center", fontsize=8, color="0.15", zorder=6)
+            ax.update_datalim([tip + 0.25 * reach * away])   # room for the word inside the axes
         ax.plot(0.0, 0.0, "k+", markersize=10, zorder=5, label="system CM")
         first = ax is axes[0]
         if first:  # legend proxies, on the first panel only
             ax.plot([], [], "-", color=base_map(0.8), linewidth=3, label="link 1")
             ax.plot([], [], "-", color=body_map(0.8), linewidth=2, label="links 2..n, joints")
-            ax.plot([], [], "-", color="w", linewidth=2.6, label="first / last frame (outlined)",
-                    path_effects=[patheffects.withStroke(linewidth=4.2, foreground="0.15")])
+            ax.plot([], [], color=base_map(0.0), linewidth=2.8, linestyle=(0, (3.0, 1.6)), dash_capstyle="butt",
+                    label=f"start, t = {t[0]:.3g} s (dashed, on top)",
+                    path_effects=[patheffects.withStroke(linewidth=4.4, foreground="0.15")])
+            ax.plot([], [], "-", color=base_map(1.0), linewidth=3.4, label=f"end, t = {t[-1]:.3g} s (outlined)",
+                    path_effects=[patheffects.withStroke(linewidth=5.0, foreground="0.15")])
         ax.set_aspect("equal", adjustable="datalim")
         _finish(ax, xlabel, ylabel, legend=first)
     fig.colorbar(ScalarMappable(norm=Normalize(t[0], t[-1]), cmap=body_map), ax=list(axes),
                  label="time (s)", shrink=0.8)
     _title(fig, title or f"Stroboscopic view, {len(times)} frames over {t[-1] - t[0]:.3g} s")
-    return _save(fig, path)
+    return fig
 
 
 def _faded(cmap, lo: float = 0.3) -> ListedColormap:
