@@ -191,3 +191,27 @@ def test_strobe_start_pose_is_drawn_on_top_of_an_identical_end_pose():
     assert words == ["start = end"]
     labels = fig.axes[0].get_legend_handles_labels()[1]
     assert any(label.startswith("start, t = 0 s (dashed, on top)") for label in labels)
+
+
+def test_a_curve_under_a_later_one_is_found_and_only_that():
+    from ocp.viz.overlap import hidden_under, overlay
+    t = np.linspace(0.0, 8.0, 400)
+    replayed = np.column_stack([t, np.cos(t)])                       # the first 8 s of the next one
+    longer = np.column_stack([np.linspace(0.0, 18.0, 900), np.cos(np.linspace(0.0, 18.0, 900))])
+    crossing = np.column_stack([t, np.sin(t)])                       # crosses both, follows neither
+    near = np.column_stack([t, np.cos(t) + 0.1])                     # parallel, 5 % of the height away
+    assert hidden_under([replayed, crossing, near, longer]) == {0: 3}
+    assert hidden_under([longer, replayed]) == {}     # only 8 of its 18 s are under the shorter one
+    assert hidden_under([replayed, replayed + [0.0, 1e-3]]) == {0: 1}
+    styles = overlay([replayed, crossing, longer], ["gradient", "sinusoid", "adaptive"])
+    assert styles == [("gradient (wide, under adaptive)", 1, False), ("sinusoid", 0, False), ("adaptive", 0, True)]
+
+
+def test_eta_overlay_draws_a_hidden_curve_wide_and_says_so(tmp_path):
+    t = np.linspace(0.0, 8.0, 200)
+    styles = plots._overlay_styles([np.column_stack([t, np.cos(t)])] * 2, ["gradient", "adaptive"])
+    (label0, hidden), (label1, top) = styles
+    assert label0 == "gradient (wide, under adaptive)" and label1 == "adaptive"
+    assert hidden["linewidth"] > top["linewidth"] and "linestyle" not in hidden and top["linestyle"] != "-"
+    path = plots.plot_eta([("gradient", t, np.cos(t)), ("adaptive", t, np.cos(t))], tmp_path / "eta.png")
+    assert path.read_bytes().startswith(PNG)

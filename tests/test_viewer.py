@@ -154,6 +154,24 @@ def test_page_is_self_contained(plans, tmp_path):
     assert len(plan["frames"][0]["p"]) == 3  # one polyline per link
 
 
+def _page_data(page: str) -> dict:
+    return json.loads(re.search(r'<script id="reorient-data" type="application/json">(.*?)</script>', page, re.S)
+                      .group(1))
+
+
+def test_comparison_page_draws_a_hidden_curve_wide_under_a_dashed_one(plans):
+    """Two methods with the same motion (the adaptive method replays the gradient method's): the first
+    one's error curve would lie exactly under the second's, so it is drawn wide, and says so."""
+    same = [Plan.read(plans[0], label=name) for name in ("gradient", "other", "adaptive")]
+    other = Plan.read(plans[1], label="other")
+    data = _page_data(comparison_html([same[0], other, same[2]], "three", ["method"], [["gradient"]]))
+    curves = [p["curve"] for p in data["plans"]]
+    assert curves[0]["label"] == "gradient (wide, under adaptive)" and curves[0]["width"] > curves[2]["width"]
+    assert curves[0]["alpha"] < 1 and not curves[0]["dashed"]
+    assert curves[1] == {"label": "other", "width": 1.4, "alpha": 1.0, "dashed": False}   # apart: unchanged
+    assert curves[2]["label"] == "adaptive" and curves[2]["dashed"]
+
+
 def test_view_cli(plans, tmp_path):
     out = tmp_path / "page.html"
     proc = subprocess.run([sys.executable, "-m", "ocp.cli", "view", str(plans[0]), "--out", str(out)],

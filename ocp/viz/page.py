@@ -24,6 +24,7 @@ import numpy as np
 from ocp.model.geometry import is_planar
 from ocp.plan.plan import Plan
 from ocp.viz.frames import frame_geometry, frame_times, resimulate, trail_axis
+from ocp.viz.overlap import overlay
 from ocp.model.rotations import quat_to_matrix
 
 __all__ = ["PAGE_FPS", "MAX_FRAMES", "THREE_VERSION", "plan_data", "summary_rows", "viewer_html", "write_viewer",
@@ -193,11 +194,22 @@ def _json_script(data: Any) -> str:
     return text.replace("<", "\\u003c").replace(">", "\\u003e").replace("&", "\\u0026")
 
 
+def _curve_styles(plans: list[dict]) -> None:
+    """Each plan's ``curve``: how its attitude error is drawn among the others' (:func:`ocp.viz.overlap.overlay`:
+    a curve under a later one wide, with a legend note, the one on top dashed)."""
+    curves = [np.column_stack([p["t"], p["error"]]) for p in plans]
+    errors = np.concatenate([p["error"] for p in plans])
+    extent = (max(p["duration"] for p in plans), float(np.ptp(errors)) if errors.size else 1.0)
+    for p, (label, depth, dashed) in zip(plans, overlay(curves, [p["label"] for p in plans], extent)):
+        p["curve"] = {"label": label, "width": 1.4 + 2.2 * depth, "alpha": 0.55 if depth else 1.0, "dashed": dashed}
+
+
 def viewer_html(plans: Sequence[Plan], title: str, subtitle: str = "", tables_html: str = "",
                 mode: str | None = None, fps: float = PAGE_FPS) -> str:
     """The page's HTML: one plan (3D view, curves and summary) or several side by side (``mode="compare"``)."""
     mode = mode or ("single" if len(plans) == 1 else "compare")
     data = {"plans": [plan_data(p, fps=fps) for p in plans]}
+    _curve_styles(data["plans"])
     panels = "".join(
         f'<div class="panel"><div class="panel-title">{html.escape(p.label)}: {p.duration:.3f} s, '
         f'{"verified" if p.summary.get("success") else "not verified"}</div>'

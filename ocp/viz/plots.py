@@ -28,6 +28,7 @@ from ocp.plan.result import Result
 from ocp.problem.limits import Limits
 from ocp.check.simulate import eta_series
 from ocp.problem.limits import Pointing
+from ocp.viz.overlap import overlay
 
 __all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
            "strobe_figure",
@@ -161,6 +162,25 @@ def _title(ax_or_fig, title: str | None) -> None:
         ax_or_fig.suptitle(title) if isinstance(ax_or_fig, Figure) else ax_or_fig.set_title(title)
 
 
+_DASHED = (0, (4.0, 2.5))
+
+
+def _overlay_styles(curves: Sequence[np.ndarray], labels: Sequence[str],
+                    extent: Sequence[float] | None = None) -> list[tuple[str, dict]]:
+    """``(label, line keywords)`` per overlaid curve: one that a later curve would hide
+    (:func:`ocp.viz.overlap.hidden_under`) is drawn wide and says so in its label, the one on top
+    dashed, so that both show where they coincide."""
+    styles = []
+    for label, depth, dashed in overlay(curves, labels, extent):
+        style: dict = {"linewidth": 1.5 + 2.2 * depth}
+        if depth:
+            style.update(alpha=0.55, solid_capstyle="butt")
+        if dashed:
+            style.update(linestyle=_DASHED)
+        styles.append((label, style))
+    return styles
+
+
 # --------------------------------------------------------------------------------------------
 # time series
 # --------------------------------------------------------------------------------------------
@@ -184,10 +204,12 @@ def plot_eta(series: EtaSeries, path: str | Path, title: str | None = None) -> P
         raise InputError("plot_eta needs at least one (label, t, eta) series")
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
+    curves = []
     for label, t, eta in series:
         t = _time(t)
-        eta = _series(t, eta, f"eta of {label!r}", 1)[:, 0]
-        ax.plot(t, eta, label=label)
+        curves.append(np.column_stack([t, _series(t, eta, f"eta of {label!r}", 1)[:, 0]]))
+    for curve, (label, style) in zip(curves, _overlay_styles(curves, [s[0] for s in series])):
+        ax.plot(curve[:, 0], curve[:, 1], label=label, **style)
     _finish(ax, "time (s)", r"$\eta$ (-)", legend=len(series) > 1 or bool(series[0][0]))
     _title(ax, title or r"Potential $\eta$")
     return _save(fig, path)
@@ -336,7 +358,8 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
     ----------
     series : sequence of (str, ndarray (N, 2))
         ``(label, theta)`` per method, joint angles in rad. Each path's start is a dot, its
-        end a cross.
+        end a cross; a "path" that stays in one place (a shape) is one dot. A path that another
+        drawn after it would hide is drawn wide under it, the other dashed (the legend says so).
     path : str or Path
     title : str, optional
     curvature : (theta1 (P,), theta2 (Q,), F (P, Q)), optional
@@ -344,7 +367,8 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
         heat map behind the paths (red turns the body positively about the axis for a
         counter-clockwise loop, blue negatively): loops enclose where it is strongest.
     region : (theta1 (P,), theta2 (Q,), w (P, Q)), optional
-        A winding-number field (the certified bound's optimal one) drawn as a dashed contour.
+        A winding-number field (the certified bound's optimal one) drawn as a dashed contour at half
+        its largest value: where the bound's optimal loop runs (in the legend).
 
     Returns
     -------
@@ -365,15 +389,27 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
         level = 0.5 * float(np.max(np.abs(w))) if np.any(w) else 0.5
         ax.contour(np.degrees(r1), np.degrees(r2), np.abs(np.asarray(w)).T, levels=[level], colors="k",
                    linestyles="--", linewidths=1.0)
-    for (label, theta), colour in zip(series, _colours(len(series))):
+        ax.plot([], [], color="k", linestyle="--", linewidth=1.0, label="certified bound's optimal loop")
+    paths = []
+    for label, theta in series:
         theta = np.degrees(np.asarray(theta, float))
         if theta.ndim != 2 or theta.shape[1] != 2:
             raise InputError(f"joint path {label!r} must have shape (N, 2) (got {theta.shape}); "
                              "the theta1-theta2 plane needs a 2-joint robot")
+        paths.append(theta)
+    box = np.ptp(np.vstack(paths), axis=0)
+    styles = _overlay_styles(paths, [s[0] for s in series], extent=[box.max()] * 2)   # equal aspect
+    for (name, _), theta, (label, style), colour in zip(series, paths, styles, _colours(len(series))):
+        if not np.any(np.ptp(theta, axis=0)):   # a shape, not a path: one marker, as the legend shows it
+            ax.plot(*theta[0], "o", color=colour, markersize=8, markeredgecolor="k", label=name)
+            continue
         ax.plot(theta[:, 0], theta[:, 1], color="k" if curvature is not None and len(series) == 1 else colour,
-                label=label)
+                label=label, **style)
         ax.plot(*theta[0], "o", color=colour)
         ax.plot(*theta[-1], "x", color=colour, markersize=8)
+    if any(np.any(np.ptp(theta, axis=0)) for theta in paths):
+        ax.plot([], [], "o", color="0.4", label="start")
+        ax.plot([], [], "x", color="0.4", markersize=8, label="end")
     ax.set_aspect("equal", adjustable="datalim")
     _finish(ax, r"$\theta_1$ (deg)", r"$\theta_2$ (deg)")
     _title(ax, title or "Joint paths")

@@ -238,7 +238,7 @@ class Plot {
     host.appendChild(this.canvas);
     this.title = title;
     this.t = t;
-    this.series = series; // [{name, values, colour, dashed}]
+    this.series = series; // [{name, values, colour, dashed, width, alpha}]
     this.limits = options.limits || [];
     this.tEnd = options.tEnd || t[t.length - 1];
     let lo = Infinity, hi = -Infinity;
@@ -278,12 +278,15 @@ class Plot {
     let legend = left + g.measureText(this.title).width + 16; // the legend follows the title, above the box
     for (const s of this.series) {
       g.strokeStyle = s.colour;
-      g.lineWidth = 1.4;
+      g.lineWidth = s.width || 1.4;
+      g.globalAlpha = s.alpha === undefined ? 1 : s.alpha;
+      g.lineCap = "butt";
       g.setLineDash(s.dashed ? [5, 3] : []);
       g.beginPath();
       s.values.forEach((v, i) => { const px = x(s.t ? s.t[i] : this.t[i]); if (i) g.lineTo(px, y(v)); else g.moveTo(px, y(v)); });
       g.stroke();
       g.setLineDash([]);
+      g.globalAlpha = 1;
       g.fillStyle = s.colour;
       g.fillText(s.name, legend, 12);
       legend += g.measureText(s.name).width + 12;
@@ -318,7 +321,9 @@ function buildPlots(host, plans, tEnd) {
     plots.push(new Plot(host, "attitude: Euler XYZ (deg)", p.t, euler, { tEnd }));
     plots.push(new Plot(host, "attitude error to the target (deg)", p.t, [{ name: "error", values: p.error, colour: "#000" }], { tEnd }));
   } else {
-    const errs = plans.map((p, i) => ({ name: p.label, values: p.error, t: p.t, colour: SERIES[i % 10] }));
+    // a curve that a later one would hide is wide, with a note, the one on top dashed (page.py's curve)
+    const errs = plans.map((p, i) => ({ name: p.curve.label, values: p.error, t: p.t, colour: SERIES[i % 10],
+                                         dashed: p.curve.dashed, width: p.curve.width, alpha: p.curve.alpha }));
     plots.push(new Plot(host, "attitude error to the target (deg), every method", plans[0].t, errs, { tEnd }));
   }
   return plots;
