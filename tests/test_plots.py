@@ -215,3 +215,21 @@ def test_eta_overlay_draws_a_hidden_curve_wide_and_says_so(tmp_path):
     assert hidden["linewidth"] > top["linewidth"] and "linestyle" not in hidden and top["linestyle"] != "-"
     path = plots.plot_eta([("gradient", t, np.cos(t)), ("adaptive", t, np.cos(t))], tmp_path / "eta.png")
     assert path.read_bytes().startswith(PNG)
+
+
+def test_joint_path_legend_shows_only_what_is_drawn():
+    """bound.png with the certified bound alone: the start shape is one dot (its legend entry a dot, not a
+    line that appears nowhere), and the bound's dashed contour has its own entry."""
+    grid = np.linspace(-1.0, 1.0, 9)
+    w = (np.abs(grid)[:, None] < 0.5) & (np.abs(grid)[None, :] < 0.5)
+    curvature = (grid, grid, np.outer(grid, grid))
+    fig = plots.joint_path_figure([("start shape", np.zeros((2, 2)))], curvature=curvature,
+                                  region=(grid, grid, w.astype(float)))
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    assert labels == ["certified bound's optimal loop", "start shape"]
+    assert handles[0].get_linestyle() == "--"
+    assert handles[1].get_linestyle() == "None" and handles[1].get_marker() == "o"
+    # a path: its line, and the meaning of its start dot and end cross
+    loop = np.column_stack([np.cos(grid), np.sin(grid)])
+    labels = plots.joint_path_figure([("gait", loop)]).axes[0].get_legend_handles_labels()[1]
+    assert labels == ["gait", "start", "end"]

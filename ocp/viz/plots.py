@@ -31,7 +31,7 @@ from ocp.problem.limits import Pointing
 from ocp.viz.overlap import overlay
 
 __all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
-           "strobe_figure",
+           "strobe_figure", "joint_path_figure",
            "plot_joint_path", "save_figure_set"]
 
 DPI = 120
@@ -374,6 +374,13 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
     -------
     Path
     """
+    return _save(joint_path_figure(series, title, curvature, region), path)
+
+
+def joint_path_figure(series: PathSeries, title: str | None = None,
+                      curvature: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                      region: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_joint_path` (same arguments, no file)."""
     if not series:
         raise InputError("plot_joint_path needs at least one (label, theta) series")
     fig = Figure(figsize=(6.2 if curvature is not None else 5.5, 5.5), layout="constrained")
@@ -413,7 +420,8 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
     ax.set_aspect("equal", adjustable="datalim")
     _finish(ax, r"$\theta_1$ (deg)", r"$\theta_2$ (deg)")
     _title(ax, title or "Joint paths")
-    return _save(fig, path)
+    fig.draw_without_rendering()   # the equal aspect widens the limits as it draws: lay out again with their ticks
+    return fig
 
 
 # --------------------------------------------------------------------------------------------
