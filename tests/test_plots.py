@@ -233,3 +233,23 @@ def test_joint_path_legend_shows_only_what_is_drawn():
     loop = np.column_stack([np.cos(grid), np.sin(grid)])
     labels = plots.joint_path_figure([("gait", loop)]).axes[0].get_legend_handles_labels()[1]
     assert labels == ["gait", "start", "end"]
+
+
+def _robustness(times: np.ndarray, loops=("open loop",)):
+    from ocp.tools.studies import Robustness
+    rng = np.random.default_rng(1)
+    n = 12
+    settings = {"relative_error": 0.05, "cm_error": 0.05, "delay_s": 0.0, "noise_deg": 0.0, "replan_hz": 10.0,
+                "samples": n, "seed": 0}
+    return Robustness(scenario="planar3-flip", errors={loop: np.exp(rng.normal(0.0, 1.0, n)) for loop in loops},
+                      replan_median_s=np.full(n, np.nan), replan_max_s=np.full(n, np.nan), replans=np.zeros(n, int),
+                      failed=np.zeros(n, int), best_effort=np.zeros(n, int), replan_times_s=times,
+                      factors=np.ones((n, 3, 5)), settings=settings, plan={})
+
+
+def test_robustness_figure_has_no_blank_panel(tmp_path):
+    fig = plots.robustness_figure(_robustness(np.zeros(0)))
+    assert len(fig.axes) == 1 and "open loop only (no re-plans)" in fig.axes[0].get_title()
+    closed = plots.robustness_figure(_robustness(np.full(40, 0.05), loops=("open loop", "closed loop")))
+    assert len(closed.axes) == 2 and closed.axes[1].get_xlabel() == "re-plan time (ms)"
+    assert plots.plot_robustness(_robustness(np.zeros(0)), tmp_path / "r.png").read_bytes().startswith(PNG)

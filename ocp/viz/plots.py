@@ -31,7 +31,7 @@ from ocp.problem.limits import Pointing
 from ocp.viz.overlap import overlay
 
 __all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
-           "strobe_figure", "joint_path_figure",
+           "strobe_figure", "joint_path_figure", "plot_robustness", "robustness_figure",
            "plot_joint_path", "save_figure_set"]
 
 DPI = 120
@@ -812,11 +812,21 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
 
 def plot_robustness(study, path: str | Path) -> Path:
     """Final attitude errors open against closed loop (:class:`ocp.tools.studies.Robustness`): box and strip
-    plot on a log scale, and the closed loop's re-plan times."""
-    png_path = Path(path)
+    plot on a log scale, and beside it the closed loop's re-plan times (an open-loop study has none: one
+    panel, and its title says so)."""
+    return _save(robustness_figure(study), path)
+
+
+def robustness_figure(study) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_robustness` (no file)."""
     loops = list(study.errors)
-    fig = Figure(figsize=(9, 4.5), layout="constrained")
-    ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    times = study.replan_times_s
+    if times.size:
+        fig = Figure(figsize=(9, 4.5), layout="constrained")
+        ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    else:
+        fig = Figure(figsize=(3.0 + 1.6 * len(loops), 4.5), layout="constrained")
+        ax, bx = fig.add_subplot(), None
     data = [np.maximum(study.errors[loop], 1e-6) for loop in loops]
     ax.boxplot(data, positions=range(1, len(loops) + 1), widths=0.5, showfliers=False)
     jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
@@ -825,15 +835,20 @@ def plot_robustness(study, path: str | Path) -> Path:
         ax.annotate(f"median {np.median(values):.3g}\np90 {np.percentile(values, 90):.3g}", (k + 0.28, np.median(values)),
                     fontsize=8, va="center")
     ax.set_xticks(range(1, len(loops) + 1), loops)
+    if len(loops) == 1:
+        ax.set_xlim(0.4, 1.9)   # one box: not across the whole panel, and room for its note
     ax.set_yscale("log")
     ax.set_ylabel("final attitude error (deg)")
     st = study.settings
-    ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM {100 * st['cm_error']:g} % "
-                 f"of link size; delay {1000 * st['delay_s']:g} ms, noise {st['noise_deg']:g} deg; "
-                 f"{st['samples']} samples", fontsize=9)
-    ax.grid(True, alpha=0.3, axis="y")
-    times = study.replan_times_s
     if times.size:
+        ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM "
+                     f"{100 * st['cm_error']:g} % of link size; delay {1000 * st['delay_s']:g} ms, noise "
+                     f"{st['noise_deg']:g} deg; {st['samples']} samples", fontsize=9)
+    else:
+        ax.set_title(f"{study.scenario}, open loop only (no re-plans):\n\u00b1{100 * st['relative_error']:g} % "
+                     f"mass/inertia, CM {100 * st['cm_error']:g} % of link size; {st['samples']} samples", fontsize=9)
+    ax.grid(True, alpha=0.3, axis="y")
+    if bx is not None:
         bx.hist(1000 * times, bins=30, color="C1", alpha=0.8)
         bx.axvline(1000 * np.median(times), color="k", linewidth=1.0, label=f"median {1000 * np.median(times):.0f} ms")
         if st["replan_hz"] > 0:
@@ -842,7 +857,4 @@ def plot_robustness(study, path: str | Path) -> Path:
         bx.set_xlabel("re-plan time (ms)")
         bx.set_ylabel("re-plans")
         bx.legend(fontsize=8)
-    else:
-        bx.text(0.5, 0.5, "open loop only", ha="center", va="center", transform=bx.transAxes)
-        bx.set_axis_off()
-    return _save(fig, png_path)
+    return fig
