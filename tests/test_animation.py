@@ -193,3 +193,31 @@ def test_animate_cli(planar_dir, tmp_path, capsys):
         lines = capsys.readouterr().err.strip().splitlines()
         assert len(lines) == 1 and needle in lines[0], lines
     assert (planar_dir / "trajectory.csv").read_text().startswith("t,qw")
+
+
+@pytest.mark.parametrize("value, nice", [(0.13, 0.1), (0.26, 0.2), (0.7, 0.5), (1.0, 1.0), (0.0049, 0.002), (37.0, 20.0)])
+def test_nice_length(value, nice):
+    assert animation.nice_length(value) == pytest.approx(nice)
+
+
+@pytest.mark.parametrize("which", ["planar", "spatial"])
+def test_main_view_has_a_scale_and_visible_axes(planar_dir, spatial_dir, which):
+    """The main view has no ticks: a scale bar of a round length (in the screen's metres, which the
+    orthographic view keeps) and a grid at a round spacing give the robot's size; the body's axes are
+    outlined dark, so that the red x axis stays visible along the red reference body."""
+    from matplotlib import patheffects
+    plan = Plan.read(planar_dir if which == "planar" else spatial_dir)
+    times = frame_times(plan.duration, 10.0)
+    scene = AnimationScene(plan, resimulate(plan, times), AnimationSettings(fps=10.0, **SMALL))
+    width = np.ptp(scene.ax.get_xlim())
+    bar = scene.scale_bar.get_xydata()
+    assert np.ptp(bar[:, 0]) == pytest.approx(scene.scale_m, rel=1e-12) and np.ptp(bar[:, 1]) == 0
+    mantissa = scene.scale_m / 10 ** np.floor(np.log10(scene.scale_m))
+    assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-9 and 0.15 * width <= scene.scale_m <= 0.3 * width
+    assert scene.grid_m <= scene.scale_m
+    labels = [t.get_text() for t in scene.ax.texts]
+    assert animation._metres(scene.scale_m) in labels
+    assert any(f"grid every {animation._metres(scene.grid_m)}" in t.get_text() for t in scene.figure.texts)
+    for line in scene.axis_lines:
+        strokes = [e for e in line.get_path_effects() if isinstance(e, patheffects.Stroke)]
+        assert [e._gc["foreground"] for e in strokes] == ["white", "black"]

@@ -3,7 +3,8 @@
 Each frame draws, in an orthographic view (``top`` looks down the world z axis, ``side`` along
 y, ``iso`` from azimuth -60 deg and elevation 30 deg), the links (their capsules when the robot
 has them, else the segments of :func:`ocp.model.geometry.link_polylines`; the reference body in
-red) and the reference body's axes; beside them an attitude dial (the reference body's axis most
+red) and the reference body's axes (outlined dark in white, so that the red x axis shows along
+the red body), over a faint world grid at a round spacing with a scale bar; beside them an attitude dial (the reference body's axis most
 across the turn, as a unit vector in the same view, with its trail so far and the target's
 direction dashed); in the frame the time, the attitude error to the target and one bar per joint
 with its rate over its speed limit.
@@ -34,7 +35,7 @@ from ocp.plan.plan import Plan
 from ocp.viz.frames import FrameGeometry, Motion, frame_geometry, frame_times, resimulate, trail_axis
 
 __all__ = ["VIEWS", "AnimationSettings", "AnimationScene", "AnimationReport", "view_basis", "gif_durations_ms",
-           "find_ffmpeg", "animate_plan", "default_view"]
+           "find_ffmpeg", "animate_plan", "default_view", "nice_length"]
 
 View = Literal["top", "side", "iso"]
 VIEWS: tuple[str, ...] = ("top", "side", "iso")
@@ -97,6 +98,21 @@ def gif_durations_ms(n_frames: int, fps: float) -> list[int]:
     return [int(10 * d) for d in np.diff(edges)]
 
 
+def nice_length(at_most: float) -> float:
+    """The largest 1, 2 or 5 times a power of ten that is at most ``at_most`` (> 0)."""
+    power = 10.0 ** np.floor(np.log10(at_most))
+    return float(max(m * power for m in (1.0, 2.0, 5.0) if m * power <= at_most * (1 + 1e-12)))
+
+
+def _metres(length: float) -> str:
+    """``0.05 m``, ``20 cm`` style: metres from 1 m, centimetres from 1 cm, else millimetres."""
+    if length >= 1.0:
+        return f"{length:g} m"
+    if length >= 0.01:
+        return f"{100 * length:g} cm"
+    return f"{1000 * length:g} mm"
+
+
 def _stadium(p: np.ndarray, q: np.ndarray, radius: float, n_arc: int = 10) -> np.ndarray:
     """Outline (2 n_arc, 2) of the orthographic projection of a capsule: a 2D segment thickened by ``radius``."""
     d = q - p
@@ -156,10 +172,19 @@ class AnimationScene:
         ax.set_yticks([])
         for spine in ax.spines.values():
             spine.set_visible(False)
-        grid = np.linspace(-lim, lim, 9)
-        for g in grid:  # a faint world grid in the view plane, for a sense of scale and rotation
+        # a faint world grid in the view plane at a round spacing, for a sense of rotation, and a scale bar
+        self.grid_m = nice_length(2 * lim / 8)
+        grid = self.grid_m * np.arange(-np.floor(lim / self.grid_m), np.floor(lim / self.grid_m) + 1)
+        for g in grid:
             ax.plot([g, g], [-lim, lim], color="#eeeeee", linewidth=0.6, zorder=0)
             ax.plot([-lim, lim], [g, g], color="#eeeeee", linewidth=0.6, zorder=0)
+        self.scale_m = nice_length(0.3 * 2 * lim)
+        right, top = 0.97 * lim, 0.93 * lim   # the top right corner: clear of the note under the view
+        halo = [patheffects.withStroke(linewidth=4.0, foreground="white")]
+        self.scale_bar = ax.plot([right - self.scale_m, right], [top, top], color="black", linewidth=2.0,
+                                 solid_capstyle="butt", marker="|", markersize=7, zorder=7, path_effects=halo)[0]
+        ax.text(right - 0.5 * self.scale_m, top - 0.04 * lim, _metres(self.scale_m), ha="center", va="top",
+                fontsize=8, zorder=7, path_effects=halo)
         self.ax = ax
         n_links = plan.robot.n_links
         width = max(2.0, 240.0 * 0.04)  # points; capsules, when present, carry their true radius
@@ -176,9 +201,11 @@ class AnimationScene:
             for line in self.link_lines:
                 line.set_linewidth(1.0)
                 line.set_zorder(4)
-        outline = [patheffects.withStroke(linewidth=3.2, foreground="white")]
-        self.axis_lines = [ax.plot([], [], color=c, linewidth=1.6, zorder=6, path_effects=outline)[0]
-                           for c in AXIS_COLOURS]
+        # a dark outline inside a white one: the x axis (red) stays visible along the red reference body
+        outline = [patheffects.Stroke(linewidth=5.6, foreground="white"), patheffects.Stroke(linewidth=3.8,
+                   foreground="black"), patheffects.Normal()]
+        self.axis_lines = [ax.plot([], [], color=c, linewidth=2.0, zorder=6, solid_capstyle="butt",
+                                   path_effects=outline)[0] for c in AXIS_COLOURS]
         dial = fig.add_axes((0.71, 0.47, 0.27, 0.36))
         dial.set_aspect("equal")
         dial.set_xlim(-1.15, 1.15)
@@ -214,8 +241,8 @@ class AnimationScene:
         limited = np.all(np.isfinite(self.rate_limits))
         bars.set_title("joint rate / limit" if limited else "joint rate / peak", fontsize=9)
         bars.set_ylabel("joint", fontsize=8)
-        fig.text(0.01, 0.015, "reference body in red; its axes x, y, z in red, green, blue", fontsize=7,
-                 color="#555555")
+        fig.text(0.01, 0.015, f"reference body in red; its axes x, y, z in red, green, blue (outlined); grid every "
+                 f"{_metres(self.grid_m)}", fontsize=7, color="#555555")
         self.drawn: dict[str, object] = {}
 
     def _screen(self, points: np.ndarray) -> np.ndarray:
