@@ -123,6 +123,27 @@ def test_viewer_draws_the_robot_and_it_moves(browser, plans, tmp_path, which, ca
 
 
 @needs_browser
+def test_plot_axes_have_round_ticks_and_an_error_never_below_zero(browser, plans, tmp_path):
+    page = write_viewer(Plan.read(plans[0]), tmp_path / "view.html")
+    _open(browser, page)
+    plots = browser.find_elements("css selector", "canvas.plot")
+    assert len(plots) == 4
+    for plot in plots:
+        ticks = json.loads(plot.get_attribute("data-ticks"))
+        lo, hi = json.loads(plot.get_attribute("data-range"))
+        assert len(ticks) >= 3 and all(lo <= v <= hi for v in ticks)
+        step = ticks[1] - ticks[0]
+        mantissa = step / 10 ** np.floor(np.log10(step) + 1e-9)
+        assert min(abs(mantissa - m) for m in (1, 2, 5)) < 1e-9, ticks
+        assert np.allclose(np.diff(ticks), step) and np.allclose(np.round(np.array(ticks) / step), np.array(ticks) / step)
+    lo, _ = json.loads(plots[-1].get_attribute("data-range"))   # the attitude error to the target
+    assert lo == 0.0 and json.loads(plots[-1].get_attribute("data-ticks"))[0] == 0
+    assert int(browser.execute_script("return document.body.dataset.height")) == \
+        browser.execute_script("return document.documentElement.scrollHeight")
+    _assert_clean(browser)
+
+
+@needs_browser
 def test_comparison_page_shows_every_plan_on_one_clock(browser, plans, tmp_path):
     a, b = Plan.read(plans[0], label="first"), Plan.read(plans[1], label="second")
     page = tmp_path / "comparison.html"
@@ -204,7 +225,10 @@ def test_view_screenshot_at_a_time(plans, tmp_path):
                                "--screenshot", str(png), "--at", at], capture_output=True, text=True, timeout=180)
         assert proc.returncode == 0, proc.stderr
         with Image.open(png) as im:
-            assert im.size == (1280, 900)
+            assert im.size[0] == 1280 and im.size[1] > 900   # the whole page, not the first 900 px of it
             shots.append(np.asarray(im.convert("RGB")).astype(int))
+    for shot in shots:   # it ends below the footer, in the page's white margin: no table row cut in two
+        assert np.all(shot[-8:] > 240)
+        assert np.any(shot[-60:-8] < 200)
     assert all(sum(_robot_pixels(s)) > 1000 for s in shots)
     assert np.any(np.abs(shots[0] - shots[1]) > 40, axis=2).sum() > 500  # #t=0.6 opened the page at 0.6 s

@@ -28,7 +28,7 @@ def add_parsers(sub) -> None:
     view.add_argument("--robot", help=f"robot of the plan, {ROBOT_HELP} (default: the directory's robot.toml)")
     view.add_argument("--out", type=Path, help="page file (default PLAN/view.html)")
     view.add_argument("--screenshot", type=Path, metavar="PNG",
-                      help="also take a 1280x900 screenshot of the page with headless Chromium")
+                      help="also take a screenshot of the whole page, 1280 px wide, with headless Chromium")
     view.add_argument("--at", type=float, metavar="S", help="time the screenshot shows, s, from 0 to the plan's "
                                                            "duration (default 0; a browser opens the page at a time "
                                                            "with PAGE.html#t=S)")

@@ -246,8 +246,11 @@ class Plot {
     for (const v of this.limits) { lo = Math.min(lo, v); hi = Math.max(hi, v); }
     if (!(hi > lo)) { lo -= 1; hi += 1; }
     const pad = 0.06 * (hi - lo);
-    this.lo = lo - pad;
+    this.lo = lo >= 0 ? Math.max(0, lo - pad) : lo - pad; // a quantity never below zero (an error) keeps 0 as floor
     this.hi = hi + pad;
+    [this.ticks, this.decimals] = roundTicks(this.lo, this.hi);
+    this.canvas.dataset.ticks = JSON.stringify(this.ticks); // what the axis shows, readable from the page
+    this.canvas.dataset.range = JSON.stringify([this.lo, this.hi]);
   }
 
   draw(cursor) {
@@ -268,7 +271,12 @@ class Plot {
     g.lineWidth = 1;
     g.strokeRect(left, top, w - left - right, h - top - bottom);
     g.fillStyle = "#555";
-    for (const v of [this.lo, 0.5 * (this.lo + this.hi), this.hi]) g.fillText(v.toPrecision(3), 2, y(v) + 4);
+    g.strokeStyle = "#e4e4e4";
+    for (const v of this.ticks) {
+      g.beginPath(); g.moveTo(left + 1, y(v)); g.lineTo(w - right - 1, y(v)); g.stroke();
+      const text = v.toFixed(this.decimals);
+      g.fillText(text, left - 4 - g.measureText(text).width, y(v) + 4);
+    }
     g.fillText(`${this.tEnd.toFixed(2)} s`, w - right - 44, h - 5);
     g.fillText("0", left, h - 5);
     g.setLineDash([4, 3]);
@@ -298,6 +306,20 @@ class Plot {
     g.lineTo(x(cursor), h - bottom);
     g.stroke();
   }
+}
+
+// Round tick values in [lo, hi]: the coarsest step of 1, 2 or 5 times a power of ten that puts at least
+// three ticks there; and the decimals their labels need.
+function roundTicks(lo, hi) {
+  let step = Math.pow(10, Math.ceil(Math.log10(hi - lo)));
+  const count = (s) => Math.floor(hi / s + 1e-9) - Math.ceil(lo / s - 1e-9) + 1;
+  for (let k = 0; k < 40 && count(step) < 3; k++) {
+    const m = Math.round(step / Math.pow(10, Math.floor(Math.log10(step) + 1e-9)));
+    step *= m === 2 ? 0.5 : m === 5 ? 0.4 : 0.5; // 1 -> 0.5 -> 0.2 -> 0.1 of the power of ten
+  }
+  const ticks = [];
+  for (let i = Math.ceil(lo / step - 1e-9); i <= Math.floor(hi / step + 1e-9); i++) ticks.push(i * step + 0); // +0: no -0
+  return [ticks, Math.max(0, -Math.floor(Math.log10(step) + 1e-9))];
 }
 
 const DEG = 180 / Math.PI;
@@ -392,6 +414,7 @@ function main() {
   window.addEventListener("resize", () => { views.forEach((v) => v.resize()); show(t); });
   const start = /(?:^#|&)t=([0-9.eE+-]+)/.exec(window.location.hash); // a link may open at a time: page.html#t=1.5
   show(start ? parseFloat(start[1]) || 0 : 0);
+  document.body.dataset.height = String(Math.ceil(document.documentElement.scrollHeight)); // for a whole-page shot
   document.body.dataset.ready = "1";
 }
 
