@@ -29,6 +29,14 @@ def test_compare_writes_table_and_overlays(tmp_path, capsys):
     page = (out / "comparison.html").read_text()
     assert page.count('class="view" id="view-') == 3 and "<th>eta final</th>" in page
     assert all(f"<td>{m}</td>" in page for m in ("sinusoid", "gradient", "gradient-search"))
+    # --page-only redraws the page and the overlays from the files alone, to the last byte of the run's
+    figures = {name: (out / name).read_bytes() for name in ("eta_overlay.png", "joint_paths.png")}
+    for name in figures:
+        (out / name).unlink()
+    capsys.readouterr()
+    assert main(["compare", "planar3-flip", "--out", str(out), "--page-only"]) == 0
+    assert "eta_overlay.png, joint_paths.png" in capsys.readouterr().out
+    assert {name: (out / name).read_bytes() for name in figures} == figures
 
 
 def test_compare_rejects_unknown_method(tmp_path, capsys):

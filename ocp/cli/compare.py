@@ -19,7 +19,8 @@ def add_parsers(sub) -> None:
     cmp_.add_argument("--seed", type=int, default=0, help="seed of the randomised methods")
     cmp_.add_argument("--out", required=True, type=Path, help="output directory")
     cmp_.add_argument("--page-only", action="store_true",
-                      help="only rewrite --out/comparison.html from the files an earlier run left there")
+                      help="run no method: rewrite --out/comparison.html and the overlays (eta_overlay.png, "
+                           "joint_paths.png) from the files an earlier run left there")
     cmp_.set_defaults(handler=_run_compare)
 
 
@@ -33,9 +34,12 @@ def _run_compare(args: argparse.Namespace) -> int:
         raise InputError(f"--methods: unknown {', '.join(unknown) or '(none given)'}; choose from {', '.join(known)}")
     problem = load_scenario(args.scenario)
     if args.page_only:
-        from ocp.tools.compare import page_from_directory
-        print(f"  wrote {page_from_directory(args.out, problem.name)}")
+        from ocp.tools.compare import overlays_from_directory, page_from_directory
+        page = page_from_directory(args.out, problem.name)
+        figures = overlays_from_directory(args.out, problem)
+        print(f"  wrote {page}, " + ", ".join(f.name for f in figures))
         return EXIT_OK
     rows = compare(problem, args.out, methods, args.seed, progress=progress)
     print((args.out / "comparison.md").read_text(encoding="utf-8"))
     return EXIT_OK if any(r["success"] for r in rows) else EXIT_FAILED
+

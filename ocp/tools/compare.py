@@ -21,7 +21,8 @@ from ocp.problem import ReorientationProblem
 from ocp.plan.result import Result
 from ocp.check.verify import verify
 
-__all__ = ["run_method", "compare", "comparison_rows", "write_comparison_page", "page_from_directory"]
+__all__ = ["run_method", "compare", "comparison_rows", "write_comparison_page", "page_from_directory",
+           "overlays_from_directory"]
 
 COLUMNS = ("method", "success", "attitude error deg", "eta final", "duration s", "max |rate| / limit",
            "max |acc| / limit", "joint range used deg", "limit excess", "compute s")
@@ -124,18 +125,49 @@ def write_comparison_page(name: str, methods: list[str], rows: list[dict], notes
 
 
 def _overlays(problem: ReorientationProblem, results: dict[str, Result], out: Path) -> None:
+    sims = {m: r.verification.simulation for m, r in results.items()}
+    _plot_overlays(problem, [(m, sims[m].t, sims[m].eta) for m in results if sims[m] is not None
+                             and sims[m].eta is not None], [(m, r.theta) for m, r in results.items()], out)
+
+
+def _plot_overlays(problem: ReorientationProblem, etas: list, paths: list, out: Path) -> list[Path]:
+    """``eta_overlay.png`` from ``(method, t, eta)`` and, for two joints, ``joint_paths.png`` from ``(method, theta)``."""
     from ocp.viz.plots import plot_eta, plot_joint_path
-    series = [(m, r.verification.simulation.t, r.verification.simulation.eta) for m, r in results.items()
-              if r.verification.simulation is not None and r.verification.simulation.eta is not None]
-    if series:
-        plot_eta(series, out / "eta_overlay.png", title=f"eta vs time, all methods: {problem.name}")
+    written = []
+    if etas:
+        written.append(plot_eta(etas, out / "eta_overlay.png", title=f"eta vs time, all methods: {problem.name}"))
     if problem.n_joints == 2:
-        plot_joint_path([(m, r.theta) for m, r in results.items()], out / "joint_paths.png",
-                        title=f"Joint paths: {problem.name}")
+        written.append(plot_joint_path(paths, out / "joint_paths.png", title=f"Joint paths: {problem.name}"))
+    return written
+
+
+def overlays_from_directory(out: Path, problem: ReorientationProblem) -> list[Path]:
+    """Redraw the overlays of an earlier :func:`compare` run in ``out`` from its files: each method of
+    ``comparison.csv`` from ``out/<method>``, its samples replayed as its verification replayed them
+    (the interpolation its summary names, the same simulator), eta along the way."""
+    from ocp.check.simulate import JointMotion, simulate
+    from ocp.plan.plan import Plan
+    table = Path(out) / "comparison.csv"
+    if not table.is_file():
+        raise InputError("no comparison.csv here; run reorient compare with this --out first", source=str(out))
+    with table.open(newline="", encoding="utf-8") as fh:
+        methods = [row["method"] for row in csv.DictReader(fh)]
+    etas, paths = [], []
+    for method in methods:
+        plan = Plan.read(Path(out) / method, label=method)
+        traj = plan.trajectory
+        interpolation = (plan.summary.get("verification") or {}).get("interpolation") or "linear"
+        motion = JointMotion.from_interpolation(interpolation, traj.t, traj.theta, traj.dtheta, traj.ddtheta)
+        sim = simulate(plan.robot, motion, plan.initial_quaternion, t_eval=traj.t, pointing=problem.pointing)
+        if sim.eta is not None:
+            etas.append((method, sim.t, sim.eta))
+        paths.append((method, traj.theta))
+    return _plot_overlays(problem, etas, paths, Path(out))
 
 
 def page_from_directory(out: Path, name: str) -> Path:
-    """Rewrite ``out/comparison.html`` from the files of an earlier :func:`compare` run in ``out``."""
+    """Rewrite ``out/comparison.html`` from the files of an earlier :func:`compare` run in ``out``
+    (:func:`overlays_from_directory` redraws its figures)."""
     out = Path(out)
     table = out / "comparison.csv"
     if not table.is_file():
