@@ -1,5 +1,5 @@
 # trajectory_msgs/JointTrajectory: ocp on planar3, 376 points at 125 Hz, 3 s
-# positions rad, velocities rad/s, accelerations rad/s^2, effort N m (empty: no torques in the plan)
+# positions rad, velocities rad/s, accelerations rad/s^2, effort N m (the plan's joint torques: zero-momentum inverse dynamics, no gravity)
 header:
   stamp: {sec: 0, nanosec: 0}
   frame_id: ""
