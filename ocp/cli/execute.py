@@ -8,7 +8,8 @@ import time
 from pathlib import Path
 
 from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_HELP, ROBOT_HELP, add_plant_options,
-                            check_out, positive, print_summary, progress, standard_figures, track_settings, write_exports)
+                            check_out, positive, print_summary, progress, standard_figures, track_settings,
+                            write_exports)
 from ocp.errors import InputError
 
 

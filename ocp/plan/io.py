@@ -98,8 +98,8 @@ def read_trajectory(path: str | Path, n_joints: int | None = None) -> Trajectory
     bad = np.argwhere(~np.isfinite(data))
     if bad.size:
         row, col = bad[0]
-        raise InputError(f"line {_line_of_row(path, int(row))}, column {header[col]}: {data[row, col]:g} is not a finite "
-                         "number; every value must be one", source=str(path))
+        raise InputError(f"line {_line_of_row(path, int(row))}, column {header[col]}: {data[row, col]:g} is not a "
+                         "finite number; every value must be one", source=str(path))
     if data.shape[0] < 2:
         raise InputError(f"needs at least 2 rows of {len(header)} numbers after the header (has {data.shape[0]})",
                          source=str(path))

@@ -131,7 +131,8 @@ def _overlays(problem: ReorientationProblem, results: dict[str, Result], out: Pa
 
 
 def _plot_overlays(problem: ReorientationProblem, etas: list, paths: list, out: Path) -> list[Path]:
-    """``eta_overlay.png`` from ``(method, t, eta)`` and, for two joints, ``joint_paths.png`` from ``(method, theta)``."""
+    """``eta_overlay.png`` from ``(method, t, eta)`` and, for two joints, ``joint_paths.png`` from
+    ``(method, theta)``."""
     from ocp.viz.plots import plot_eta, plot_joint_path
     written = []
     if etas:

@@ -4,10 +4,10 @@ Each frame draws, in an orthographic view (``top`` looks down the world z axis, 
 y, ``iso`` from azimuth -60 deg and elevation 30 deg), the links (their capsules when the robot
 has them, else the segments of :func:`ocp.model.geometry.link_polylines`; the reference body in
 red) and the reference body's axes (outlined dark in white, so that the red x axis shows along
-the red body), over a faint world grid at a round spacing with a scale bar; beside them an attitude dial (the reference body's axis most
-across the turn, as a unit vector in the same view, with its trail so far and the target's
-direction dashed); in the frame the time, the attitude error to the target and one bar per joint
-with its rate over its speed limit.
+the red body), over a faint world grid at a round spacing with a scale bar; beside them an
+attitude dial (the reference body's axis most across the turn, as a unit vector in the same
+view, with its trail so far and the target's direction dashed); in the frame the time, the
+attitude error to the target and one bar per joint with its rate over its speed limit.
 
 Frame ``k`` of ``F = round(T * fps)`` shows the motion at ``t_k = k T / (F - 1)`` and lasts
 ``1 / fps`` s, so the movie lasts ``T`` to within half a frame. GIF stores frame durations in

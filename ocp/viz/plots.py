@@ -445,9 +445,10 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
     samples) every link is drawn by :func:`link_polylines`, lighter early and darker late;
     the first and last frames are drawn thicker, opaque and outlined, the first one dashed and
     on top of all (so that a motion ending where it started still shows its start pose), each
-    named at link 1's free end; link 1 has its own colour so that its rotation is visible. Joints are dots, the system CM a cross; links with capsules
-    have their outlines shaded (each capsule's orthographic projection). A planar robot (all
-    joint axes along z) is drawn in top view (x-y); otherwise in two panels, x-y and x-z.
+    named at link 1's free end; link 1 has its own colour so that its rotation is visible.
+    Joints are dots, the system CM a cross; links with capsules have their outlines shaded (each
+    capsule's orthographic projection). A planar robot (all joint axes along z) is drawn in top
+    view (x-y); otherwise in two panels, x-y and x-z.
 
     Parameters
     ----------

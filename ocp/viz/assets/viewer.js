@@ -318,7 +318,8 @@ function roundTicks(lo, hi) {
     step *= m === 2 ? 0.5 : m === 5 ? 0.4 : 0.5; // 1 -> 0.5 -> 0.2 -> 0.1 of the power of ten
   }
   const ticks = [];
-  for (let i = Math.ceil(lo / step - 1e-9); i <= Math.floor(hi / step + 1e-9); i++) ticks.push(i * step + 0); // +0: no -0
+  const first = Math.ceil(lo / step - 1e-9), last = Math.floor(hi / step + 1e-9);
+  for (let i = first; i <= last; i++) ticks.push(i * step + 0); // + 0: never -0
   return [ticks, Math.max(0, -Math.floor(Math.log10(step) + 1e-9))];
 }
 
