@@ -171,3 +171,85 @@ def test_strobe_draws_a_tree_with_capsules(tmp_path):
         np.c_[ring, np.zeros(len(ring))], np.c_[ring, np.zeros(len(ring))],
         np.r_[caps[0][1][:2], 0.0], np.r_[caps[0][2][:2], 0.0])
     np.testing.assert_allclose(d, caps[0][3], rtol=1e-12)
+
+
+def test_strobe_start_pose_is_drawn_on_top_of_an_identical_end_pose():
+    """A closed joint loop from rest at zero attitude change ends in its start pose: the first frame
+    is drawn dashed above every other frame, so the last frame cannot hide it."""
+    robot = ocp.load_robot("planar3")
+    t = np.linspace(0.0, 1.0, 21)
+    theta = np.column_stack([np.sin(2 * np.pi * t), np.zeros_like(t)])   # out and back: the end pose is the start
+    q = np.tile([1.0, 0.0, 0.0, 0.0], (len(t), 1))
+    fig = plots.strobe_figure(robot, t, q, theta, n_frames=5)
+    lines = {line.get_gid(): line for line in fig.axes[0].get_lines() if line.get_gid()}
+    first, last = [lines[f"frame {k} link 0"] for k in (0, 4)]
+    np.testing.assert_allclose(first.get_xydata(), last.get_xydata(), atol=1e-12)   # the same place ...
+    top = max(line.get_zorder() for gid, line in lines.items() if not gid.startswith("frame 0 "))
+    assert all(lines[f"frame 0 link {i}"].get_zorder() > top for i in range(robot.n_links))   # ... the start above
+    assert first.get_linestyle() == "--" and last.get_linestyle() == "-"
+    words = [text.get_text() for text in fig.axes[0].texts]
+    assert words == ["start = end"]
+    labels = fig.axes[0].get_legend_handles_labels()[1]
+    assert any(label.startswith("start, t = 0 s (dashed, on top)") for label in labels)
+
+
+def test_a_curve_under_a_later_one_is_found_and_only_that():
+    from ocp.viz.overlap import hidden_under, overlay
+    t = np.linspace(0.0, 8.0, 400)
+    replayed = np.column_stack([t, np.cos(t)])                       # the first 8 s of the next one
+    longer = np.column_stack([np.linspace(0.0, 18.0, 900), np.cos(np.linspace(0.0, 18.0, 900))])
+    crossing = np.column_stack([t, np.sin(t)])                       # crosses both, follows neither
+    near = np.column_stack([t, np.cos(t) + 0.1])                     # parallel, 5 % of the height away
+    assert hidden_under([replayed, crossing, near, longer]) == {0: 3}
+    assert hidden_under([longer, replayed]) == {}     # only 8 of its 18 s are under the shorter one
+    assert hidden_under([replayed, replayed + [0.0, 1e-3]]) == {0: 1}
+    styles = overlay([replayed, crossing, longer], ["gradient", "sinusoid", "adaptive"])
+    assert styles == [("gradient (wide, under adaptive)", 1, False), ("sinusoid", 0, False), ("adaptive", 0, True)]
+
+
+def test_eta_overlay_draws_a_hidden_curve_wide_and_says_so(tmp_path):
+    t = np.linspace(0.0, 8.0, 200)
+    styles = plots._overlay_styles([np.column_stack([t, np.cos(t)])] * 2, ["gradient", "adaptive"])
+    (label0, hidden), (label1, top) = styles
+    assert label0 == "gradient (wide, under adaptive)" and label1 == "adaptive"
+    assert hidden["linewidth"] > top["linewidth"] and "linestyle" not in hidden and top["linestyle"] != "-"
+    path = plots.plot_eta([("gradient", t, np.cos(t)), ("adaptive", t, np.cos(t))], tmp_path / "eta.png")
+    assert path.read_bytes().startswith(PNG)
+
+
+def test_joint_path_legend_shows_only_what_is_drawn():
+    """bound.png with the certified bound alone: the start shape is one dot (its legend entry a dot, not a
+    line that appears nowhere), and the bound's dashed contour has its own entry."""
+    grid = np.linspace(-1.0, 1.0, 9)
+    w = (np.abs(grid)[:, None] < 0.5) & (np.abs(grid)[None, :] < 0.5)
+    curvature = (grid, grid, np.outer(grid, grid))
+    fig = plots.joint_path_figure([("start shape", np.zeros((2, 2)))], curvature=curvature,
+                                  region=(grid, grid, w.astype(float)))
+    handles, labels = fig.axes[0].get_legend_handles_labels()
+    assert labels == ["certified bound's optimal loop", "start shape"]
+    assert handles[0].get_linestyle() == "--"
+    assert handles[1].get_linestyle() == "None" and handles[1].get_marker() == "o"
+    # a path: its line, and the meaning of its start dot and end cross
+    loop = np.column_stack([np.cos(grid), np.sin(grid)])
+    labels = plots.joint_path_figure([("gait", loop)]).axes[0].get_legend_handles_labels()[1]
+    assert labels == ["gait", "start", "end"]
+
+
+def _robustness(times: np.ndarray, loops=("open loop",)):
+    from ocp.tools.studies import Robustness
+    rng = np.random.default_rng(1)
+    n = 12
+    settings = {"relative_error": 0.05, "cm_error": 0.05, "delay_s": 0.0, "noise_deg": 0.0, "replan_hz": 10.0,
+                "samples": n, "seed": 0}
+    return Robustness(scenario="planar3-flip", errors={loop: np.exp(rng.normal(0.0, 1.0, n)) for loop in loops},
+                      replan_median_s=np.full(n, np.nan), replan_max_s=np.full(n, np.nan), replans=np.zeros(n, int),
+                      failed=np.zeros(n, int), best_effort=np.zeros(n, int), replan_times_s=times,
+                      factors=np.ones((n, 3, 5)), settings=settings, plan={})
+
+
+def test_robustness_figure_has_no_blank_panel(tmp_path):
+    fig = plots.robustness_figure(_robustness(np.zeros(0)))
+    assert len(fig.axes) == 1 and "open loop only (no re-plans)" in fig.axes[0].get_title()
+    closed = plots.robustness_figure(_robustness(np.full(40, 0.05), loops=("open loop", "closed loop")))
+    assert len(closed.axes) == 2 and closed.axes[1].get_xlabel() == "re-plan time (ms)"
+    assert plots.plot_robustness(_robustness(np.zeros(0)), tmp_path / "r.png").read_bytes().startswith(PNG)
