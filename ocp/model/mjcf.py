@@ -133,7 +133,8 @@ def mujoco_model(robot: Robot, timestep: float = 5e-4, integrator: str = "RK4") 
     try:
         import mujoco
     except ImportError:
-        raise InputError("needs MuJoCo: pip install 'reorient[mujoco]'", field="plant") from None
+        raise InputError("the mujoco plant needs the optional 'mujoco' extra: "
+                         "pip install 'reorient[mujoco]'") from None
     model = mujoco.MjModel.from_xml_string(mjcf_xml(robot, timestep, integrator))
     topology = robot.topology
     cm = [np.zeros(3)] + [-np.asarray(topology[k].at_child, float) for k in range(robot.n_joints)]
@@ -214,9 +215,9 @@ class MujocoPlant:
     """
 
     def __init__(self, robot: Robot, timestep: float = 5e-4, integrator: str = "RK4") -> None:
-        import mujoco
         self.robot = robot
-        self.model = mujoco_model(robot, timestep, integrator)
+        self.model = mujoco_model(robot, timestep, integrator)   # first: without MuJoCo, the one-line error
+        import mujoco
         self.data = mujoco.MjData(self.model)
         self._mj = mujoco
         j = robot.n_joints

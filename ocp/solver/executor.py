@@ -159,7 +159,8 @@ def _run_dask(fn: Callable, tasks: list, address: str, timeout_s: float, report:
         from distributed import Client
         from distributed import as_completed as dask_completed
     except ImportError:
-        raise InputError(f"running on a Dask scheduler needs Dask: {DASK_HINT}", field="scheduler") from None
+        raise InputError(f"running on a Dask scheduler needs the optional 'dask' extra: {DASK_HINT}",
+                         field="scheduler") from None
     try:
         client = Client(address, timeout=timeout_s, set_as_default=False)
     except ValueError as exc:

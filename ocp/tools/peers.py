@@ -71,7 +71,7 @@ __all__ = ["PEER_SCENARIOS", "MISSING_ROCKIT", "StartPoint", "PeerRun", "PeerCom
            "run_peers"]
 
 PEER_SCENARIOS = ("planar3-flip", "planar3-flip-limited")
-MISSING_ROCKIT = "rockit is not installed; install the peers extra: pip install 'reorient[peers]'"
+MISSING_ROCKIT = "comparing with rockit needs the optional 'peers' extra: pip install 'reorient[peers]'"
 DEGREE = 3
 # Default meshes above this are left out: rockit's side grows faster than linearly with N (about
 # 7 minutes at N = 332 on 2 cores, against 36 s for ours), and the bench has to finish.
