@@ -1,5 +1,5 @@
 """The install: one extra per optional capability, a one-line error naming it when it is missing, a
-core that imports without any of them."""
+core that imports without any of them, and ``reorient --version``."""
 
 from __future__ import annotations
 
@@ -7,6 +7,7 @@ import re
 import subprocess
 import sys
 import tomllib
+from importlib import metadata
 from pathlib import Path
 
 import pytest
@@ -127,3 +128,12 @@ def test_screenshot_without_chromium_says_how_to_get_it(monkeypatch, tmp_path):
         screenshot(tmp_path / "page.html", tmp_path / "page.png")
     message = str(exc.value)
     assert "\n" not in message and "apt-get install chromium" in message
+
+
+def test_version(capsys):
+    with pytest.raises(SystemExit) as exc:
+        main(["--version"])
+    assert exc.value.code in (0, None)
+    assert capsys.readouterr().out == f"reorient {metadata.version('reorient')}\n"
+    proc = subprocess.run([sys.executable, "-m", "ocp.cli", "--version"], capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 0 and proc.stdout.strip() == f"reorient {metadata.version('reorient')}"

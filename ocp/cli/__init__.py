@@ -21,7 +21,7 @@ from ocp.cli import bench, compare, execute, plan, robot, study, viz
 from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, add_plugin_parsers
 from ocp.errors import InputError, ReorientError
 
-__all__ = ["main", "build_parser", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
+__all__ = ["main", "build_parser", "version", "EXIT_OK", "EXIT_FAILED", "EXIT_BAD_INPUT"]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -33,11 +33,35 @@ def build_parser() -> argparse.ArgumentParser:
         A plugin's commands that fail to load, or that take a command's name.
     """
     parser = Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
+    parser.add_argument("--version", action=_Version, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
     for group in (compare, plan, execute, study, robot, viz, bench):
         group.add_parsers(sub)
     add_plugin_parsers("reorient.commands", sub)
     return parser
+
+
+class _Version(argparse.Action):
+    """``--version``: print ``reorient VERSION`` (the installed distribution's) on stdout, exit 0."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(f"{parser.prog} {version()}")
+        parser.exit()
+
+
+def version() -> str:
+    """The version of the installed ``reorient`` distribution (``unknown`` when run from a tree that is not
+    installed)."""
+    from importlib.metadata import PackageNotFoundError
+    from importlib.metadata import version as installed
+
+    try:
+        return installed("reorient")
+    except PackageNotFoundError:
+        return "unknown (not installed: pip install -e .)"
 
 
 def main(argv: Sequence[str] | None = None) -> int:
