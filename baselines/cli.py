@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (AXES, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, add_executor, check_out, floats, positive,
-                            print_summary, progress, rotate, standard_figures, write_exports)
+from ocp.cli.common import (AXES, DEFAULT_OUT, EXIT_FAILED, EXIT_OK, EXPORT_HELP, Parser, add_executor, check_out, floats,
+                            positive, print_summary, progress, rotate, standard_figures, write_exports)
 from ocp.errors import InputError
 
 __all__ = ["add_parsers", "add_studies"]
@@ -188,8 +188,8 @@ def add_studies(studies) -> None:
                             help="comma-separated subset of ocp, sinusoid, gradient (default all three)")
         if name != "amplitude":  # the amplitude study has nothing random
             st.add_argument("--seed", type=int, default=0, help="seed of the randomised parts (default 0)")
-        st.add_argument("--out", type=Path, default=Path("results/studies"),
-                        help="output directory (default results/studies)")
+        st.add_argument("--out", type=Path, default=DEFAULT_OUT / "studies",
+                        help="output directory (default out/studies)")
         add_executor(st, "the nominal plans and the samples" if points is None else "the plan and the grid points")
         st.set_defaults(handler=_run_study)
 

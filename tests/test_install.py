@@ -1,8 +1,10 @@
 """The install: one extra per optional capability, a one-line error naming it when it is missing, a
-core that imports without any of them, and ``reorient --version``."""
+core that imports without any of them, ``reorient --version``, and default outputs outside the
+tracked tree (``out/``, never ``results/``)."""
 
 from __future__ import annotations
 
+import argparse
 import re
 import subprocess
 import sys
@@ -12,7 +14,7 @@ from pathlib import Path
 
 import pytest
 
-from ocp.cli import main
+from ocp.cli import build_parser, main
 from ocp.errors import InputError
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -137,3 +139,62 @@ def test_version(capsys):
     assert capsys.readouterr().out == f"reorient {metadata.version('reorient')}\n"
     proc = subprocess.run([sys.executable, "-m", "ocp.cli", "--version"], capture_output=True, text=True, timeout=60)
     assert proc.returncode == 0 and proc.stdout.strip() == f"reorient {metadata.version('reorient')}"
+
+
+def _options(parser: argparse.ArgumentParser, path: str = "reorient"):
+    """Every option of every (sub)command: (command path, action)."""
+    for action in parser._actions:
+        if isinstance(action, argparse._SubParsersAction):
+            for name, sub in action.choices.items():
+                yield from _options(sub, f"{path} {name}")
+        else:
+            yield path, action
+
+
+def test_no_default_output_is_under_results():
+    """Commands write to --out, else under out/ (git-ignored); results/ only when asked (--out results/...)."""
+    checked = 0
+    for command, action in _options(build_parser()):
+        if not any(s.startswith("--out") for s in action.option_strings):
+            continue
+        checked += 1
+        default = action.default
+        assert default is None or Path(default).parts[0] == "out", (command, action.option_strings, default)
+        assert "default results" not in (action.help or ""), (command, action.help)
+    assert checked > 10
+
+
+@pytest.mark.parametrize("args, runner, expected", [
+    ([], "ocp.tools.bench.run_bench", "out/bench.md"),
+    (["--peers"], "ocp.tools.peers.run_peers", "out/peers.md"),
+    (["--out", "results/bench.md"], "ocp.tools.bench.run_bench", "results/bench.md"),
+])
+def test_bench_writes_under_out_by_default(args, runner, expected, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+    seen = {}
+
+    def fake(scenarios, repeat, *rest, **kwargs):
+        seen["out"] = next(a for a in (*rest, *kwargs.values()) if isinstance(a, Path))
+        return 0
+
+    monkeypatch.setattr(runner, fake)
+    assert main(["bench", *args]) == 0
+    assert seen["out"] == Path(expected)
+
+
+@pytest.mark.parametrize("mode, writer", [("--optimality", "ocp.tools.optimality.run_optimality"),
+                                          ("--scaling", "ocp.tools.scaling.write_scaling")])
+def test_bench_studies_write_under_out_by_default(mode, writer, monkeypatch, tmp_path):
+    monkeypatch.chdir(tmp_path)
+
+    class Written(Exception):
+        pass
+
+    def fake(*args, **kwargs):
+        raise Written([a for a in (*args, *kwargs.values()) if isinstance(a, Path)])
+
+    monkeypatch.setattr("ocp.tools.scaling.run_scaling", lambda config, progress=None: None)
+    monkeypatch.setattr(writer, fake)
+    with pytest.raises(Written) as exc:
+        main(["bench", mode])
+    assert exc.value.args[0] == [Path("out")]

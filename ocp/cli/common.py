@@ -15,6 +15,11 @@ from ocp.errors import InputError, PluginError
 
 EXIT_OK, EXIT_FAILED, EXIT_BAD_INPUT = 0, 1, 2
 
+DEFAULT_OUT = Path("out")
+"""Where a command writes when it is given no ``--out``: ``out/`` of the working directory, which this
+repository's ``.gitignore`` ignores. The committed files under ``results/`` are written only when a
+command is told to (``--out results/...``; ``results/README.md`` names each command)."""
+
 
 AXES = {"x": (1.0, 0.0, 0.0), "y": (0.0, 1.0, 0.0), "z": (0.0, 0.0, 1.0)}
 

@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (EXIT_OK, Parser, add_executor, add_plant_options, add_plugin_parsers, check_out, percent,
-                            positive, progress, track_settings)
+from ocp.cli.common import (DEFAULT_OUT, EXIT_OK, Parser, add_executor, add_plant_options, add_plugin_parsers, check_out,
+                            percent, positive, progress, track_settings)
 from ocp.errors import InputError, ReorientError
 
 
@@ -32,7 +32,7 @@ def add_parsers(sub) -> None:
     rb.add_argument("--time-margin", type=percent, default=0.0, metavar="PCT",
                     help="the nominal plan's time margin, as reorient solve --time-margin (default 0)")
     add_plant_options(rb, plants=False)
-    rb.add_argument("--out", type=Path, default=Path("results/studies"), help="output directory (default results/studies)")
+    rb.add_argument("--out", type=Path, default=DEFAULT_OUT / "studies", help="output directory (default out/studies)")
     add_executor(rb, "the samples")
     rb.set_defaults(handler=_run_robustness)
     add_plugin_parsers("reorient.studies", studies)
