@@ -198,3 +198,17 @@ def test_bench_studies_write_under_out_by_default(mode, writer, monkeypatch, tmp
     with pytest.raises(Written) as exc:
         main(["bench", mode])
     assert exc.value.args[0] == [Path("out")]
+
+
+def test_cm_errors_are_an_explicit_extra():
+    """--perturb 5% means mass and inertia errors; CM errors only with --cm-error (the README's tables)."""
+    from ocp.cli.common import track_settings
+    from ocp.execute.track import TrackSettings
+    assert TrackSettings(plant="perturbed").cm_error == 0.0
+    parser = build_parser()
+    for argv in (["study", "robustness"], ["track", "PLAN", "--out", "x", "--plant", "perturbed"]):
+        args = parser.parse_args(argv)
+        settings = track_settings(args, "perturbed")
+        assert (settings.perturb, settings.cm_error) == (0.05, 0.0), argv
+    args = parser.parse_args(["study", "robustness", "--cm-error", "5%"])
+    assert track_settings(args, "perturbed").cm_error == 0.05

@@ -102,14 +102,16 @@ def add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> N
     """The plant, its model errors, delay, noise and re-planning of ``track`` and ``study robustness``."""
     if plants:
         parser.add_argument("--plant", choices=("nominal", "perturbed", "mujoco"), default="nominal",
-                            help="nominal: our model; perturbed: our model with seeded mass, inertia and CM errors; "
+                            help="nominal: our model; perturbed: our model with seeded mass and inertia errors "
+                                 "(--perturb) and, with --cm-error, CM errors; "
                                  "mujoco: MuJoCo with PD servos and the plan's torques as feed-forward (needs "
                                  "reorient[mujoco]) (default nominal)")
     parser.add_argument("--perturb", type=percent, default=5.0, metavar="PCT",
                         help="model errors of the perturbed plant: masses and inertias scaled by factors in "
-                             "[1 - PCT, 1 + PCT], CMs moved by up to PCT of each link's size (default 5%%)")
-    parser.add_argument("--cm-error", type=percent, metavar="PCT",
-                        help="CM offsets in %% of each link's size (default: --perturb; 0: masses and inertias only)")
+                             "[1 - PCT, 1 + PCT] (default 5%%)")
+    parser.add_argument("--cm-error", type=percent, default=0.0, metavar="PCT",
+                        help="also move each link's CM by up to PCT of its size, on top of --perturb (default 0: "
+                             "masses and inertias only)")
     parser.add_argument("--delay", type=float, default=0.0, metavar="S",
                         help="measurement-to-actuation delay of a re-plan, s (rounded up to whole ticks; default 0)")
     parser.add_argument("--noise", type=float, default=0.0, metavar="DEG",
@@ -342,9 +344,8 @@ def track_settings(args: argparse.Namespace, plant: str):
         raise InputError(f"--noise must be a standard deviation >= 0 deg (got {args.noise:g})")
     if not (math.isfinite(args.replan_hz) and args.replan_hz >= 0):
         raise InputError(f"--replan-hz must be >= 0 (got {args.replan_hz:g}; 0 runs open loop)")
-    cm = args.perturb if args.cm_error is None else args.cm_error
     try:
-        return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=cm / 100.0, delay_s=args.delay,
+        return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=args.cm_error / 100.0, delay_s=args.delay,
                              noise_deg=args.noise, replan_hz=args.replan_hz, seed=args.seed,
                              bandwidth_hz=args.bandwidth, corrections=args.corrections,
                              correct_above_deg=args.tolerance)

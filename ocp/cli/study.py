@@ -20,8 +20,9 @@ def add_parsers(sub) -> None:
     study = sub.add_parser("study", help="sensitivity studies: robustness to model errors, and the installed "
                                          "plugins' (the thesis's Figs. 2.14, 2.27, 2.33 and mass/inertia errors)")
     studies = study.add_subparsers(dest="study", required=True, parser_class=Parser)
-    rb = studies.add_parser("robustness", help="Monte-Carlo over mass, inertia and CM errors: the plan's final error "
-                                               "open loop, and closed loop (re-plans) with --closed-loop")
+    rb = studies.add_parser("robustness", help="Monte-Carlo over mass and inertia errors (and CM errors with "
+                                               "--cm-error): the plan's final error open loop, and closed loop "
+                                               "(re-plans) with --closed-loop")
     rb.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
                                                                "(default planar3-flip)")
     rb.add_argument("--closed-loop", action="store_true", help="also execute every sample in closed loop (reorient "

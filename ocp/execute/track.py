@@ -39,9 +39,9 @@ Plants:
   motors) and the base turns as the zero-momentum dynamics say, integrated by the independent
   simulator (:func:`ocp.check.simulate.simulate`, rtol 1e-11) at every tick.
 * ``perturbed``: the same on a robot with seeded random errors (:func:`ocp.model.perturb.perturbed_robot`):
-  every link's mass and inertia scaled by factors uniform in ``[1 - e, 1 + e]`` and its CM moved
-  by up to ``e`` of the link's size along each axis (``e = perturb``). The controller and the
-  re-planner keep the nominal model.
+  every link's mass and inertia scaled by factors uniform in ``[1 - e, 1 + e]`` (``e = perturb``)
+  and, with ``cm_error = c > 0``, its CM moved by up to ``c`` of the link's size along each axis.
+  The controller and the re-planner keep the nominal model.
 * ``mujoco`` (optional extra ``reorient[mujoco]``): the robot converted to MJCF
   (:mod:`ocp.model.mjcf`), gravity and contacts off, stepped by MuJoCo at ``timestep_s``; each
   joint is driven by a PD servo of natural frequency ``bandwidth_hz`` (critically damped; its
@@ -107,8 +107,9 @@ class TrackSettings:
     plant : {"nominal", "perturbed", "mujoco"}
     perturb : float
         Relative model error ``e`` of the ``perturbed`` plant's masses and inertias (0.05: +-5 %).
-    cm_error : float or None
-        Its CM offsets, a fraction of each link's size (default: ``perturb``).
+    cm_error : float
+        Its CM offsets, a fraction of each link's size (default 0: masses and inertias only; CM errors
+        are an explicit extra, as ``reorient track --cm-error``).
     delay_s : float
         Measurement-to-actuation delay of a re-plan (s).
     noise_deg : float
@@ -131,7 +132,7 @@ class TrackSettings:
 
     plant: str = "nominal"
     perturb: float = 0.05
-    cm_error: float | None = None
+    cm_error: float = 0.0
     delay_s: float = 0.0
     noise_deg: float = 0.0
     replan_hz: float = 10.0
@@ -148,8 +149,6 @@ class TrackSettings:
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
             raise InputError(f"must be one of {', '.join(PLANTS)} (got {self.plant!r})", field="plant")
-        if self.cm_error is None:
-            object.__setattr__(self, "cm_error", self.perturb)   # frozen: normalised once, here
         checks = (("perturb", self.perturb, 0.0, 1.0), ("cm_error", self.cm_error, 0.0, 1.0), ("delay", self.delay_s, 0.0, math.inf),
                   ("noise", self.noise_deg, 0.0, math.inf), ("replan_hz", self.replan_hz, 0.0, math.inf),
                   ("min_horizon_s", self.min_horizon_s, 0.0, math.inf), ("settle_s", self.settle_s, 0.0, math.inf))

@@ -6,7 +6,7 @@ This module owns the computations behind ``reorient study`` and the files they w
   final yaw ``psi`` against ``d``;
 * :func:`parameters_study`: Monte-Carlo over link mass and inertia errors, nominal plans (any
   registered method's, :func:`nominal_plans`) replayed open loop on perturbed robots;
-* :func:`robustness_study`: Monte-Carlo over mass, inertia and CM errors, the planner's plan
+* :func:`robustness_study`: Monte-Carlo over mass and inertia (and CM) errors, the planner's plan
   executed open loop and in closed loop (:mod:`ocp.execute.track`: re-plans from measurements, with a
   delay and measurement noise).
 
@@ -480,11 +480,11 @@ def _robust_task(args: tuple) -> dict:
 
 
 def robustness_study(problem: ReorientationProblem, plan: Result, relative_error: float = 0.05,
-                     cm_error: float | None = None, samples: int = 50, seed: int = 0, closed_loop: bool = True,
+                     cm_error: float = 0.0, samples: int = 50, seed: int = 0, closed_loop: bool = True,
                      delay_s: float = 0.0, noise_deg: float = 0.0, replan_hz: float = 10.0, corrections: int = 0,
                      correct_above_deg: float = 0.01, progress: Progress | None = None, jobs: int = 1,
                      scheduler: str | None = None) -> Robustness:
-    """Monte-Carlo: the plan on robots with wrong masses, inertias and CMs, open and closed loop.
+    """Monte-Carlo: the plan on robots with wrong masses and inertias (and CMs), open and closed loop.
 
     Sample ``k`` draws one perturbed robot (:func:`ocp.model.perturb.perturbed_robot`, factors in
     ``[1 - e, 1 + e]``, CM offsets up to ``cm_error`` of each link's size); the plan is executed on
@@ -500,7 +500,8 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
         The planner's plan on the nominal robot, exported for linear rate interpolation (the
         default of :func:`ocp.solver.solve.solve`).
     relative_error, cm_error : float
-        ``e`` in ``[0, 1)``; ``cm_error`` defaults to ``e``.
+        ``e`` in ``[0, 1)``; ``cm_error`` (a fraction of each link's size) defaults to 0: masses and
+        inertias only, CM errors are an explicit extra.
     samples : int
         ``S >= 1``.
     seed : int
@@ -518,7 +519,6 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     """
     from ocp.execute.track import TrackSettings, plan_rows
 
-    cm_error = relative_error if cm_error is None else cm_error
     if isinstance(samples, bool) or not isinstance(samples, int) or samples < 1:
         raise InputError(f"must be an integer >= 1 (got {samples!r})", field="samples")
     say = progress or quiet
