@@ -10,8 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ocp.cli.common import (EXIT_OK, Parser, add_executor, add_plant_options, add_plugin_parsers, check_out, percent,
-                            positive, progress, track_settings)
+from ocp.cli.common import (DEFAULT_OUT, EXIT_OK, Parser, add_executor, add_plant_options, add_plugin_parsers, check_out,
+                            percent, positive, progress, track_settings)
 from ocp.errors import InputError, ReorientError
 
 
@@ -20,8 +20,9 @@ def add_parsers(sub) -> None:
     study = sub.add_parser("study", help="sensitivity studies: robustness to model errors, and the installed "
                                          "plugins' (the thesis's Figs. 2.14, 2.27, 2.33 and mass/inertia errors)")
     studies = study.add_subparsers(dest="study", required=True, parser_class=Parser)
-    rb = studies.add_parser("robustness", help="Monte-Carlo over mass, inertia and CM errors: the plan's final error "
-                                               "open loop, and closed loop (re-plans) with --closed-loop")
+    rb = studies.add_parser("robustness", help="Monte-Carlo over mass and inertia errors (and CM errors with "
+                                               "--cm-error): the plan's final error open loop, and closed loop "
+                                               "(re-plans) with --closed-loop")
     rb.add_argument("--scenario", default="planar3-flip", help="built-in scenario name or scenario TOML file "
                                                                "(default planar3-flip)")
     rb.add_argument("--closed-loop", action="store_true", help="also execute every sample in closed loop (reorient "
@@ -32,7 +33,7 @@ def add_parsers(sub) -> None:
     rb.add_argument("--time-margin", type=percent, default=0.0, metavar="PCT",
                     help="the nominal plan's time margin, as reorient solve --time-margin (default 0)")
     add_plant_options(rb, plants=False)
-    rb.add_argument("--out", type=Path, default=Path("results/studies"), help="output directory (default results/studies)")
+    rb.add_argument("--out", type=Path, default=DEFAULT_OUT / "studies", help="output directory (default out/studies)")
     add_executor(rb, "the samples")
     rb.set_defaults(handler=_run_robustness)
     add_plugin_parsers("reorient.studies", studies)
