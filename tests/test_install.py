@@ -40,11 +40,12 @@ def assert_names_extra(message: str, extra: str) -> None:
 def test_the_extras_are_declared_one_per_capability():
     project = tomllib.loads((ROOT / "pyproject.toml").read_text(encoding="utf-8"))["project"]
     extras = project["optional-dependencies"]
-    assert set(extras) == {*EXTRAS, "docs", "test"}
+    # corpus: the public URDFs of a study (bench --corpus), docs: the site; neither is needed by the suite
+    assert set(extras) == {*EXTRAS, "corpus", "docs", "test"}
     # what the demo needs, and no more (the solve's loop search takes scipy; figures, matplotlib and pillow)
     base = {re.split(r"[<>=\[ ]", r)[0] for r in project["dependencies"]}
     assert base == {"casadi", "numpy", "scipy", "matplotlib", "pillow", "threadpoolctl"}
-    # make test installs the test extra: every capability the suite exercises (all but docs)
+    # make test installs the test extra: every capability the suite exercises (all but corpus and docs)
     assert f"reorient[{','.join(EXTRAS)}]" in extras["test"]
 
 
