@@ -52,15 +52,7 @@ from ocp.transcription.separation import WorkingPairs
 from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
-
-FITTED_MAX_GROWTH = 2
-"""The fitted mesh has at most this many times the coarse mesh's intervals; finer meshes come from
-:meth:`Session.refine`, where the collocation error asks for them. The fitted mesh follows the
-duration (an interval per ``SolverSettings.interval_s``), which is right for fast motions: every
-built-in scenario's fitted mesh is twice its coarse one. A slow turn multiplied it instead: a random
-3-link chain (corpus chain03, 90 deg) solved on 84 intervals to T = 71 s asked for 1428, and the
-run did not end in 20 minutes."""
+__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER"]
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -207,7 +199,7 @@ class Session:
         n0 = sol.nlp.n_intervals
         big = self.final.controller_exact and self.problem.n_joints >= BIG_ROBOT_JOINTS
         if self.settings.nodes is None and sol.success and not big:
-            want = min(refined_nodes(sol.duration, n0, self.settings), FITTED_MAX_GROWTH * n0)
+            want = refined_nodes(sol.duration, n0, self.settings)
             if want > n0:
                 sol = self.solve_mesh(self.job(want, guess_from_solution(sol), sol.duration, f"mesh {want}"))
         return sol
