@@ -7,6 +7,7 @@ The stable public API::
     sim = ocp.simulate(robot, motion, initial_attitude, t_span=(0, T))
     problem = ocp.load_scenario("planar3-flip")             # or ocp.ReorientationProblem(...)
     result = ocp.solve(problem)                             # verified: result.success, result.verification
+    plan = ocp.Library("out/library").plan(q0)              # from the nearest plan of a family (reorient family)
 
 Every name is imported on first use (PEP 562), so that importing a lower layer (``ocp.model``,
 ``ocp.problem``, ``ocp.plan``) does not load the planner. ``solve``, ``simulate`` and ``verify`` live
@@ -32,7 +33,7 @@ _EXPORTS = {
     "parse_robot": "ocp.model.robot", "robot_to_toml": "ocp.model.robot",
     "builtin_scenarios": "ocp.problem.scenario", "load_scenario": "ocp.problem.scenario",
     "JointMotion": "ocp.check.simulate", "Pointing": "ocp.check.simulate", "Simulation": "ocp.check.simulate",
-    "SolverSettings": "ocp.solver.solve",
+    "SolverSettings": "ocp.solver.solve", "Library": "ocp.tools.library",
 }
 
 __all__ = sorted(_EXPORTS)

@@ -2,7 +2,7 @@
 
 One module per command group (:mod:`ocp.cli.compare`, :mod:`ocp.cli.plan`, :mod:`ocp.cli.execute`,
 :mod:`ocp.cli.study`, :mod:`ocp.cli.robot`, :mod:`ocp.cli.viz`, :mod:`ocp.cli.bench`,
-:mod:`ocp.cli.scenarios`); each registers
+:mod:`ocp.cli.scenarios`, :mod:`ocp.cli.library`); each registers
 its subcommands with ``add_parsers(sub)`` and imports the library where a command runs, so that
 ``--help`` stays fast. Installed plugins add theirs the same way, after these (the
 ``reorient.commands`` entry points, :mod:`ocp.plugins`: the thesis's methods add ``baseline``).
@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from ocp.cli import bench, compare, execute, plan, robot, scenarios, study, viz
+from ocp.cli import bench, compare, execute, library, plan, robot, scenarios, study, viz
 from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, add_plugin_parsers
 from ocp.errors import InputError, ReorientError
 
@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
     parser.add_argument("--version", action=_Version, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (scenarios, compare, plan, execute, study, robot, viz, bench):
+    for group in (scenarios, compare, plan, library, execute, study, robot, viz, bench):
         group.add_parsers(sub)
     add_plugin_parsers("reorient.commands", sub)
     return parser

@@ -13,6 +13,7 @@ import numpy as np
 from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_CHOICES, INTERPOLATION_HELP, ROBOT_HELP,
                             add_executor, check_out, curvature_map, floats, ipopt_options, objective_weights, percent,
                             positive, print_summary, problem_from_args, progress, standard_figures, write_exports)
+from ocp.cli.library import check_library_option, initial_attitude
 from ocp.errors import InputError, ReorientError
 
 
@@ -52,6 +53,11 @@ def add_parsers(sub) -> None:
     sol = sub.add_parser("solve", help="plan an optimal reorientation (direct collocation + IPOPT)")
     sol.add_argument("scenario", help="built-in scenario name or scenario TOML file")
     sol.add_argument("--robot", help=f"use this robot instead of the scenario's ({ROBOT_HELP})")
+    sol.add_argument("--initial-attitude", type=initial_attitude, metavar="PHI,RHO,PSI",
+                     help="start from this attitude instead of the scenario's (Euler XYZ, deg)")
+    sol.add_argument("--library", type=Path, metavar="DIR",
+                     help="start from the nearest plan of this library (reorient family) and its multipliers: "
+                          "its mesh re-solved, then the controller-exact step")
     sol.add_argument("--objective", type=objective_weights, help="time | energy | acceleration | jerk, or weights "
                                                           "like time=1,energy=0.01")
     sol.add_argument("--duration", type=floats, metavar="S", help="fixed duration S, or bounds LO,HI (s)")
@@ -112,6 +118,15 @@ def _run_solve(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     problem = problem_from_args(args)
+    if args.initial_attitude is not None:
+        from ocp.model.rotations import quat_from_euler_xyz
+        problem = problem.replace(initial_quaternion=quat_from_euler_xyz(np.radians(args.initial_attitude)))
+    check_library_option(args)
+    library = None
+    if args.library is not None:
+        from ocp.tools.library import Library
+        library = Library(args.library)
+        library.check(problem)
     warm = args.warm_start
     strategies = ["auto"] + [name for name in family_names() if name != "file"]
     if warm not in strategies and not Path(warm).is_file():
@@ -131,7 +146,9 @@ def _run_solve(args: argparse.Namespace) -> int:
           f"objective {problem.objective}", file=sys.stderr)
     if args.scheduler and args.starts < 2:
         raise InputError("--scheduler runs the --starts on a Dask cluster; add --starts K with K >= 2")
-    if args.starts > 1:
+    if library is not None:
+        result = library.plan(problem, settings, progress=progress)
+    elif args.starts > 1:
         if warm != "auto":
             raise InputError("--starts builds its own warm starts; drop --warm-start")
         from ocp.solver.multistart import solve_multistart

@@ -23,8 +23,10 @@ def add_parsers(sub) -> None:
     anim.add_argument("--out", type=Path, help="movie file (default PLAN/animation.gif or .mp4)")
     anim.set_defaults(handler=_run_animate)
 
-    view = sub.add_parser("view", help="one self-contained HTML page of a plan: 3D view, curves, summary (opens offline)")
-    view.add_argument("plan", type=Path, help="plan directory (trajectory.csv, summary.json, robot.toml)")
+    view = sub.add_parser("view", help="one self-contained HTML page of a plan: 3D view, curves, summary (opens "
+                                       "offline); of a library (reorient family): its coverage, durations, failures")
+    view.add_argument("plan", type=Path, help="plan directory (trajectory.csv, summary.json, robot.toml) or library "
+                                              "directory (library.json, index.npz)")
     view.add_argument("--robot", help=f"robot of the plan, {ROBOT_HELP} (default: the directory's robot.toml)")
     view.add_argument("--out", type=Path, help="page file (default PLAN/view.html)")
     view.add_argument("--screenshot", type=Path, metavar="PNG",
@@ -64,6 +66,8 @@ def _run_view(args: argparse.Namespace) -> int:
     from ocp.plan.plan import Plan
     from ocp.viz.page import write_viewer
 
+    if (args.plan / "library.json").is_file():
+        return _run_view_library(args)
     out = plan_output(args.plan, args.out, "view.html", (".html", ".htm"), "--out")
     if args.screenshot is not None and args.screenshot.suffix.lower() != ".png":
         raise InputError(f"--screenshot {args.screenshot}: the file name must end in .png")
@@ -91,3 +95,27 @@ def _run_export(args: argparse.Namespace) -> int:
     print(f"  wrote {path}: {len(plan.trajectory.t)} points, {plan.robot.n_joints} joints, {plan.duration:.4g} s")
     return EXIT_OK
 
+
+
+def _run_view_library(args: argparse.Namespace) -> int:
+    """``view`` of a library directory: ``family.png`` and a page with it and the table of plans."""
+    from ocp.tools.library import FIGURE_FILE, Library, family_axes
+    from ocp.viz.family import plot_family, write_family_page
+
+    if args.at is not None or args.robot is not None:
+        raise InputError("--at and --robot are for a plan directory; a library's page has neither")
+    out = args.out if args.out is not None else args.plan / "view.html"
+    if out.suffix.lower() not in (".html", ".htm"):
+        raise InputError(f"--out {out}: the file name must end in .html or .htm")
+    if args.screenshot is not None and args.screenshot.suffix.lower() != ".png":
+        raise InputError(f"--screenshot {args.screenshot}: the file name must end in .png")
+    library = Library(args.plan)
+    axes = library.manifest.get("axes") or family_axes(library.problem)
+    figure = plot_family(library.index, axes, args.plan / FIGURE_FILE,
+                         title=f"Family of {library.manifest.get('scenario', '?')}: {library.manifest.get('attitudes')}")
+    path = write_family_page(library, out)
+    print(f"  wrote {figure} and {path} ({len(library)} plans, {int(library.index.success.sum())} verified)")
+    if args.screenshot is not None:
+        from ocp.viz.browser import screenshot
+        print(f"  wrote {screenshot(path, args.screenshot)}")
+    return EXIT_OK

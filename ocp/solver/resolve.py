@@ -29,8 +29,9 @@ import numpy as np
 
 from ocp.transcription.nlp import NLP, point_angles
 from ocp.transcription.separation import ROWS_PER_PAIR
+from ocp.warmstart.guess import Guess
 
-__all__ = ["WorkingSets", "WarmStart", "same_mesh_start", "WARM_IPOPT"]
+__all__ = ["WorkingSets", "WarmStart", "PlanStart", "moved_start", "moved_attitudes", "same_mesh_start", "WARM_IPOPT"]
 
 WARM_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
               "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
@@ -62,6 +63,69 @@ class WarmStart:
     w: np.ndarray
     lam_x: np.ndarray
     lam_g: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlanStart:
+    """A solved plan of a neighbouring problem of the same structure (the same robot, limits, target
+    and objective; another initial attitude), to start :meth:`ocp.solver.session.Session.resume` from.
+
+    Attributes
+    ----------
+    guess : Guess
+        The plan's samples (its attitude path moved to the new start, :mod:`ocp.tools.library`).
+    n_intervals : int
+        The free-duration mesh the plan was solved on last, before the controller-exact step.
+    point : WarmStart or None
+        That mesh's solution (scaled ``w``) and its multipliers; None: start from ``guess`` alone.
+    pairs : ndarray of bool, shape (checked pairs,), or None
+        The capsule pairs that had planes in that solve.
+    torque_joints : ndarray of int or None
+        The joints that had torque rows.
+    """
+
+    guess: Guess
+    n_intervals: int
+    point: WarmStart | None = None
+    pairs: np.ndarray | None = None
+    torque_joints: np.ndarray | None = None
+
+
+def moved_attitudes(quaternion: np.ndarray, fraction: np.ndarray, q_start: np.ndarray,
+                    q_from: np.ndarray | None = None) -> np.ndarray:
+    """An attitude path (M, 4) moved to start at ``q_start`` (4,): the rotation from its first attitude
+    (or ``q_from``) to ``q_start`` (world frame), applied in full at ``fraction`` 0 and fading linearly
+    to none at 1 (``fraction`` (M,) in [0, 1]), so that the path still ends where it did.
+
+    A neighbouring plan's path, as a start for another initial attitude with the same target: the
+    attitude rates then miss the dynamics a little everywhere instead of by the whole difference in
+    the first interval."""
+    from ocp.model.rotations import axis_angle, normalize_quat, quat_conjugate, quat_from_rotvec, quat_multiply
+
+    quaternion = np.asarray(quaternion, float)
+    origin = quaternion[0] if q_from is None else np.asarray(q_from, float)
+    delta = quat_multiply(normalize_quat(np.asarray(q_start, float)), quat_conjugate(normalize_quat(origin)))
+    rotvec = axis_angle(delta)[0]
+    fade = quat_from_rotvec((1.0 - np.asarray(fraction, float))[:, None] * rotvec[None, :])
+    return normalize_quat(quat_multiply(fade, quaternion))
+
+
+def moved_start(nlp: NLP, w: np.ndarray) -> np.ndarray:
+    """A solution ``w`` (scaled) of an NLP of ``nlp``'s layout for another initial attitude, its attitude
+    path moved to start at ``nlp``'s (:func:`moved_attitudes`); the rest unchanged."""
+    layout = nlp.layout
+    duration, states, stages, controls = nlp.unpack(w)
+    n = layout.n_intervals
+    planes = layout.planes(w) if layout.n_planes else None
+    mesh = np.arange(n + 1) / n
+    inside = ((np.arange(n)[None, :] + nlp.transcription.tau[:, None]) / n)     # (ns, N)
+    q0, q_from = nlp.problem.initial_quaternion, states[0:4, 0].copy()
+    states, stages = states.copy(), stages.copy()
+    states[0:4] = moved_attitudes(states[0:4].T, mesh, q0, q_from).T
+    path = stages[0:4].transpose(2, 1, 0).reshape(-1, 4)        # interval by interval, stage by stage
+    moved = moved_attitudes(path, inside.T.ravel(), q0, q_from)
+    stages[0:4] = moved.reshape(n, layout.n_stage, 4).transpose(2, 1, 0)
+    return layout.pack(duration, states, stages, controls, planes)
 
 
 def _controls(layout, zu: np.ndarray, plane_map: np.ndarray, fresh: np.ndarray) -> np.ndarray:

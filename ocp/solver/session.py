@@ -44,7 +44,7 @@ from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.solver.ipopt import Progress, describe_status, evaluation_time
 from ocp.solver.mesh import ALIGN_RETRY_MARGIN, aligned_mesh, coarse_nodes, export_grid, refined_nodes
 from ocp.solver.nlpsolve import NLPSolution, cost_of, fixed_time_objective, guess_from_solution, solve_nlp
-from ocp.solver.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
+from ocp.solver.resolve import WARM_IPOPT, PlanStart, WarmStart, WorkingSets, moved_start, same_mesh_start
 from ocp.solver.settings import POLISH_MAX_NODES, SolverSettings
 from ocp.transcription import make_transcription
 from ocp.transcription.nlp import WorkingTorques, build_nlp
@@ -52,7 +52,7 @@ from ocp.transcription.separation import WorkingPairs
 from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
+__all__ = ["Session", "MeshJob", "RESUME_IPOPT", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
 
 FITTED_MAX_GROWTH = 2
 """The fitted mesh has at most this many times the coarse mesh's intervals; finer meshes come from
@@ -61,6 +61,14 @@ duration (an interval per ``SolverSettings.interval_s``), which is right for fas
 built-in scenario's fitted mesh is twice its coarse one. A slow turn multiplied it instead: a random
 3-link chain (corpus chain03, 90 deg) solved on 84 intervals to T = 71 s asked for 1428, and the
 run did not end in 20 minutes."""
+
+RESUME_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
+                "warm_start_bound_frac": 1e-6, "warm_start_slack_bound_push": 1e-6,
+                "warm_start_slack_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6}
+"""IPOPT options of :meth:`Session.resume`: a start with multipliers that is the optimum of a
+neighbouring problem, not of this one, so a barrier between that of a same-problem re-solve
+(:data:`ocp.solver.resolve.WARM_IPOPT`, 1e-6) and that of a start from a solution without multipliers
+(``SolverSettings.refine_mu_init``, 1e-3)."""
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -92,6 +100,9 @@ class MeshJob:
         The working pairs this solve gives planes (default every working pair).
     warm : (NLPSolution, WorkingSets) or None
         Start from this solution of the same mesh with smaller working sets, and its multipliers.
+    point : WarmStart or None
+        Start from this point and its multipliers, of an NLP of the same layout (a solved plan of a
+        neighbouring problem, :meth:`Session.resume`).
     """
 
     n: int
@@ -103,6 +114,7 @@ class MeshJob:
     fractions: tuple[float, ...] = ()
     carried: np.ndarray | None = None
     warm: tuple[NLPSolution, WorkingSets] | None = None
+    point: WarmStart | None = None
 
 
 @dataclass
@@ -143,6 +155,8 @@ class Session:
         self.torques = WorkingTorques(problem)   # joints with torque rows
         self.guess_time = 0.0
         self.start_guess: Guess | None = None
+        self.solutions: list[tuple[MeshJob, WorkingSets, NLPSolution]] = []   # every IPOPT run, in order
+        self.before_exact: NLPSolution | None = None   # the solution the controller-exact step re-meshed
 
     def say(self, line: str) -> None:
         if self.progress is not None:
@@ -168,6 +182,35 @@ class Session:
         if self.final.controller_exact and sol.success:
             sol, result = self.controller_exact(sol, result)
         return self.verified_as(result)
+
+    def resume(self, start: PlanStart, fallback: Any = "auto") -> Result:
+        """Plan the problem from a solved plan of a neighbouring problem of the same structure
+        (another initial attitude, :mod:`ocp.tools.library`): its mesh solved again from its solution
+        and multipliers, then the controller-exact step, skipping the warm starts, the coarse and the
+        fitted meshes. Where that solve does not converge, the whole pipeline from ``fallback``."""
+        check_controller_exact(self.problem, self.final)
+        check_reachable(self.problem, self.final.tolerance_deg)
+        check_shapes_clear(self.problem)
+        started = time.perf_counter()
+        guess = start.guess
+        self.working.extend(guess.theta)
+        self.torques.extend(guess.theta, guess.dtheta, guess.ddtheta)
+        if start.pairs is not None and start.pairs.shape == self.working.active.shape:
+            self.working.active |= start.pairs
+        if start.torque_joints is not None:
+            self.torques.active[np.asarray(start.torque_joints, int)] = True
+        self.guess_time = time.perf_counter() - started
+        self.start_guess = guess
+        n = start.n_intervals
+        sol = self.solve_mesh(self.job(n, guess, guess.duration, f"mesh {n} (from {guess.source})", point=start.point))
+        if not sol.success:
+            self.say(f"mesh {n}: no convergence from the neighbouring plan; solving from the {fallback} warm start")
+            return self.run(fallback)
+        if self.final.controller_exact:
+            # no verification of this mesh first: the aligned mesh is verified, and refined, on its own
+            return self.verified_as(self.controller_exact(sol, None)[1])
+        result = self.finish(sol, self.settings)
+        return self.verified_as(self.refine(sol, result, self.finer_mesh, self.settings)[1])
 
     def starts(self, guess: Any) -> list[Guess]:
         """The warm starts, and the working sets they bring near (planes, torque rows)."""
@@ -257,6 +300,7 @@ class Session:
             nlp, sets = self.build(job)
             w0, multipliers, settings = self.start_point(job, nlp, sets)
             sol = solve_nlp(nlp, w0, settings, self.progress, job.label, multipliers)
+            self.solutions.append((job, sets, sol))
             self.record(job, sol)
             if job.warm is not None and not sol.success:
                 # solo12-righting with a 15 cm first net: from a solution that passed through a pair,
@@ -294,6 +338,11 @@ class Session:
             settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt},
                                max_iter=min(settings.max_iter, max(WARM_MIN_ITER, before.iterations)))
             return ws.w, (ws.lam_x, ws.lam_g), settings
+        if job.point is not None and job.point.w.size == nlp.layout.size and job.point.lam_g.size == nlp.lbg.size:
+            # a neighbouring problem's solution of the same layout, and its multipliers (resume)
+            settings = replace(settings, ipopt={**RESUME_IPOPT, **settings.ipopt})
+            w0 = np.clip(moved_start(nlp, job.point.w), nlp.lbx, nlp.ubx)
+            return w0, (job.point.lam_x, job.point.lam_g), settings
         w0 = guess_to_w(nlp, job.start, job.duration)
         if job.duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
             # warm-started from a solution: start with a small barrier parameter
@@ -369,12 +418,14 @@ class Session:
 
     # -- the controller-exact step ------------------------------------------------------------------
 
-    def controller_exact(self, sol: NLPSolution, result: Result):
+    def controller_exact(self, sol: NLPSolution, result: Result | None):
         """Re-solve on a mesh aligned with the export grid (the duration rounded up to whole samples),
         with planes for the working pairs near the plan it re-meshes
         (:meth:`~ocp.transcription.separation.WorkingPairs.near`), then refine it while the collocation
-        error fails: the same samples, fewer of them per interval."""
+        error fails: the same samples, fewer of them per interval. ``result`` is ``sol`` verified (None:
+        verified here only if the aligned solve fails, and the report has no errors from before)."""
         started, before = time.perf_counter(), self.totals.copy()
+        self.before_exact = sol
         problem, rate = self.problem, self.final.rate_hz
         # a little slack over the optimum, and intervals no longer than the solved mesh's: the aligned
         # mesh's own minimum time must fit in the rounded duration
@@ -399,6 +450,7 @@ class Session:
 
         if not aligned.success:
             # keep the plan that converged; its summary says the export is not exact
+            result = self.finish(sol, self.settings) if result is None else result
             result.params["controller_exact"] = report(job, False)
             return sol, self.verified_as(result)
         def params(final_job: MeshJob) -> dict[str, Any]:
@@ -565,10 +617,10 @@ def _objective_of(result: Result) -> float:
     return float(sum(w * result.objective.get(name, 0.0) for name, w in weights.items()))
 
 
-def _exact_report(before: Result, interpolation: str, duration_before: float, duration_after: float, seconds: float,
+def _exact_report(before: Result | None, interpolation: str, duration_before: float, duration_after: float, seconds: float,
                   iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
     """``params["controller_exact"]``: what aligning the plan with the export grid cost."""
-    ver = before.verification
+    ver = None if before is None else before.verification
     return {"applied": bool(converged), "interpolation": interpolation,
             "mesh": mesh, "duration_before_s": duration_before, "duration_after_s": duration_after,
             "duration_increase": duration_after / duration_before - 1.0, "extra_solve_s": seconds,

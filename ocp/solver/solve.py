@@ -29,7 +29,7 @@ from ocp.transcription import make_transcription
 from ocp.transcription.nlp import build_nlp
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["SolverSettings", "solve", "solve_nlp", "screen", "Screening", "sample_solution", "verified_result",
+__all__ = ["SolverSettings", "solve", "add_bound", "solve_nlp", "screen", "Screening", "sample_solution", "verified_result",
            "coarse_nodes", "refined_nodes", "export_grid", "aligned_mesh", "evaluation_time", "NLPSolution",
            "describe_status", "check_controller_exact", "BIG_COARSE_MIN", "Session"]
 
@@ -56,6 +56,12 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     """
     settings = settings or SolverSettings()
     result = replace(Session(problem, settings, progress).run(guess), problem=problem)  # the problem asked
+    return add_bound(result, problem, progress)
+
+
+def add_bound(result: Result, problem: ReorientationProblem, progress: Progress | None = None) -> Result:
+    """``result`` with the lower bound and optimality gap of its duration in ``params["bound"]``
+    (:func:`ocp.solver.bound.plan_bound`; a note where the duration is not minimised)."""
     started = time.perf_counter()
     result.params["bound"] = _bound_of(problem, result, progress)
     result.params["bound_time_s"] = time.perf_counter() - started

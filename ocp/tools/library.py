@@ -1,0 +1,634 @@
+"""Plan libraries: one scenario solved from many initial attitudes, and new plans started from them.
+
+A *family* is the scenario's problem solved once per initial attitude, the target and everything
+else kept (:func:`build_family`, ``reorient family``); a *library* is the directory it writes:
+
+    DIR/library.json        schema_version, the scenario's problem block (ocp.plan.io.problem_dict),
+                            the solver settings, how the attitudes were chosen
+    DIR/index.npz           one row per attitude (below)
+    DIR/attitude-000/ ...   one plan directory per attitude, as ``reorient solve --out`` writes it
+                            (trajectory.csv, summary.json, robot.toml), plus warmstart.npz
+    DIR/family.png          coverage, durations, failures (unless plots are skipped)
+
+``index.npz`` holds, for M attitudes: ``quaternion`` (M, 4) the initial attitudes (scalar first),
+``offset`` (M, 3) their rotation vectors from the scenario's own initial attitude (world frame, rad),
+``duration`` (M,) T (s, NaN where no plan was made), ``success`` (M,) bool (converged and
+verified), ``attitude_error_deg`` (M,) (NaN where no plan), ``directory`` (M,) the plan directories'
+names, ``parent`` (M,) the member each one started from (-1: solved from the scenario's usual warm
+start), ``wall_time_s`` (M,) and ``schema_version``.
+
+``warmstart.npz`` is what a neighbour starts from (:class:`ocp.solver.resolve.PlanStart`): the
+free-duration mesh the plan was solved on last before its controller-exact step, ``n_intervals``,
+its scaled solution ``w`` and IPOPT's multipliers ``lam_x`` and ``lam_g``, the capsule pairs with
+planes (``pairs``) and the joints with torque rows (``torque_joints``).
+
+**Which attitudes** (:func:`parse_attitudes`). Every attitude is the scenario's initial attitude
+turned by a rotation vector ``r`` in the world frame, ``q = exp(r) (x) q0``, with each component of
+``r`` along the family's axes (:func:`family_axes`) in ``[-span, +span]`` (default 30 deg):
+
+* a robot whose joint axes are all parallel (planar3) can turn itself about that axis only, so the
+  family's one axis is it, in the world frame at the initial attitude: ``grid:N`` is ``N`` angles
+  evenly spaced over ``[-span, +span]`` (``grid:1`` is the scenario's own attitude);
+* any other robot: the world x and y axes (roll and pitch offsets): ``grid:N`` is the ``N x N`` grid;
+* ``random:N``: ``N`` offsets drawn uniformly from the same box (seeded);
+* ``FILE.csv``: one attitude per line, ``phi,rho,psi`` (Euler XYZ, deg, as scenario files) or
+  ``qw,qx,qy,qz``; a first line that is not numbers is a header.
+
+**Warm starts between neighbours** (:func:`build_family`). The first wave solves *anchors* with
+the whole pipeline (:meth:`ocp.solver.session.Session.run`): about one attitude in
+:data:`ANCHOR_EVERY`, chosen by farthest-point sampling from the attitude nearest the scenario's
+own. The second wave solves every other attitude from its nearest verified anchor
+(:meth:`ocp.solver.session.Session.resume`: that plan's last free-duration mesh from its solution and
+multipliers, its attitude path moved to the new start, then the controller-exact step). Each task
+depends on its inputs alone, so a family gives the same plans on one process, local processes or a
+Dask cluster (:func:`ocp.solver.executor.run_tasks`); the wave order is fixed by the attitudes only.
+
+:class:`Library` reads a library back; :meth:`Library.plan` answers a new initial attitude from the
+nearest member the same way.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import time
+from dataclasses import asdict, dataclass, replace
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from ocp.errors import InputError, ReorientError
+from ocp.model.rotations import (attitude_error_deg, axis_angle, normalize_quat, quat_conjugate, quat_from_euler_xyz,
+                                 quat_from_rotvec, quat_multiply)
+from ocp.plan.result import Result
+from ocp.problem import ReorientationProblem
+from ocp.solver.resolve import PlanStart, WarmStart, moved_attitudes
+from ocp.solver.settings import SolverSettings
+
+__all__ = ["Attitudes", "Member", "Library", "LibraryIndex", "build_family", "family_axes", "parse_attitudes",
+           "read_attitudes_csv", "choose_anchors", "check_out", "solve_from", "plan_start", "SCHEMA_VERSION", "DEFAULT_SPAN_DEG", "ANCHOR_EVERY",
+           "INDEX_FILE", "MANIFEST_FILE", "WARM_FILE"]
+
+SCHEMA_VERSION = 1
+INDEX_FILE = "index.npz"
+MANIFEST_FILE = "library.json"
+WARM_FILE = "warmstart.npz"
+FIGURE_FILE = "family.png"
+DEFAULT_SPAN_DEG = 30.0
+ANCHOR_EVERY = 3
+"""About one attitude in this many is an anchor, solved with the whole pipeline; on a 1-D grid every
+other attitude is then next to one."""
+
+Progress = Callable[[str], None]
+
+
+# --------------------------------------------------------------------------------------------
+# Which attitudes
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Attitudes:
+    """The initial attitudes of a family.
+
+    Attributes
+    ----------
+    quaternion : ndarray, shape (M, 4)
+        Unit quaternions, scalar first.
+    offset : ndarray, shape (M, 3)
+        Rotation vectors (world frame, rad) from the scenario's initial attitude to each.
+    spec : str
+        How they were chosen (``grid:7``, ``random:20``, a file name).
+    """
+
+    quaternion: np.ndarray
+    offset: np.ndarray
+    spec: str
+
+    def __len__(self) -> int:
+        return len(self.quaternion)
+
+
+def family_axes(problem: ReorientationProblem) -> np.ndarray:
+    """The world axes (d, 3) a family's offsets are taken about (module docstring): the joint axis, in
+    the world frame at the initial attitude, for a robot whose joint axes are all parallel; else the
+    world x and y axes."""
+    from ocp.model.rotations import quat_to_matrix
+
+    axes = np.asarray(problem.robot.axes, float)
+    if np.all(np.linalg.norm(np.cross(axes, axes[0]), axis=1) < 1e-9):
+        axis = quat_to_matrix(problem.initial_quaternion) @ (axes[0] / np.linalg.norm(axes[0]))
+        axis[np.abs(axis) < 1e-15] = 0.0
+        return axis[None, :]
+    return np.eye(3)[:2]
+
+
+def _count(text: str, spec: str) -> int:
+    try:
+        count = int(text)
+    except ValueError:
+        count = 0
+    if count < 1:
+        raise InputError(f"{spec}: N must be an integer >= 1 (e.g. grid:7)", field="--initial-attitudes")
+    return count
+
+
+def parse_attitudes(spec: str, problem: ReorientationProblem, span_deg: float = DEFAULT_SPAN_DEG,
+                    seed: int = 0) -> Attitudes:
+    """The attitudes of ``grid:N``, ``random:N`` or ``FILE.csv`` for ``problem`` (module docstring).
+
+    Raises
+    ------
+    InputError
+        One line naming ``--initial-attitudes`` (or the file and line) and the fix.
+    """
+    if not (math.isfinite(span_deg) and 0.0 < span_deg <= 180.0):
+        raise InputError(f"must be in (0, 180] deg (got {span_deg:g})", field="--span")
+    kind, sep, rest = spec.partition(":")
+    if sep and kind in ("grid", "random"):
+        count = _count(rest, spec)
+        axes = family_axes(problem)
+        span = math.radians(span_deg)
+        if kind == "grid":
+            values = np.linspace(-span, span, count) if count > 1 else np.zeros(1)
+            grids = np.meshgrid(*([values] * len(axes)), indexing="ij")
+            coefficients = np.column_stack([g.ravel() for g in grids])
+        else:
+            coefficients = np.random.default_rng(seed).uniform(-span, span, (count, len(axes)))
+        offsets = coefficients @ axes
+        offsets[np.abs(offsets) < 1e-15] = 0.0
+        return Attitudes(_turned(problem.initial_quaternion, offsets), offsets, spec)
+    path = Path(spec)
+    if path.suffix.lower() != ".csv" or sep and len(kind) > 1 and not path.exists():
+        raise InputError(f"must be grid:N, random:N or a FILE.csv (got {spec!r})", field="--initial-attitudes")
+    return read_attitudes_csv(path, problem)
+
+
+def _turned(q0: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+    """``exp(offset) (x) q0`` for each offset (M, 3): (M, 4), the scalar part made >= 0."""
+    q = normalize_quat(quat_multiply(quat_from_rotvec(np.atleast_2d(offsets)), np.asarray(q0, float)[None, :]))
+    return q * np.where(q[:, :1] < 0, -1.0, 1.0)
+
+
+def _offsets(q0: np.ndarray, quaternions: np.ndarray) -> np.ndarray:
+    """Rotation vectors (M, 3), world frame, from ``q0`` to each of ``quaternions`` (M, 4)."""
+    return axis_angle(quat_multiply(quaternions, quat_conjugate(np.asarray(q0, float))[None, :]))
+
+
+def read_attitudes_csv(path: str | Path, problem: ReorientationProblem) -> Attitudes:
+    """Attitudes from a CSV file: ``phi,rho,psi`` (Euler XYZ, deg) or ``qw,qx,qy,qz`` per line; a first
+    line that is not numbers is a header.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the line: not found, no rows, a row of another width, a value that is not
+        a finite number, a zero quaternion.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such attitude file; give grid:N, random:N or an existing FILE.csv", source=str(path))
+    try:
+        with path.open(encoding="utf-8", newline="") as fh:
+            rows = [(n, row) for n, row in enumerate(csv.reader(fh), start=1) if any(c.strip() for c in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"cannot be read as CSV ({' '.join(str(exc).split())})", source=str(path)) from None
+    if rows and not _numbers(rows[0][1]):
+        rows = rows[1:]
+    if not rows:
+        raise InputError("has no attitudes; write one per line: phi,rho,psi (deg) or qw,qx,qy,qz", source=str(path))
+    width = len(rows[0][1])
+    if width not in (3, 4):
+        raise InputError(f"line {rows[0][0]} has {width} values; write phi,rho,psi (deg) or qw,qx,qy,qz",
+                         source=str(path))
+    values = []
+    for number, row in rows:
+        numbers = _numbers(row)
+        if numbers is None or len(numbers) != width:
+            raise InputError(f"line {number}: {','.join(row)!r} is not {width} finite numbers like line "
+                             f"{rows[0][0]}; fix or delete it", source=str(path))
+        if width == 4 and np.linalg.norm(numbers) < 1e-12:
+            raise InputError(f"line {number}: a zero quaternion; give a unit quaternion qw,qx,qy,qz", source=str(path))
+        values.append(numbers)
+    data = np.asarray(values, float)
+    quaternions = normalize_quat(data) if width == 4 else quat_from_euler_xyz(np.radians(data))
+    quaternions = np.atleast_2d(quaternions)
+    quaternions = quaternions * np.where(quaternions[:, :1] < 0, -1.0, 1.0)
+    return Attitudes(quaternions, _offsets(problem.initial_quaternion, quaternions), path.name)
+
+
+def _numbers(row: Sequence[str]) -> list[float] | None:
+    try:
+        numbers = [float(c) for c in row]
+    except ValueError:
+        return None
+    return numbers if all(math.isfinite(v) for v in numbers) else None
+
+
+def choose_anchors(quaternions: np.ndarray, q0: np.ndarray, count: int | None = None) -> list[int]:
+    """The anchors of a family (module docstring): ``count`` attitudes (default ``ceil(M / ANCHOR_EVERY)``)
+    by farthest-point sampling, from the one nearest ``q0``; ties go to the lower index."""
+    m = len(quaternions)
+    count = max(1, math.ceil(m / ANCHOR_EVERY)) if count is None else int(count)
+    if not 1 <= count <= m:
+        raise InputError(f"must be between 1 and the {m} attitudes (got {count})", field="--anchors")
+    first = int(np.argmin(attitude_error_deg(quaternions, q0)))
+    chosen = [first]
+    nearest = attitude_error_deg(quaternions, quaternions[first])
+    while len(chosen) < count:
+        k = int(np.argmax(np.round(nearest, 9)))
+        chosen.append(k)
+        nearest = np.minimum(nearest, attitude_error_deg(quaternions, quaternions[k]))
+    return chosen
+
+
+# --------------------------------------------------------------------------------------------
+# One member: a task of run_tasks
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class StoredSolution:
+    """``warmstart.npz``: the free-duration mesh a plan was solved on last (module docstring)."""
+
+    n_intervals: int
+    point: WarmStart
+    pairs: np.ndarray
+    torque_joints: np.ndarray
+
+    def write(self, path: Path) -> None:
+        np.savez(path, schema_version=SCHEMA_VERSION, n_intervals=self.n_intervals, w=self.point.w,
+                 lam_x=self.point.lam_x, lam_g=self.point.lam_g, pairs=self.pairs, torque_joints=self.torque_joints)
+
+    @classmethod
+    def read(cls, path: Path) -> "StoredSolution | None":
+        """The stored solution, or None when the file is missing or not one."""
+        if not path.is_file():
+            return None
+        try:
+            with np.load(path) as data:
+                return cls(int(data["n_intervals"]), WarmStart(data["w"], data["lam_x"], data["lam_g"]),
+                           np.asarray(data["pairs"], bool), np.asarray(data["torque_joints"], int))
+        except (OSError, KeyError, ValueError):
+            return None
+
+
+@dataclass(frozen=True)
+class Member:
+    """One attitude of a family, solved (what a task sends back).
+
+    Attributes
+    ----------
+    index : int
+    result : Result
+        Verified, without its interpolant (closures do not cross process boundaries).
+    stored : StoredSolution or None
+    parent : int
+        The member it started from (-1: the scenario's usual warm start).
+    wall_time_s : float
+    """
+
+    index: int
+    result: Result
+    stored: StoredSolution | None
+    parent: int
+    wall_time_s: float
+
+
+@dataclass(frozen=True)
+class _Task:
+    index: int
+    problem: ReorientationProblem
+    settings: SolverSettings
+    start: PlanStart | None
+    parent: int
+
+
+def _stored(session) -> StoredSolution | None:
+    """The solution the controller-exact step re-meshed (else the last converged one) and its working sets."""
+    target = session.before_exact
+    for job, sets, sol in reversed(session.solutions):
+        if sol.success and sol.lam_x is not None and (target is None or sol is target):
+            return StoredSolution(sol.nlp.n_intervals, WarmStart(np.asarray(sol.w), np.asarray(sol.lam_x),
+                                                                 np.asarray(sol.lam_g)),
+                                  np.asarray(sets.pairs, bool), np.asarray(sets.torque_joints, int))
+    return None
+
+
+def solve_from(problem: ReorientationProblem, settings: SolverSettings, start: PlanStart | None = None,
+               progress: Progress | None = None) -> tuple[Result, StoredSolution | None]:
+    """Plan ``problem`` from ``start`` (:meth:`~ocp.solver.session.Session.resume`), or with the whole
+    pipeline when None; with the plan's lower bound, as :func:`ocp.solver.solve.solve` gives it.
+
+    Returns the verified result and the solution a neighbour can start from."""
+    from ocp.solver.session import Session
+    from ocp.solver.solve import add_bound
+
+    session = Session(problem, settings, progress)
+    result = session.run("auto") if start is None else session.resume(start)
+    result = add_bound(replace(result, problem=problem), problem, progress)
+    return result, _stored(session)
+
+
+def _solve_member(task: _Task) -> Member:
+    started = time.perf_counter()
+    result, stored = solve_from(task.problem, task.settings, task.start)
+    return Member(task.index, replace(result, interpolant=None), stored, task.parent, time.perf_counter() - started)
+
+
+def plan_start(directory: Path, problem: ReorientationProblem) -> PlanStart:
+    """The start a member's plan directory offers ``problem`` (another initial attitude): its samples with
+    the attitude path moved to ``problem``'s start, and its stored solution when there is one."""
+    from ocp.plan.plan import Plan
+    from ocp.warmstart.guess import guess_from_arrays
+
+    plan = Plan.read(directory)
+    traj = plan.trajectory
+    quaternion = moved_attitudes(traj.quaternion, traj.t / traj.t[-1], problem.initial_quaternion)
+    guess = guess_from_arrays(traj.t, quaternion, traj.theta, traj.dtheta, traj.ddtheta,
+                              f"library plan {directory.name}")
+    stored = StoredSolution.read(directory / WARM_FILE)
+    if stored is None:
+        return PlanStart(guess, int(plan.params.get("nodes") or len(traj.t) - 1))
+    return PlanStart(guess, stored.n_intervals, stored.point, stored.pairs, stored.torque_joints)
+
+
+def _start_in_memory(member: Member, problem: ReorientationProblem) -> PlanStart:
+    """:func:`plan_start` of a member just solved (the same samples as its directory holds)."""
+    from ocp.warmstart.guess import guess_from_arrays
+
+    traj = member.result.trajectory.from_zero()
+    quaternion = moved_attitudes(traj.quaternion, traj.t / traj.t[-1], problem.initial_quaternion)
+    guess = guess_from_arrays(traj.t, quaternion, traj.theta, traj.dtheta, traj.ddtheta,
+                              f"library plan {_name(member.index)}")
+    stored = member.stored
+    if stored is None:
+        return PlanStart(guess, int(member.result.params.get("nodes") or len(traj.t) - 1))
+    return PlanStart(guess, stored.n_intervals, stored.point, stored.pairs, stored.torque_joints)
+
+
+def _name(index: int) -> str:
+    return f"attitude-{index:03d}"
+
+
+# --------------------------------------------------------------------------------------------
+# The family
+# --------------------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class LibraryIndex:
+    """``index.npz`` (module docstring), one row per attitude."""
+
+    quaternion: np.ndarray
+    offset: np.ndarray
+    duration: np.ndarray
+    success: np.ndarray
+    attitude_error_deg: np.ndarray
+    directory: np.ndarray
+    parent: np.ndarray
+    wall_time_s: np.ndarray
+
+    def write(self, path: Path) -> None:
+        np.savez(path, schema_version=SCHEMA_VERSION, **{k: np.asarray(v) for k, v in asdict(self).items()})
+
+    @classmethod
+    def read(cls, path: Path) -> "LibraryIndex":
+        if not path.is_file():
+            raise InputError("no index.npz here; give a directory written by reorient family", source=str(path.parent))
+        try:
+            with np.load(path, allow_pickle=False) as data:
+                return cls(**{name: np.asarray(data[name]) for name in cls.__dataclass_fields__})
+        except (OSError, KeyError, ValueError) as exc:
+            raise InputError(f"not a library index ({' '.join(str(exc).split())}); write it again with reorient "
+                             "family", source=str(path)) from None
+
+
+def check_out(out: Path) -> None:
+    """Refuse an ``--out`` that is a file, or a directory that is neither empty nor a library."""
+    if out.exists() and not out.is_dir():
+        raise InputError(f"--out {out} exists and is not a directory; choose another --out")
+    if out.is_dir() and any(out.iterdir()) and not (out / MANIFEST_FILE).is_file():
+        raise InputError(f"--out {out} is a directory that is not empty and holds no library; choose another --out")
+
+
+def build_family(problem: ReorientationProblem, settings: SolverSettings, attitudes: Attitudes, out: str | Path,
+                 jobs: int = 1, scheduler: str | None = None, anchors: int | None = None,
+                 progress: Progress | None = None, plots: bool = True) -> LibraryIndex:
+    """Solve ``problem`` from every initial attitude of ``attitudes`` and write the library ``out``.
+
+    Parameters
+    ----------
+    problem : ReorientationProblem
+        The scenario; its initial attitude is replaced by each of ``attitudes``.
+    settings : SolverSettings
+    attitudes : Attitudes
+    out : path
+        The library directory (created; an existing library there is overwritten).
+    jobs, scheduler
+        Where the tasks run (:func:`ocp.solver.executor.run_tasks`).
+    anchors : int, optional
+        Attitudes solved with the whole pipeline (default :func:`choose_anchors`').
+    progress : callable, optional
+        One line per finished attitude (``family: 3/7 ...``).
+    plots : bool
+        Write ``family.png``.
+
+    Returns
+    -------
+    LibraryIndex
+    """
+    from ocp.plan.io import problem_dict
+    from ocp.solver.executor import run_tasks
+
+    out = Path(out)
+    check_out(out)
+    m = len(attitudes)
+    chosen = choose_anchors(attitudes.quaternion, problem.initial_quaternion, anchors)
+    members: list[Member | ReorientError | None] = [None] * m
+    problems = [problem.replace(initial_quaternion=q) for q in attitudes.quaternion]
+    out.mkdir(parents=True, exist_ok=True)
+    done = [0]
+
+    def report(slot: int, value) -> None:
+        done[0] += 1
+        if progress is None:
+            return
+        deg = np.degrees(attitudes.offset[slot])
+        where = f"{_name(slot)} (offset " + ", ".join(f"{v:+.3g}" for v in deg) + " deg)"
+        if isinstance(value, ReorientError):
+            progress(f"family: {done[0]}/{m} {where}: failed: {value}")
+        else:
+            res = value.result
+            how = "cold" if value.parent < 0 else f"from {_name(value.parent)}"
+            progress(f"family: {done[0]}/{m} {where}: {'verified' if res.success else 'FAILED'}, "
+                     f"T = {res.duration:.4f} s, {res.iterations} iterations, {value.wall_time_s:.2f} s ({how})")
+
+    tasks = [_Task(k, problems[k], settings, None, -1) for k in chosen]
+    for k, value in zip(chosen, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
+                                          progress=lambda d: report(chosen[d.index], d.value))):
+        members[k] = value
+    good = [k for k in chosen if isinstance(members[k], Member) and members[k].result.success]
+    rest = [k for k in range(m) if k not in chosen]
+    tasks = []
+    for k in rest:
+        parent = -1
+        if good:
+            parent = good[int(np.argmin(attitude_error_deg(attitudes.quaternion[good], attitudes.quaternion[k])))]
+        start = _start_in_memory(members[parent], problems[k]) if parent >= 0 else None
+        tasks.append(_Task(k, problems[k], settings, start, parent))
+    for k, value in zip(rest, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
+                                        progress=lambda d: report(rest[d.index], d.value))):
+        members[k] = value
+    index = _write_members(out, members, attitudes, problem)
+    manifest = {"schema_version": SCHEMA_VERSION, "scenario": problem.name, "attitudes": attitudes.spec,
+                "anchors": [_name(k) for k in chosen], "axes": family_axes(problem),
+                "settings": _settings_dict(settings), "problem": problem_dict(problem)}
+    from ocp.plan.io import _clean
+    (out / MANIFEST_FILE).write_text(json.dumps(_clean(manifest), indent=2) + "\n", encoding="utf-8")
+    if plots:
+        from ocp.viz.family import plot_family
+        plot_family(index, family_axes(problem), out / FIGURE_FILE, title=f"Family of {problem.name}: {attitudes.spec}")
+    return index
+
+
+def _write_members(out: Path, members: list, attitudes: Attitudes, problem: ReorientationProblem) -> LibraryIndex:
+    """Each member's plan directory (a refusal's summary for a failed task) and ``index.npz``."""
+    from ocp.plan.io import write_refusal, write_result
+
+    m = len(members)
+    duration, error, wall = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
+    success, parent = np.zeros(m, bool), np.full(m, -1)
+    for k, member in enumerate(members):
+        directory = out / _name(k)
+        if isinstance(member, Member):
+            res = member.result
+            write_result(directory, res, extra={"scenario": problem.name, "wall_time_s": member.wall_time_s,
+                                                "library": {"index": k, "parent": None if member.parent < 0
+                                                            else _name(member.parent)}})
+            if member.stored is not None:
+                member.stored.write(directory / WARM_FILE)
+            duration[k], success[k], wall[k], parent[k] = res.duration, res.success, member.wall_time_s, member.parent
+            error[k] = np.nan if res.verification is None else res.verification.attitude_error_deg
+        else:
+            write_refusal(directory, problems_of(problem, attitudes, k), member)
+    index = LibraryIndex(attitudes.quaternion, attitudes.offset, duration, success, error,
+                         np.array([_name(k) for k in range(m)]), parent, wall)
+    index.write(out / INDEX_FILE)
+    return index
+
+
+def problems_of(problem: ReorientationProblem, attitudes: Attitudes, k: int) -> ReorientationProblem:
+    return problem.replace(initial_quaternion=attitudes.quaternion[k])
+
+
+def _settings_dict(settings: SolverSettings) -> dict[str, Any]:
+    data = asdict(settings)
+    data["ipopt"] = dict(settings.ipopt)
+    return data
+
+
+# --------------------------------------------------------------------------------------------
+# Reading a library back, and plans from it
+# --------------------------------------------------------------------------------------------
+
+class Library:
+    """A library directory written by :func:`build_family` (``reorient family``).
+
+    Parameters
+    ----------
+    directory : path
+
+    Raises
+    ------
+    InputError
+        Not a library directory (no ``library.json`` or ``index.npz``, or malformed).
+    """
+
+    def __init__(self, directory: str | Path) -> None:
+        self.directory = Path(directory)
+        manifest = self.directory / MANIFEST_FILE
+        if not manifest.is_file():
+            raise InputError("no library.json here; give a directory written by reorient family",
+                             source=str(self.directory))
+        try:
+            self.manifest = json.loads(manifest.read_text(encoding="utf-8"))
+        except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+            raise InputError(f"not valid JSON ({' '.join(str(exc).split())})", source=str(manifest)) from None
+        self.index = LibraryIndex.read(self.directory / INDEX_FILE)
+        try:
+            self.settings = SolverSettings(**self.manifest["settings"])
+        except (KeyError, TypeError) as exc:
+            raise InputError(f"has no valid settings ({exc}); write the library again with reorient family",
+                             source=str(manifest), field="settings") from None
+        self._problem: ReorientationProblem | None = None
+
+    def __len__(self) -> int:
+        return len(self.index.quaternion)
+
+    @property
+    def problem(self) -> ReorientationProblem:
+        """The scenario's problem (its own initial attitude), from the first member's plan directory."""
+        if self._problem is None:
+            from ocp.plan.plan import Plan
+            first = Plan.read(self.directory / str(self.index.directory[0])).problem()
+            q0 = np.asarray(self.manifest["problem"]["initial_quaternion"], float)
+            self._problem = first.replace(initial_quaternion=q0)
+        return self._problem
+
+    def nearest(self, quaternion: np.ndarray) -> int:
+        """The verified member nearest ``quaternion`` (4,) by the angle between attitudes.
+
+        Raises
+        ------
+        ReorientError
+            The library has no verified plan."""
+        good = np.flatnonzero(self.index.success)
+        if not good.size:
+            raise ReorientError(f"the library {self.directory} holds no verified plan to start from")
+        angles = attitude_error_deg(self.index.quaternion[good], np.asarray(quaternion, float))
+        return int(good[int(np.argmin(angles))])
+
+    def check(self, problem: ReorientationProblem) -> None:
+        """Raise :class:`InputError` when ``problem`` is not the library's but for its initial attitude."""
+        mine = self.problem
+        checks = (("robot", lambda p: p.robot.key()), ("target attitude", lambda p: p.target_quaternion),
+                  ("start shape", lambda p: p.joint_start), ("limits", lambda p: json.dumps(p.limits.to_dict())),
+                  ("objective", lambda p: json.dumps(dict(p.objective), sort_keys=True)),
+                  ("control", lambda p: p.control), ("duration bounds", lambda p: p.duration_bounds))
+        for what, value in checks:
+            a, b = value(mine), value(problem)
+            same = a == b if isinstance(a, str) else np.array_equal(np.asarray(a), np.asarray(b))
+            if not same:
+                raise InputError(f"the library {self.directory} was made for {mine.name} with another {what}; give a "
+                                 "library of this problem, or drop --library", field="--library")
+
+    def plan(self, initial: np.ndarray | ReorientationProblem, settings: SolverSettings | None = None,
+             progress: Progress | None = None) -> Result:
+        """A verified plan from initial attitude ``initial`` (a quaternion (4,), scalar first, or a
+        problem that is the library's but for its initial attitude), started from the nearest member
+        (:meth:`ocp.solver.session.Session.resume`; the whole pipeline if that does not converge).
+
+        Parameters
+        ----------
+        initial : ndarray, shape (4,), or ReorientationProblem
+        settings : SolverSettings, optional
+            Default: the library's.
+        progress : callable, optional
+
+        Returns
+        -------
+        Result
+            ``result.params["library"]`` names the member it started from.
+        """
+        if isinstance(initial, ReorientationProblem):
+            self.check(initial)
+            problem = initial
+        else:
+            problem = self.problem.replace(initial_quaternion=normalize_quat(np.asarray(initial, float)))
+        k = self.nearest(problem.initial_quaternion)
+        start = plan_start(self.directory / str(self.index.directory[k]), problem)
+        result, _ = solve_from(problem, settings or self.settings, start, progress)
+        result.params["library"] = {"directory": str(self.directory), "member": str(self.index.directory[k]),
+                                    "member_offset_deg": float(attitude_error_deg(self.index.quaternion[k],
+                                                                                  problem.initial_quaternion))}
+        return result
