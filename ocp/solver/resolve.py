@@ -31,7 +31,7 @@ from ocp.transcription.nlp import NLP, point_angles
 from ocp.transcription.separation import ROWS_PER_PAIR
 from ocp.warmstart.guess import Guess
 
-__all__ = ["WorkingSets", "WarmStart", "PlanStart", "moved_start", "moved_attitudes", "same_mesh_start", "WARM_IPOPT"]
+__all__ = ["WorkingSets", "WarmStart", "PlanStart", "moved_start", "moved_attitudes", "mapped_multipliers", "same_mesh_start", "WARM_IPOPT"]
 
 WARM_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
               "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,
@@ -82,6 +82,10 @@ class PlanStart:
         The capsule pairs that had planes in that solve.
     torque_joints : ndarray of int or None
         The joints that had torque rows.
+    exact : WarmStart or None
+        The plan's controller-exact solution and multipliers, on ``exact_intervals`` intervals: the
+        multipliers the new controller-exact solve starts from (:func:`mapped_multipliers`).
+    exact_intervals : int
     """
 
     guess: Guess
@@ -89,6 +93,8 @@ class PlanStart:
     point: WarmStart | None = None
     pairs: np.ndarray | None = None
     torque_joints: np.ndarray | None = None
+    exact: WarmStart | None = None
+    exact_intervals: int = 0
 
 
 def moved_attitudes(quaternion: np.ndarray, fraction: np.ndarray, q_start: np.ndarray,
@@ -126,6 +132,42 @@ def moved_start(nlp: NLP, w: np.ndarray) -> np.ndarray:
     moved = moved_attitudes(path, inside.T.ravel(), q0, q_from)
     stages[0:4] = moved.reshape(n, layout.n_stage, 4).transpose(2, 1, 0)
     return layout.pack(duration, states, stages, controls, planes)
+
+
+def mapped_multipliers(old: WarmStart, n_old: int, nlp: NLP) -> tuple[np.ndarray, np.ndarray] | None:
+    """IPOPT's multipliers of a solution on ``n_old`` intervals, carried to ``nlp``'s mesh of the same
+    problem structure (states, controls and rows per interval) by time: each new interval takes those of
+    the old interval its middle falls in, each mesh point those of the nearest old one; the terminal
+    rows' unchanged. None when the structures differ.
+
+    A controller-exact solve (fixed duration, :meth:`ocp.solver.session.Session.controller_exact`) of a
+    neighbouring initial attitude, started from the multipliers of the neighbour's own: measured on
+    planar3-flip (+5 deg from a plan at +10 deg), 21 iterations instead of 32."""
+    layout = nlp.layout
+    n, nx, ns, nu = layout.n_intervals, layout.nx, layout.n_stage, layout.nu
+    size_old = int(layout.free_time) + nx * (n_old + 1) + nx * ns * n_old + nu * n_old
+    n_eq_new = int(np.sum(nlp.lbg == nlp.ubg))
+    rows = (len(nlp.lbg) - n_eq_new) / n if n else 0
+    n_eq_old = nx * ns * n_old + nx * n_old + 3
+    if old.lam_x.size != size_old or n_eq_new != nx * ns * n + nx * n + 3 or \
+            old.lam_g.size != n_eq_old + rows * n_old or rows != int(rows):
+        return None
+    rows = int(rows)
+    inside = np.minimum(((np.arange(n) + 0.5) * n_old / n).astype(int), n_old - 1)
+    points = np.rint(np.arange(n + 1) * n_old / n).astype(int)
+    i = int(layout.free_time)
+    lx = np.asarray(old.lam_x, float)
+    parts = [lx[:i]]
+    for count, width, pick in ((n_old + 1, nx, points), (n_old, nx * ns, inside), (n_old, nu, inside)):
+        parts.append(lx[i:i + count * width].reshape(width, count, order="F")[:, pick].ravel(order="F"))
+        i += count * width
+    lg = np.asarray(old.lam_g, float)
+    defects, continuity = nx * ns * n_old, nx * n_old
+    blocks = [lg[:defects].reshape(nx * ns, n_old, order="F")[:, inside].ravel(order="F"),
+              lg[defects:defects + continuity].reshape(nx, n_old, order="F")[:, inside].ravel(order="F"),
+              lg[n_eq_old - 3:n_eq_old],
+              lg[n_eq_old:].reshape(rows, n_old, order="F")[:, inside].ravel(order="F")]
+    return np.concatenate(parts), np.concatenate(blocks)
 
 
 def _controls(layout, zu: np.ndarray, plane_map: np.ndarray, fresh: np.ndarray) -> np.ndarray:

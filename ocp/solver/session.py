@@ -44,7 +44,8 @@ from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.solver.ipopt import Progress, describe_status, evaluation_time
 from ocp.solver.mesh import ALIGN_RETRY_MARGIN, aligned_mesh, coarse_nodes, export_grid, refined_nodes
 from ocp.solver.nlpsolve import NLPSolution, cost_of, fixed_time_objective, guess_from_solution, solve_nlp
-from ocp.solver.resolve import WARM_IPOPT, PlanStart, WarmStart, WorkingSets, moved_start, same_mesh_start
+from ocp.solver.resolve import (WARM_IPOPT, PlanStart, WarmStart, WorkingSets, mapped_multipliers, moved_start,
+                                same_mesh_start)
 from ocp.solver.settings import POLISH_MAX_NODES, SolverSettings
 from ocp.transcription import make_transcription
 from ocp.transcription.nlp import WorkingTorques, build_nlp
@@ -52,7 +53,7 @@ from ocp.transcription.separation import WorkingPairs
 from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["Session", "MeshJob", "RESUME_IPOPT", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
+__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
 
 FITTED_MAX_GROWTH = 2
 """The fitted mesh has at most this many times the coarse mesh's intervals; finer meshes come from
@@ -61,14 +62,6 @@ duration (an interval per ``SolverSettings.interval_s``), which is right for fas
 built-in scenario's fitted mesh is twice its coarse one. A slow turn multiplied it instead: a random
 3-link chain (corpus chain03, 90 deg) solved on 84 intervals to T = 71 s asked for 1428, and the
 run did not end in 20 minutes."""
-
-RESUME_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-4, "warm_start_bound_push": 1e-6,
-                "warm_start_bound_frac": 1e-6, "warm_start_slack_bound_push": 1e-6,
-                "warm_start_slack_bound_frac": 1e-6, "warm_start_mult_bound_push": 1e-6}
-"""IPOPT options of :meth:`Session.resume`: a start with multipliers that is the optimum of a
-neighbouring problem, not of this one, so a barrier between that of a same-problem re-solve
-(:data:`ocp.solver.resolve.WARM_IPOPT`, 1e-6) and that of a start from a solution without multipliers
-(``SolverSettings.refine_mu_init``, 1e-3)."""
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -103,6 +96,9 @@ class MeshJob:
     point : WarmStart or None
         Start from this point and its multipliers, of an NLP of the same layout (a solved plan of a
         neighbouring problem, :meth:`Session.resume`).
+    multipliers : (int, WarmStart) or None
+        Start from ``start`` and these multipliers of a solution on that many intervals of an NLP of
+        the same structure, carried to this mesh (:func:`ocp.solver.resolve.mapped_multipliers`).
     """
 
     n: int
@@ -115,6 +111,7 @@ class MeshJob:
     carried: np.ndarray | None = None
     warm: tuple[NLPSolution, WorkingSets] | None = None
     point: WarmStart | None = None
+    multipliers: tuple[int, WarmStart] | None = None
 
 
 @dataclass
@@ -157,6 +154,8 @@ class Session:
         self.start_guess: Guess | None = None
         self.solutions: list[tuple[MeshJob, WorkingSets, NLPSolution]] = []   # every IPOPT run, in order
         self.before_exact: NLPSolution | None = None   # the solution the controller-exact step re-meshed
+        self.exact_multipliers: tuple[int, WarmStart] | None = None   # for the first controller-exact solve
+        self.after_exact: NLPSolution | None = None    # the controller-exact solution, when it converged
 
     def say(self, line: str) -> None:
         if self.progress is not None:
@@ -202,6 +201,8 @@ class Session:
         self.guess_time = time.perf_counter() - started
         self.start_guess = guess
         n = start.n_intervals
+        if start.exact is not None:
+            self.exact_multipliers = (start.exact_intervals, start.exact)
         sol = self.solve_mesh(self.job(n, guess, guess.duration, f"mesh {n} (from {guess.source})", point=start.point))
         if not sol.success:
             self.say(f"mesh {n}: no convergence from the neighbouring plan; solving from the {fallback} warm start")
@@ -340,10 +341,13 @@ class Session:
             return ws.w, (ws.lam_x, ws.lam_g), settings
         if job.point is not None and job.point.w.size == nlp.layout.size and job.point.lam_g.size == nlp.lbg.size:
             # a neighbouring problem's solution of the same layout, and its multipliers (resume)
-            settings = replace(settings, ipopt={**RESUME_IPOPT, **settings.ipopt})
+            settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
             w0 = np.clip(moved_start(nlp, job.point.w), nlp.lbx, nlp.ubx)
             return w0, (job.point.lam_x, job.point.lam_g), settings
         w0 = guess_to_w(nlp, job.start, job.duration)
+        mapped = None if job.multipliers is None else mapped_multipliers(job.multipliers[1], job.multipliers[0], nlp)
+        if mapped is not None:
+            return w0, mapped, replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
         if job.duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
             # warm-started from a solution: start with a small barrier parameter
             settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
@@ -439,6 +443,9 @@ class Session:
         for margin in margins:
             samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None)
             job = self.aligned_job(sol, samples, per)
+            if self.exact_multipliers is not None:   # resumed: the neighbour's controller-exact multipliers
+                job = replace(job, multipliers=self.exact_multipliers)
+                self.exact_multipliers = None
             aligned = self.solve_mesh(job)
             if aligned.success:
                 break
@@ -457,7 +464,9 @@ class Session:
             return {"controller_exact": report(final_job, True), "samples_per_interval": samples // final_job.n}
 
         exact = self.finish(aligned, self.final, params(job))
-        return self.refine(aligned, exact, lambda s, r: self.finer_aligned(s, r, samples), self.final, params)
+        sol, result = self.refine(aligned, exact, lambda s, r: self.finer_aligned(s, r, samples), self.final, params)
+        self.after_exact = sol if sol.success else None
+        return sol, result
 
     def aligned_job(self, sol: NLPSolution, samples: int, per: int, label: str | None = None) -> MeshJob:
         """The controller-exact job of ``samples`` export samples in intervals of ``per``, from ``sol``."""

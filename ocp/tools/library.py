@@ -20,7 +20,9 @@ start), ``wall_time_s`` (M,) and ``schema_version``.
 ``warmstart.npz`` is what a neighbour starts from (:class:`ocp.solver.resolve.PlanStart`): the
 free-duration mesh the plan was solved on last before its controller-exact step, ``n_intervals``,
 its scaled solution ``w`` and IPOPT's multipliers ``lam_x`` and ``lam_g``, the capsule pairs with
-planes (``pairs``) and the joints with torque rows (``torque_joints``).
+planes (``pairs``) and the joints with torque rows (``torque_joints``); and the controller-exact
+solution, ``exact_intervals``, ``exact_w``, ``exact_lam_x``, ``exact_lam_g`` (the multipliers the
+neighbour's own controller-exact solve starts from).
 
 **Which attitudes** (:func:`parse_attitudes`). Every attitude is the scenario's initial attitude
 turned by a rotation vector ``r`` in the world frame, ``q = exp(r) (x) q0``, with each component of
@@ -255,10 +257,20 @@ class StoredSolution:
     point: WarmStart
     pairs: np.ndarray
     torque_joints: np.ndarray
+    exact: WarmStart | None = None
+    exact_intervals: int = 0
 
     def write(self, path: Path) -> None:
+        exact = {} if self.exact is None else {"exact_intervals": self.exact_intervals, "exact_w": self.exact.w,
+                                               "exact_lam_x": self.exact.lam_x, "exact_lam_g": self.exact.lam_g}
         np.savez(path, schema_version=SCHEMA_VERSION, n_intervals=self.n_intervals, w=self.point.w,
-                 lam_x=self.point.lam_x, lam_g=self.point.lam_g, pairs=self.pairs, torque_joints=self.torque_joints)
+                 lam_x=self.point.lam_x, lam_g=self.point.lam_g, pairs=self.pairs, torque_joints=self.torque_joints,
+                 **exact)
+
+    def start(self, guess) -> PlanStart:
+        """The :class:`~ocp.solver.resolve.PlanStart` of this solution with ``guess``."""
+        return PlanStart(guess, self.n_intervals, self.point, self.pairs, self.torque_joints, self.exact,
+                         self.exact_intervals)
 
     @classmethod
     def read(cls, path: Path) -> "StoredSolution | None":
@@ -267,8 +279,11 @@ class StoredSolution:
             return None
         try:
             with np.load(path) as data:
+                exact = (WarmStart(data["exact_w"], data["exact_lam_x"], data["exact_lam_g"])
+                         if "exact_w" in data.files else None)
                 return cls(int(data["n_intervals"]), WarmStart(data["w"], data["lam_x"], data["lam_g"]),
-                           np.asarray(data["pairs"], bool), np.asarray(data["torque_joints"], int))
+                           np.asarray(data["pairs"], bool), np.asarray(data["torque_joints"], int), exact,
+                           int(data["exact_intervals"]) if exact is not None else 0)
         except (OSError, KeyError, ValueError):
             return None
 
@@ -306,13 +321,17 @@ class _Task:
 
 def _stored(session) -> StoredSolution | None:
     """The solution the controller-exact step re-meshed (else the last converged one) and its working sets."""
-    target = session.before_exact
+    target, exact = session.before_exact, session.after_exact
     for job, sets, sol in reversed(session.solutions):
         if sol.success and sol.lam_x is not None and (target is None or sol is target):
-            return StoredSolution(sol.nlp.n_intervals, WarmStart(np.asarray(sol.w), np.asarray(sol.lam_x),
-                                                                 np.asarray(sol.lam_g)),
-                                  np.asarray(sets.pairs, bool), np.asarray(sets.torque_joints, int))
+            return StoredSolution(sol.nlp.n_intervals, _point(sol), np.asarray(sets.pairs, bool),
+                                  np.asarray(sets.torque_joints, int), None if exact is None else _point(exact),
+                                  0 if exact is None else exact.nlp.n_intervals)
     return None
+
+
+def _point(sol) -> WarmStart:
+    return WarmStart(np.asarray(sol.w), np.asarray(sol.lam_x), np.asarray(sol.lam_g))
 
 
 def solve_from(problem: ReorientationProblem, settings: SolverSettings, start: PlanStart | None = None,
@@ -350,7 +369,7 @@ def plan_start(directory: Path, problem: ReorientationProblem) -> PlanStart:
     stored = StoredSolution.read(directory / WARM_FILE)
     if stored is None:
         return PlanStart(guess, int(plan.params.get("nodes") or len(traj.t) - 1))
-    return PlanStart(guess, stored.n_intervals, stored.point, stored.pairs, stored.torque_joints)
+    return stored.start(guess)
 
 
 def _start_in_memory(member: Member, problem: ReorientationProblem) -> PlanStart:
@@ -364,7 +383,7 @@ def _start_in_memory(member: Member, problem: ReorientationProblem) -> PlanStart
     stored = member.stored
     if stored is None:
         return PlanStart(guess, int(member.result.params.get("nodes") or len(traj.t) - 1))
-    return PlanStart(guess, stored.n_intervals, stored.point, stored.pairs, stored.torque_joints)
+    return stored.start(guess)
 
 
 def _name(index: int) -> str:
