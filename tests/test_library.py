@@ -18,7 +18,7 @@ from ocp.problem.scenario import load_scenario
 from ocp.solver.resolve import moved_attitudes
 from ocp.solver.settings import SolverSettings
 from ocp.tools.library import (INDEX_FILE, MANIFEST_FILE, WARM_FILE, Library, build_family, choose_anchors,
-                               parse_attitudes)
+                               continued_turn, nearest_member, parse_attitudes, path_rotation)
 
 SPAN_DEG = 10.0   # grid:3 is -10, 0 and +10 deg about z
 
@@ -102,6 +102,21 @@ def test_anchors_by_farthest_point_sampling(problem):
         choose_anchors(att.quaternion, problem.initial_quaternion, 0)
 
 
+def test_a_start_that_would_turn_the_long_way_round_is_not_taken():
+    quaternions = np.array([_z(0.0), _z(-10.0)])
+    rotations = np.radians([[0.0, 0.0, 180.0], [0.0, 0.0, -170.0]])
+    assert continued_turn(rotations[0], _z(0.0), _z(-3.0)) == pytest.approx(np.radians(183.0))
+    assert nearest_member(quaternions, rotations, [0, 1], _z(3.0)) == 0
+    assert nearest_member(quaternions, rotations, [0, 1], _z(-3.0)) == 1      # 0 would turn 183 deg
+    assert nearest_member(quaternions, rotations, [0], _z(-3.0)) == -1
+    path = np.array([_z(d) for d in np.linspace(-10.0, 180.0, 50)])
+    assert np.degrees(path_rotation(path)) == pytest.approx([0.0, 0.0, 190.0])
+    assert np.degrees(path_rotation(path[::-1])) == pytest.approx([0.0, 0.0, -190.0])
+    wobble = np.array([quat_from_euler_xyz(np.radians([20 * np.sin(a), 0.0, d]))
+                       for a, d in zip(np.linspace(0, 6 * np.pi, 200), np.linspace(0.0, 90.0, 200), strict=True)])
+    assert np.linalg.norm(np.degrees(path_rotation(wobble))) == pytest.approx(90.0)   # net, not path length
+
+
 def test_moved_attitude_path_starts_at_the_new_attitude_and_ends_where_it_did():
     path = np.array([_z(0), _z(90), _z(180)])
     moved = moved_attitudes(path, np.array([0.0, 0.5, 1.0]), _z(10))
@@ -117,8 +132,13 @@ def test_family_writes_verified_plan_directories_and_an_index(library, problem):
     index = np.load(library / INDEX_FILE)
     assert index["success"].all() and np.all(index["attitude_error_deg"] < 0.01)
     assert list(index["directory"]) == ["attitude-000", "attitude-001", "attitude-002"]
-    assert list(index["parent"]) == [1, -1, 1]          # the middle one cold, its neighbours from it
-    assert index["duration"][0] > index["duration"][1] > index["duration"][2]   # less to turn: faster
+    # the middle one (180 deg, either way round) with the whole pipeline; +10 deg from it; -10 deg too, since
+    # the middle plan continued there would turn 190 deg, the long way round
+    assert list(index["parent"]) == [-1, -1, 1]
+    assert np.allclose(np.degrees(index["rotation"]), [[0, 0, -170.0], [0, 0, 180.0], [0, 0, 170.0]], atol=1e-3)
+    t = index["duration"]
+    assert t[0] < t[1] and t[2] < t[1]                 # 170 deg to turn either way round, against 180
+    assert t[0] == pytest.approx(t[2], abs=0.01)       # mirror images of each other
     manifest = json.loads((library / MANIFEST_FILE).read_text())
     assert manifest["scenario"] == "planar3-flip" and manifest["anchors"] == ["attitude-001"]
     assert (library / "family.png").stat().st_size > 1000
@@ -213,3 +233,12 @@ def test_family_gives_the_same_plans_on_a_dask_cluster(library, problem, tmp_pat
         build_family(problem, SolverSettings(), parse_attitudes("grid:3", problem, SPAN_DEG), out,
                      scheduler=lc.scheduler_address, plots=False)
     _same_plans(library, out)
+
+
+def test_family_on_the_command_line(tmp_path, capsys):
+    out = tmp_path / "lib"
+    assert main(["family", "planar3-flip", "--initial-attitudes", "grid:1", "--no-plots", "--out", str(out)]) == 0
+    index = np.load(out / INDEX_FILE)
+    assert list(index["directory"]) == ["attitude-000"] and index["success"].all()
+    assert abs(index["duration"][0] - 3.0) < 1e-9 and not (out / "family.png").exists()
+    assert "1 of 1 plans verified" in capsys.readouterr().out

@@ -73,7 +73,7 @@ def _run_family(args: argparse.Namespace) -> int:
         d = index.duration[ok]
         lines.append(f"  duration T from {d.min():.4f} to {d.max():.4f} s; worst attitude error "
                      f"{np.nanmax(index.attitude_error_deg[ok]):.2g} deg")
-    failed = [str(name) for name, good in zip(index.directory, ok) if not good]
+    failed = [str(name) for name, good in zip(index.directory, ok, strict=True) if not good]
     if failed:
         lines.append("  FAILED: " + ", ".join(failed) + " (each directory's summary.json says why)")
     names = ["index.npz", "library.json"] + ([] if args.no_plots else [FIGURE_FILE])

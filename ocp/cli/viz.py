@@ -111,9 +111,9 @@ def _run_view_library(args: argparse.Namespace) -> int:
         raise InputError(f"--screenshot {args.screenshot}: the file name must end in .png")
     library = Library(args.plan)
     axes = library.manifest.get("axes") or family_axes(library.problem)
-    figure = plot_family(library.index, axes, args.plan / FIGURE_FILE,
-                         title=f"Family of {library.manifest.get('scenario', '?')}: {library.manifest.get('attitudes')}")
-    path = write_family_page(library, out)
+    title = f"Family of {library.manifest.get('scenario', '?')}: {library.manifest.get('attitudes', '?')}"
+    figure = plot_family(library.index, axes, args.plan / FIGURE_FILE, title=title)
+    path = write_family_page(library.index, axes, out, title)
     print(f"  wrote {figure} and {path} ({len(library)} plans, {int(library.index.success.sum())} verified)")
     if args.screenshot is not None:
         from ocp.viz.browser import screenshot

@@ -31,7 +31,8 @@ from ocp.transcription.nlp import NLP, point_angles
 from ocp.transcription.separation import ROWS_PER_PAIR
 from ocp.warmstart.guess import Guess
 
-__all__ = ["WorkingSets", "WarmStart", "PlanStart", "moved_start", "moved_attitudes", "mapped_multipliers", "same_mesh_start", "WARM_IPOPT"]
+__all__ = ["WorkingSets", "WarmStart", "PlanStart", "moved_start", "moved_attitudes", "mapped_multipliers",
+           "same_mesh_start", "WARM_IPOPT"]
 
 WARM_IPOPT = {"warm_start_init_point": "yes", "mu_init": 1e-6, "warm_start_bound_push": 1e-9,
               "warm_start_bound_frac": 1e-9, "warm_start_slack_bound_push": 1e-9,

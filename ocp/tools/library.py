@@ -15,7 +15,8 @@ else kept (:func:`build_family`, ``reorient family``); a *library* is the direct
 ``duration`` (M,) T (s, NaN where no plan was made), ``success`` (M,) bool (converged and
 verified), ``attitude_error_deg`` (M,) (NaN where no plan), ``directory`` (M,) the plan directories'
 names, ``parent`` (M,) the member each one started from (-1: solved from the scenario's usual warm
-start), ``wall_time_s`` (M,) and ``schema_version``.
+start), ``wall_time_s`` (M,), ``rotation`` (M, 3) the rotation each plan's attitude path makes,
+unwrapped (:func:`path_rotation`, rad; NaN where no plan) and ``schema_version``.
 
 ``warmstart.npz`` is what a neighbour starts from (:class:`ocp.solver.resolve.PlanStart`): the
 free-duration mesh the plan was solved on last before its controller-exact step, ``n_intervals``,
@@ -41,7 +42,9 @@ the whole pipeline (:meth:`ocp.solver.session.Session.run`): about one attitude 
 :data:`ANCHOR_EVERY`, chosen by farthest-point sampling from the attitude nearest the scenario's
 own. The second wave solves every other attitude from its nearest verified anchor
 (:meth:`ocp.solver.session.Session.resume`: that plan's last free-duration mesh from its solution and
-multipliers, its attitude path moved to the new start, then the controller-exact step). Each task
+multipliers, its attitude path moved to the new start, then the controller-exact step from that
+plan's controller-exact multipliers), among the anchors whose plans, continued there, still turn the
+short way round (:func:`nearest_member`); with none, with the whole pipeline. Each task
 depends on its inputs alone, so a family gives the same plans on one process, local processes or a
 Dask cluster (:func:`ocp.solver.executor.run_tasks`); the wave order is fixed by the attitudes only.
 
@@ -70,8 +73,9 @@ from ocp.solver.resolve import PlanStart, WarmStart, moved_attitudes
 from ocp.solver.settings import SolverSettings
 
 __all__ = ["Attitudes", "Member", "Library", "LibraryIndex", "build_family", "family_axes", "parse_attitudes",
-           "read_attitudes_csv", "choose_anchors", "check_out", "solve_from", "plan_start", "SCHEMA_VERSION", "DEFAULT_SPAN_DEG", "ANCHOR_EVERY",
-           "INDEX_FILE", "MANIFEST_FILE", "WARM_FILE"]
+           "read_attitudes_csv", "choose_anchors", "check_out", "path_rotation", "continued_turn", "nearest_member",
+           "LONG_WAY_TOLERANCE_DEG", "solve_from", "plan_start", "SCHEMA_VERSION", "DEFAULT_SPAN_DEG", "ANCHOR_EVERY",
+           "INDEX_FILE", "MANIFEST_FILE", "WARM_FILE", "FIGURE_FILE", "StoredSolution"]
 
 SCHEMA_VERSION = 1
 INDEX_FILE = "index.npz"
@@ -82,6 +86,9 @@ DEFAULT_SPAN_DEG = 30.0
 ANCHOR_EVERY = 3
 """About one attitude in this many is an anchor, solved with the whole pipeline; on a 1-D grid every
 other attitude is then next to one."""
+LONG_WAY_TOLERANCE_DEG = 1.0
+"""A member is a start for another attitude only if its plan, continued there, turns at most this much
+past 180 deg (:func:`nearest_member`)."""
 
 Progress = Callable[[str], None]
 
@@ -162,7 +169,7 @@ def parse_attitudes(spec: str, problem: ReorientationProblem, span_deg: float = 
         offsets[np.abs(offsets) < 1e-15] = 0.0
         return Attitudes(_turned(problem.initial_quaternion, offsets), offsets, spec)
     path = Path(spec)
-    if path.suffix.lower() != ".csv" or sep and len(kind) > 1 and not path.exists():
+    if path.suffix.lower() != ".csv":
         raise InputError(f"must be grid:N, random:N or a FILE.csv (got {spec!r})", field="--initial-attitudes")
     return read_attitudes_csv(path, problem)
 
@@ -245,6 +252,45 @@ def choose_anchors(quaternions: np.ndarray, q0: np.ndarray, count: int | None = 
     return chosen
 
 
+def path_rotation(quaternion: np.ndarray) -> np.ndarray:
+    """The rotation from the first to the last attitude of a path (N, 4), unwrapped along it: a rotation
+    vector (3,), rad, world frame, whose norm passes 180 deg when the path goes the long way round
+    (the relative quaternions' signs kept continuous along the path, so that their scalar part turns
+    negative past 180 deg)."""
+    q = normalize_quat(np.asarray(quaternion, float))
+    rel = quat_multiply(q, quat_conjugate(q[0])[None, :])
+    flips = np.concatenate([[1.0], np.where(np.sum(rel[1:] * rel[:-1], axis=1) < 0, -1.0, 1.0)])
+    last = rel[-1] * np.prod(flips)
+    norm = float(np.linalg.norm(last[1:]))
+    if norm < 1e-15:
+        return np.zeros(3)
+    return last[1:] / norm * 2.0 * math.atan2(norm, float(last[0]))
+
+
+def continued_turn(rotation: np.ndarray, q_member: np.ndarray, q_new: np.ndarray) -> float:
+    """The angle (rad) a plan that turns by ``rotation`` (3,) from ``q_member`` turns when continued to
+    start at ``q_new`` with the same target: ``|rotation - r|``, with ``r`` the rotation from ``q_member``
+    to ``q_new`` (exact about one axis, first order otherwise)."""
+    delta = axis_angle(quat_multiply(np.asarray(q_new, float), quat_conjugate(np.asarray(q_member, float))))[0]
+    return float(np.linalg.norm(np.asarray(rotation, float) - delta))
+
+
+def nearest_member(quaternions: np.ndarray, rotations: np.ndarray, candidates: Sequence[int],
+                   q_new: np.ndarray) -> int:
+    """The candidate member nearest ``q_new`` whose plan, continued to start there, turns the short way
+    (at most 180 deg + :data:`LONG_WAY_TOLERANCE_DEG`), or -1 when none does.
+
+    Continuation keeps the way round: the plan of an anchor at exactly 180 deg, continued past it, turns
+    the long way (planar3-flip at -6.5 deg from one at 0: T = 3.096 s, against 2.928 s the short way)."""
+    limit = math.pi + math.radians(LONG_WAY_TOLERANCE_DEG)
+    best, best_angle = -1, math.inf
+    for k in candidates:
+        angle = float(attitude_error_deg(quaternions[k], q_new))
+        if angle < best_angle and continued_turn(rotations[k], quaternions[k], q_new) <= limit:
+            best, best_angle = int(k), angle
+    return best
+
+
 # --------------------------------------------------------------------------------------------
 # One member: a task of run_tasks
 # --------------------------------------------------------------------------------------------
@@ -322,7 +368,7 @@ class _Task:
 def _stored(session) -> StoredSolution | None:
     """The solution the controller-exact step re-meshed (else the last converged one) and its working sets."""
     target, exact = session.before_exact, session.after_exact
-    for job, sets, sol in reversed(session.solutions):
+    for _job, sets, sol in reversed(session.solutions):
         if sol.success and sol.lam_x is not None and (target is None or sol is target):
             return StoredSolution(sol.nlp.n_intervals, _point(sol), np.asarray(sets.pairs, bool),
                                   np.asarray(sets.torque_joints, int), None if exact is None else _point(exact),
@@ -406,6 +452,7 @@ class LibraryIndex:
     directory: np.ndarray
     parent: np.ndarray
     wall_time_s: np.ndarray
+    rotation: np.ndarray
 
     def write(self, path: Path) -> None:
         np.savez(path, schema_version=SCHEMA_VERSION, **{k: np.asarray(v) for k, v in asdict(self).items()})
@@ -465,6 +512,7 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
     chosen = choose_anchors(attitudes.quaternion, problem.initial_quaternion, anchors)
     members: list[Member | ReorientError | None] = [None] * m
     problems = [problem.replace(initial_quaternion=q) for q in attitudes.quaternion]
+    _remove_old_members(out)
     out.mkdir(parents=True, exist_ok=True)
     done = [0]
 
@@ -478,25 +526,26 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
             progress(f"family: {done[0]}/{m} {where}: failed: {value}")
         else:
             res = value.result
-            how = "cold" if value.parent < 0 else f"from {_name(value.parent)}"
+            how = "whole pipeline" if value.parent < 0 else f"from {_name(value.parent)}"
             progress(f"family: {done[0]}/{m} {where}: {'verified' if res.success else 'FAILED'}, "
                      f"T = {res.duration:.4f} s, {res.iterations} iterations, {value.wall_time_s:.2f} s ({how})")
 
     tasks = [_Task(k, problems[k], settings, None, -1) for k in chosen]
     for k, value in zip(chosen, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
-                                          progress=lambda d: report(chosen[d.index], d.value))):
+                                          progress=lambda d: report(chosen[d.index], d.value)), strict=True):
         members[k] = value
     good = [k for k in chosen if isinstance(members[k], Member) and members[k].result.success]
+    rotations = np.zeros((m, 3))
+    for k in good:
+        rotations[k] = path_rotation(members[k].result.trajectory.quaternion)
     rest = [k for k in range(m) if k not in chosen]
     tasks = []
     for k in rest:
-        parent = -1
-        if good:
-            parent = good[int(np.argmin(attitude_error_deg(attitudes.quaternion[good], attitudes.quaternion[k])))]
+        parent = nearest_member(attitudes.quaternion, rotations, good, attitudes.quaternion[k])
         start = _start_in_memory(members[parent], problems[k]) if parent >= 0 else None
         tasks.append(_Task(k, problems[k], settings, start, parent))
     for k, value in zip(rest, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
-                                        progress=lambda d: report(rest[d.index], d.value))):
+                                        progress=lambda d: report(rest[d.index], d.value)), strict=True):
         members[k] = value
     index = _write_members(out, members, attitudes, problem)
     manifest = {"schema_version": SCHEMA_VERSION, "scenario": problem.name, "attitudes": attitudes.spec,
@@ -510,13 +559,28 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
     return index
 
 
+def _remove_old_members(out: Path) -> None:
+    """Delete the plan directories an earlier library in ``out`` listed (and only those)."""
+    import shutil
+
+    if not (out / INDEX_FILE).is_file():
+        return
+    try:
+        names = [str(name) for name in LibraryIndex.read(out / INDEX_FILE).directory]
+    except InputError:
+        return
+    for name in names:
+        if name.startswith("attitude-") and (out / name).is_dir():
+            shutil.rmtree(out / name)
+
+
 def _write_members(out: Path, members: list, attitudes: Attitudes, problem: ReorientationProblem) -> LibraryIndex:
     """Each member's plan directory (a refusal's summary for a failed task) and ``index.npz``."""
     from ocp.plan.io import write_refusal, write_result
 
     m = len(members)
     duration, error, wall = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
-    success, parent = np.zeros(m, bool), np.full(m, -1)
+    success, parent, rotation = np.zeros(m, bool), np.full(m, -1), np.full((m, 3), np.nan)
     for k, member in enumerate(members):
         directory = out / _name(k)
         if isinstance(member, Member):
@@ -527,17 +591,14 @@ def _write_members(out: Path, members: list, attitudes: Attitudes, problem: Reor
             if member.stored is not None:
                 member.stored.write(directory / WARM_FILE)
             duration[k], success[k], wall[k], parent[k] = res.duration, res.success, member.wall_time_s, member.parent
+            rotation[k] = path_rotation(res.trajectory.quaternion)
             error[k] = np.nan if res.verification is None else res.verification.attitude_error_deg
         else:
-            write_refusal(directory, problems_of(problem, attitudes, k), member)
+            write_refusal(directory, problem.replace(initial_quaternion=attitudes.quaternion[k]), member)
     index = LibraryIndex(attitudes.quaternion, attitudes.offset, duration, success, error,
-                         np.array([_name(k) for k in range(m)]), parent, wall)
+                         np.array([_name(k) for k in range(m)]), parent, wall, rotation)
     index.write(out / INDEX_FILE)
     return index
-
-
-def problems_of(problem: ReorientationProblem, attitudes: Attitudes, k: int) -> ReorientationProblem:
-    return problem.replace(initial_quaternion=attitudes.quaternion[k])
 
 
 def _settings_dict(settings: SolverSettings) -> dict[str, Any]:
@@ -595,7 +656,8 @@ class Library:
         return self._problem
 
     def nearest(self, quaternion: np.ndarray) -> int:
-        """The verified member nearest ``quaternion`` (4,) by the angle between attitudes.
+        """The verified member nearest ``quaternion`` (4,) by the angle between attitudes, among those whose
+        plans, continued there, turn the short way round (:func:`nearest_member`); -1 when none does.
 
         Raises
         ------
@@ -604,8 +666,7 @@ class Library:
         good = np.flatnonzero(self.index.success)
         if not good.size:
             raise ReorientError(f"the library {self.directory} holds no verified plan to start from")
-        angles = attitude_error_deg(self.index.quaternion[good], np.asarray(quaternion, float))
-        return int(good[int(np.argmin(angles))])
+        return nearest_member(self.index.quaternion, self.index.rotation, good, np.asarray(quaternion, float))
 
     def check(self, problem: ReorientationProblem) -> None:
         """Raise :class:`InputError` when ``problem`` is not the library's but for its initial attitude."""
@@ -645,9 +706,13 @@ class Library:
         else:
             problem = self.problem.replace(initial_quaternion=normalize_quat(np.asarray(initial, float)))
         k = self.nearest(problem.initial_quaternion)
-        start = plan_start(self.directory / str(self.index.directory[k]), problem)
+        if k < 0 and progress is not None:
+            progress("library: every plan, continued to this attitude, would turn the long way round; "
+                     "solving with the whole pipeline")
+        start = None if k < 0 else plan_start(self.directory / str(self.index.directory[k]), problem)
         result, _ = solve_from(problem, settings or self.settings, start, progress)
-        result.params["library"] = {"directory": str(self.directory), "member": str(self.index.directory[k]),
-                                    "member_offset_deg": float(attitude_error_deg(self.index.quaternion[k],
-                                                                                  problem.initial_quaternion))}
+        result.params["library"] = {"directory": str(self.directory),
+                                    "member": None if k < 0 else str(self.index.directory[k]),
+                                    "member_offset_deg": None if k < 0 else float(attitude_error_deg(
+                                        self.index.quaternion[k], problem.initial_quaternion))}
         return result

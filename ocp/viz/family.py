@@ -35,7 +35,7 @@ def family_figure(index, axes: np.ndarray, title: str | None = None) -> Figure:
         x = offsets[:, 0]
         order = np.argsort(x)
         ax.plot(x[order][ok[order]], duration[order][ok[order]], "-", color="0.6", lw=1)
-        ax.plot(x[ok & anchor], duration[ok & anchor], "o", color="tab:blue", label="verified, solved cold (anchor)")
+        ax.plot(x[ok & anchor], duration[ok & anchor], "o", color="tab:blue", label="verified, whole pipeline")
         ax.plot(x[ok & ~anchor], duration[ok & ~anchor], "s", color="tab:green", label="verified, from a neighbour")
         low = np.nanmin(duration[ok]) if ok.any() else 0.0
         ax.plot(x[~ok], np.where(np.isfinite(duration[~ok]), duration[~ok], low), "x", color="tab:red", ms=9,
@@ -68,18 +68,13 @@ def plot_family(index, axes: np.ndarray, path: str | Path, title: str | None = N
     return path
 
 
-def write_family_page(library, path: str | Path) -> Path:
-    """One self-contained HTML page of a library (:class:`ocp.tools.library.Library`): the family figure
-    (embedded) and a table of its members with links to their plan directories."""
+def write_family_page(index, axes: np.ndarray, path: str | Path, title: str) -> Path:
+    """One self-contained HTML page of a library: the family figure (embedded, :func:`family_figure` of
+    ``index`` and ``axes``) and a table of its plans with links to their directories."""
     import base64
     import html
     import io
 
-    from ocp.tools.library import family_axes
-
-    index = library.index
-    axes = np.asarray(library.manifest.get("axes") or family_axes(library.problem), float)
-    title = f"Family of {library.manifest.get('scenario', '?')}: {library.manifest.get('attitudes', '?')}"
     buffer = io.BytesIO()
     family_figure(index, axes, title).savefig(buffer, format="png", dpi=DPI)
     image = base64.b64encode(buffer.getvalue()).decode("ascii")
@@ -87,7 +82,7 @@ def write_family_page(library, path: str | Path) -> Path:
     rows = []
     for k, name in enumerate(index.directory):
         parent = int(index.parent[k])
-        start = "cold (anchor)" if parent < 0 else html.escape(str(index.directory[parent]))
+        start = "whole pipeline" if parent < 0 else html.escape(str(index.directory[parent]))
         ok = bool(index.success[k])
         rows.append(f"<tr class='{'ok' if ok else 'failed'}'><td><a href='{html.escape(str(name))}/summary.json'>"
                     f"{html.escape(str(name))}</a></td><td>{', '.join(f'{v:+.2f}' for v in offsets[k])}</td>"
