@@ -109,6 +109,9 @@ def test_a_start_that_would_turn_the_long_way_round_is_not_taken():
     assert nearest_member(quaternions, rotations, [0, 1], _z(3.0)) == 0
     assert nearest_member(quaternions, rotations, [0, 1], _z(-3.0)) == 1      # 0 would turn 183 deg
     assert nearest_member(quaternions, rotations, [0], _z(-3.0)) == -1
+    # a 180 deg turn about z started 20 deg further about y still turns 180 deg (not sqrt(180^2 + 20^2))
+    assert np.degrees(continued_turn(np.radians([0.0, 0.0, 180.0]), _z(0.0),
+                                     quat_from_euler_xyz(np.radians([0.0, 20.0, 0.0])))) == pytest.approx(180.0)
     path = np.array([_z(d) for d in np.linspace(-10.0, 180.0, 50)])
     assert np.degrees(path_rotation(path)) == pytest.approx([0.0, 0.0, 190.0])
     assert np.degrees(path_rotation(path[::-1])) == pytest.approx([0.0, 0.0, -190.0])

@@ -20,6 +20,15 @@ totals of build time, solve time and iterations. :meth:`Session.run` is the pipe
   (:meth:`Session.controller_exact`), and refined again the same way, with fewer samples per interval;
 * **verify**: under the controller's interpolation (:func:`ocp.check.verify.verify`).
 
+:meth:`Session.resume` is the short pipeline from a solved plan of a neighbouring problem (another
+initial attitude, :mod:`ocp.tools.library`)::
+
+    checks -> that plan's mesh, from its solution and multipliers -> controller-exact -> refine -> verify
+
+the controller-exact solve starting from the multipliers of that plan's own, carried to the new mesh
+(:func:`ocp.solver.resolve.mapped_multipliers`); where the first solve does not converge within
+:data:`RESUME_MAX_ITER` iterations, :meth:`Session.run` from the usual warm start.
+
 Every step solves meshes through :meth:`Session.solve_mesh`, which grows the working sets with what
 each solution brings near, and solves again on the same mesh, from the solution and its
 multipliers (:mod:`ocp.solver.resolve`), while a solution breaks a new pair's margin or a torque
@@ -53,7 +62,8 @@ from ocp.transcription.separation import WorkingPairs
 from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
+__all__ = ["Session", "MeshJob", "RESUME_MAX_ITER", "verified_result", "check_controller_exact",
+           "WARM_MIN_ITER", "FITTED_MAX_GROWTH"]
 
 FITTED_MAX_GROWTH = 2
 """The fitted mesh has at most this many times the coarse mesh's intervals; finer meshes come from
@@ -62,6 +72,10 @@ duration (an interval per ``SolverSettings.interval_s``), which is right for fas
 built-in scenario's fitted mesh is twice its coarse one. A slow turn multiplied it instead: a random
 3-link chain (corpus chain03, 90 deg) solved on 84 intervals to T = 71 s asked for 1428, and the
 run did not end in 20 minutes."""
+
+RESUME_MAX_ITER = 200
+"""Iterations the first solve of :meth:`Session.resume` may take: a start that needs more is not near
+(planar3-flip from 5-7 deg away: 10-25; the whole pipeline takes 70-100 there, solo12-righting 275-296)."""
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -341,7 +355,8 @@ class Session:
             return ws.w, (ws.lam_x, ws.lam_g), settings
         if job.point is not None and job.point.w.size == nlp.layout.size and job.point.lam_g.size == nlp.lbg.size:
             # a neighbouring problem's solution of the same layout, and its multipliers (resume)
-            settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
+            settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt},
+                               max_iter=min(settings.max_iter, RESUME_MAX_ITER))
             w0 = np.clip(moved_start(nlp, job.point.w), nlp.lbx, nlp.ubx)
             return w0, (job.point.lam_x, job.point.lam_g), settings
         w0 = guess_to_w(nlp, job.start, job.duration)
@@ -626,8 +641,8 @@ def _objective_of(result: Result) -> float:
     return float(sum(w * result.objective.get(name, 0.0) for name, w in weights.items()))
 
 
-def _exact_report(before: Result | None, interpolation: str, duration_before: float, duration_after: float, seconds: float,
-                  iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
+def _exact_report(before: Result | None, interpolation: str, duration_before: float, duration_after: float,
+                  seconds: float, iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
     """``params["controller_exact"]``: what aligning the plan with the export grid cost."""
     ver = None if before is None else before.verification
     return {"applied": bool(converged), "interpolation": interpolation,

@@ -268,11 +268,18 @@ def path_rotation(quaternion: np.ndarray) -> np.ndarray:
 
 
 def continued_turn(rotation: np.ndarray, q_member: np.ndarray, q_new: np.ndarray) -> float:
-    """The angle (rad) a plan that turns by ``rotation`` (3,) from ``q_member`` turns when continued to
-    start at ``q_new`` with the same target: ``|rotation - r|``, with ``r`` the rotation from ``q_member``
-    to ``q_new`` (exact about one axis, first order otherwise)."""
-    delta = axis_angle(quat_multiply(np.asarray(q_new, float), quat_conjugate(np.asarray(q_member, float))))[0]
-    return float(np.linalg.norm(np.asarray(rotation, float) - delta))
+    """The angle (rad, in [0, 2 pi]) a plan that turns by ``rotation`` (3,) from ``q_member``
+    (:func:`path_rotation`) turns when continued to start at ``q_new`` with the same target.
+
+    The plan's rotation as a quaternion whose sign follows the path (scalar part negative past 180 deg),
+    ``Q``, times the inverse of the short rotation ``D`` from ``q_member`` to ``q_new``: the target is
+    ``Q q_member = (Q D^-1) q_new``, and ``Q D^-1`` keeps the sign ``Q`` has as ``D`` grows from the
+    identity."""
+    path = quat_from_rotvec(np.asarray(rotation, float))
+    step = quat_multiply(normalize_quat(np.asarray(q_new, float)), quat_conjugate(normalize_quat(q_member)))
+    step = step if step[0] >= 0 else -step
+    continued = quat_multiply(path, quat_conjugate(step))
+    return 2.0 * math.atan2(float(np.linalg.norm(continued[1:])), float(continued[0]))
 
 
 def nearest_member(quaternions: np.ndarray, rotations: np.ndarray, candidates: Sequence[int],
