@@ -38,8 +38,9 @@ def family_figure(index, axes: np.ndarray, title: str | None = None) -> Figure:
         ax.plot(x[ok & anchor], duration[ok & anchor], "o", color="tab:blue", label="verified, whole pipeline")
         ax.plot(x[ok & ~anchor], duration[ok & ~anchor], "s", color="tab:green", label="verified, from a neighbour")
         low = np.nanmin(duration[ok]) if ok.any() else 0.0
-        ax.plot(x[~ok], np.where(np.isfinite(duration[~ok]), duration[~ok], low), "x", color="tab:red", ms=9,
-                mew=2, label="failed")
+        if (~ok).any():
+            ax.plot(x[~ok], np.where(np.isfinite(duration[~ok]), duration[~ok], low), "x", color="tab:red", ms=9,
+                    mew=2, label="failed")
         ax.set_xlabel("initial attitude offset about the joint axis (deg)")
         ax.set_ylabel("duration T (s)")
         ax.grid(alpha=0.3)
@@ -47,14 +48,18 @@ def family_figure(index, axes: np.ndarray, title: str | None = None) -> Figure:
         x, y = offsets[:, 0], offsets[:, 1]
         shown = ax.scatter(x[ok], y[ok], c=duration[ok], cmap="viridis", s=80,
                            marker="o", edgecolors=np.where(anchor[ok], "k", "none"))
-        ax.scatter(x[~ok], y[~ok], marker="x", color="tab:red", s=80, label="failed")
+        if (~ok).any():
+            ax.scatter(x[~ok], y[~ok], marker="x", color="tab:red", s=80, label="failed")
+        for xk, yk, tk in zip(x[ok], y[ok], duration[ok], strict=True):
+            ax.annotate(f"{tk:.3f}", (xk, yk), textcoords="offset points", xytext=(6, 6), fontsize=7)
         if ok.any():
-            fig.colorbar(shown, ax=ax, label="duration T (s)")
+            fig.colorbar(shown, ax=ax, label="duration T (s); black edge: whole pipeline")
         ax.set_xlabel("offset about world x (deg)")
         ax.set_ylabel("offset about world y (deg)")
         ax.set_aspect("equal", adjustable="datalim")
         ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(loc="best", fontsize=8)
     counts = f"{int(ok.sum())} of {len(ok)} verified"
     ax.set_title(f"{title}: {counts}" if title else counts)
     return fig
