@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping
 
@@ -72,6 +73,9 @@ duration (an interval per ``SolverSettings.interval_s``), which is right for fas
 built-in scenario's fitted mesh is twice its coarse one. A slow turn multiplied it instead: a random
 3-link chain (corpus chain03, 90 deg) solved on 84 intervals to T = 71 s asked for 1428, and the
 run did not end in 20 minutes."""
+
+SOLUTIONS_KEPT = 8
+"""IPOPT runs :attr:`Session.solutions` keeps (with their NLPs)."""
 
 RESUME_MAX_ITER = 200
 """Iterations the first solve of :meth:`Session.resume` may take: a start that needs more is not near
@@ -166,7 +170,9 @@ class Session:
         self.torques = WorkingTorques(problem)   # joints with torque rows
         self.guess_time = 0.0
         self.start_guess: Guess | None = None
-        self.solutions: list[tuple[MeshJob, WorkingSets, NLPSolution]] = []   # every IPOPT run, in order
+        # the last IPOPT runs, in order, with their working sets (a plan library stores the solution the
+        # controller-exact step re-meshed, :mod:`ocp.tools.library`); bounded: each holds its NLP
+        self.solutions: deque[tuple[MeshJob, WorkingSets, NLPSolution]] = deque(maxlen=SOLUTIONS_KEPT)
         self.before_exact: NLPSolution | None = None   # the solution the controller-exact step re-meshed
         self.exact_multipliers: tuple[int, WarmStart] | None = None   # for the first controller-exact solve
         self.after_exact: NLPSolution | None = None    # the controller-exact solution, when it converged
