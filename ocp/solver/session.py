@@ -20,6 +20,15 @@ totals of build time, solve time and iterations. :meth:`Session.run` is the pipe
   (:meth:`Session.controller_exact`), and refined again the same way, with fewer samples per interval;
 * **verify**: under the controller's interpolation (:func:`ocp.check.verify.verify`).
 
+:meth:`Session.resume` is the short pipeline from a solved plan of a neighbouring problem (another
+initial attitude, :mod:`ocp.tools.library`)::
+
+    checks -> that plan's mesh, from its solution and multipliers -> controller-exact -> refine -> verify
+
+the controller-exact solve starting from the multipliers of that plan's own, carried to the new mesh
+(:func:`ocp.solver.resolve.mapped_multipliers`); where the first solve does not converge within
+:data:`RESUME_MAX_ITER` iterations, :meth:`Session.run` from the usual warm start.
+
 Every step solves meshes through :meth:`Session.solve_mesh`, which grows the working sets with what
 each solution brings near, and solves again on the same mesh, from the solution and its
 multipliers (:mod:`ocp.solver.resolve`), while a solution breaks a new pair's margin or a torque
@@ -30,6 +39,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import deque
 from dataclasses import dataclass, replace
 from typing import Any, Callable, Mapping
 
@@ -44,7 +54,8 @@ from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.solver.ipopt import Progress, describe_status, evaluation_time
 from ocp.solver.mesh import ALIGN_RETRY_MARGIN, aligned_mesh, coarse_nodes, export_grid, refined_nodes
 from ocp.solver.nlpsolve import NLPSolution, cost_of, fixed_time_objective, guess_from_solution, solve_nlp
-from ocp.solver.resolve import WARM_IPOPT, WorkingSets, same_mesh_start
+from ocp.solver.resolve import (WARM_IPOPT, PlanStart, WarmStart, WorkingSets, mapped_multipliers, moved_start,
+                                same_mesh_start)
 from ocp.solver.settings import POLISH_MAX_NODES, SolverSettings
 from ocp.transcription import make_transcription
 from ocp.transcription.nlp import WorkingTorques, build_nlp
@@ -52,7 +63,15 @@ from ocp.transcription.separation import WorkingPairs
 from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
-__all__ = ["Session", "MeshJob", "verified_result", "check_controller_exact", "WARM_MIN_ITER"]
+__all__ = ["Session", "MeshJob", "RESUME_MAX_ITER", "verified_result", "check_controller_exact",
+           "WARM_MIN_ITER"]
+
+SOLUTIONS_KEPT = 8
+"""IPOPT runs :attr:`Session.solutions` keeps (with their NLPs)."""
+
+RESUME_MAX_ITER = 200
+"""Iterations the first solve of :meth:`Session.resume` may take: a start that needs more is not near
+(planar3-flip from 5-7 deg away: 10-25; the whole pipeline takes 70-100 there, solo12-righting 275-296)."""
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -84,6 +103,12 @@ class MeshJob:
         The working pairs this solve gives planes (default every working pair).
     warm : (NLPSolution, WorkingSets) or None
         Start from this solution of the same mesh with smaller working sets, and its multipliers.
+    point : WarmStart or None
+        Start from this point and its multipliers, of an NLP of the same layout (a solved plan of a
+        neighbouring problem, :meth:`Session.resume`).
+    multipliers : (int, WarmStart) or None
+        Start from ``start`` and these multipliers of a solution on that many intervals of an NLP of
+        the same structure, carried to this mesh (:func:`ocp.solver.resolve.mapped_multipliers`).
     """
 
     n: int
@@ -95,6 +120,8 @@ class MeshJob:
     fractions: tuple[float, ...] = ()
     carried: np.ndarray | None = None
     warm: tuple[NLPSolution, WorkingSets] | None = None
+    point: WarmStart | None = None
+    multipliers: tuple[int, WarmStart] | None = None
 
 
 @dataclass
@@ -135,6 +162,12 @@ class Session:
         self.torques = WorkingTorques(problem)   # joints with torque rows
         self.guess_time = 0.0
         self.start_guess: Guess | None = None
+        # the last IPOPT runs, in order, with their working sets (a plan library stores the solution the
+        # controller-exact step re-meshed, :mod:`ocp.tools.library`); bounded: each holds its NLP
+        self.solutions: deque[tuple[MeshJob, WorkingSets, NLPSolution]] = deque(maxlen=SOLUTIONS_KEPT)
+        self.before_exact: NLPSolution | None = None   # the solution the controller-exact step re-meshed
+        self.exact_multipliers: tuple[int, WarmStart] | None = None   # for the first controller-exact solve
+        self.after_exact: NLPSolution | None = None    # the controller-exact solution, when it converged
 
     def say(self, line: str) -> None:
         if self.progress is not None:
@@ -160,6 +193,37 @@ class Session:
         if self.final.controller_exact and sol.success:
             sol, result = self.controller_exact(sol, result)
         return self.verified_as(result)
+
+    def resume(self, start: PlanStart, fallback: Any = "auto") -> Result:
+        """Plan the problem from a solved plan of a neighbouring problem of the same structure
+        (another initial attitude, :mod:`ocp.tools.library`): its mesh solved again from its solution
+        and multipliers, then the controller-exact step, skipping the warm starts, the coarse and the
+        fitted meshes. Where that solve does not converge, the whole pipeline from ``fallback``."""
+        check_controller_exact(self.problem, self.final)
+        check_reachable(self.problem, self.final.tolerance_deg)
+        check_shapes_clear(self.problem)
+        started = time.perf_counter()
+        guess = start.guess
+        self.working.extend(guess.theta)
+        self.torques.extend(guess.theta, guess.dtheta, guess.ddtheta)
+        if start.pairs is not None and start.pairs.shape == self.working.active.shape:
+            self.working.active |= start.pairs
+        if start.torque_joints is not None:
+            self.torques.active[np.asarray(start.torque_joints, int)] = True
+        self.guess_time = time.perf_counter() - started
+        self.start_guess = guess
+        n = start.n_intervals
+        if start.exact is not None:
+            self.exact_multipliers = (start.exact_intervals, start.exact)
+        sol = self.solve_mesh(self.job(n, guess, guess.duration, f"mesh {n} (from {guess.source})", point=start.point))
+        if not sol.success:
+            self.say(f"mesh {n}: no convergence from the neighbouring plan; solving from the {fallback} warm start")
+            return self.run(fallback)
+        if self.final.controller_exact:
+            # no verification of this mesh first: the aligned mesh is verified, and refined, on its own
+            return self.verified_as(self.controller_exact(sol, None)[1])
+        result = self.finish(sol, self.settings)
+        return self.verified_as(self.refine(sol, result, self.finer_mesh, self.settings)[1])
 
     def starts(self, guess: Any) -> list[Guess]:
         """The warm starts, and the working sets they bring near (planes, torque rows)."""
@@ -249,6 +313,7 @@ class Session:
             nlp, sets = self.build(job)
             w0, multipliers, settings = self.start_point(job, nlp, sets)
             sol = solve_nlp(nlp, w0, settings, self.progress, job.label, multipliers)
+            self.solutions.append((job, sets, sol))
             self.record(job, sol)
             if job.warm is not None and not sol.success:
                 # solo12-righting with a 15 cm first net: from a solution that passed through a pair,
@@ -286,7 +351,16 @@ class Session:
             settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt},
                                max_iter=min(settings.max_iter, max(WARM_MIN_ITER, before.iterations)))
             return ws.w, (ws.lam_x, ws.lam_g), settings
+        if job.point is not None and job.point.w.size == nlp.layout.size and job.point.lam_g.size == nlp.lbg.size:
+            # a neighbouring problem's solution of the same layout, and its multipliers (resume)
+            settings = replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt},
+                               max_iter=min(settings.max_iter, RESUME_MAX_ITER))
+            w0 = np.clip(moved_start(nlp, job.point.w), nlp.lbx, nlp.ubx)
+            return w0, (job.point.lam_x, job.point.lam_g), settings
         w0 = guess_to_w(nlp, job.start, job.duration)
+        mapped = None if job.multipliers is None else mapped_multipliers(job.multipliers[1], job.multipliers[0], nlp)
+        if mapped is not None:
+            return w0, mapped, replace(settings, ipopt={**WARM_IPOPT, **settings.ipopt})
         if job.duration is not None and settings.refine_mu_init is not None and "mu_init" not in settings.ipopt:
             # warm-started from a solution: start with a small barrier parameter
             settings = replace(settings, ipopt={**settings.ipopt, "mu_init": settings.refine_mu_init})
@@ -361,12 +435,14 @@ class Session:
 
     # -- the controller-exact step ------------------------------------------------------------------
 
-    def controller_exact(self, sol: NLPSolution, result: Result):
+    def controller_exact(self, sol: NLPSolution, result: Result | None):
         """Re-solve on a mesh aligned with the export grid (the duration rounded up to whole samples),
         with planes for the working pairs near the plan it re-meshes
         (:meth:`~ocp.transcription.separation.WorkingPairs.near`), then refine it while the collocation
-        error fails: the same samples, fewer of them per interval."""
+        error fails: the same samples, fewer of them per interval. ``result`` is ``sol`` verified (None:
+        verified here only if the aligned solve fails, and the report has no errors from before)."""
         started, before = time.perf_counter(), self.totals.copy()
+        self.before_exact = sol
         problem, rate = self.problem, self.final.rate_hz
         # a little slack over the optimum, and intervals no longer than the solved mesh's: the aligned
         # mesh's own minimum time must fit in the rounded duration
@@ -380,6 +456,9 @@ class Session:
         for margin in margins:
             samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None)
             job = self.aligned_job(sol, samples, per)
+            if self.exact_multipliers is not None:   # resumed: the neighbour's controller-exact multipliers
+                job = replace(job, multipliers=self.exact_multipliers)
+                self.exact_multipliers = None
             aligned = self.solve_mesh(job)
             if aligned.success:
                 break
@@ -391,13 +470,16 @@ class Session:
 
         if not aligned.success:
             # keep the plan that converged; its summary says the export is not exact
+            result = self.finish(sol, self.settings) if result is None else result
             result.params["controller_exact"] = report(job, False)
             return sol, self.verified_as(result)
         def params(final_job: MeshJob) -> dict[str, Any]:
             return {"controller_exact": report(final_job, True), "samples_per_interval": samples // final_job.n}
 
         exact = self.finish(aligned, self.final, params(job))
-        return self.refine(aligned, exact, lambda s, r: self.finer_aligned(s, r, samples), self.final, params)
+        sol, result = self.refine(aligned, exact, lambda s, r: self.finer_aligned(s, r, samples), self.final, params)
+        self.after_exact = sol if sol.success else None
+        return sol, result
 
     def aligned_job(self, sol: NLPSolution, samples: int, per: int, label: str | None = None) -> MeshJob:
         """The controller-exact job of ``samples`` export samples in intervals of ``per``, from ``sol``."""
@@ -557,10 +639,10 @@ def _objective_of(result: Result) -> float:
     return float(sum(w * result.objective.get(name, 0.0) for name, w in weights.items()))
 
 
-def _exact_report(before: Result, interpolation: str, duration_before: float, duration_after: float, seconds: float,
-                  iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
+def _exact_report(before: Result | None, interpolation: str, duration_before: float, duration_after: float,
+                  seconds: float, iterations: int, mesh: str, converged: bool) -> dict[str, Any]:
     """``params["controller_exact"]``: what aligning the plan with the export grid cost."""
-    ver = before.verification
+    ver = None if before is None else before.verification
     return {"applied": bool(converged), "interpolation": interpolation,
             "mesh": mesh, "duration_before_s": duration_before, "duration_after_s": duration_after,
             "duration_increase": duration_after / duration_before - 1.0, "extra_solve_s": seconds,
