@@ -88,6 +88,26 @@ def test_a_ten_link_chain_verifies_with_the_defaults():
     assert plan.params["controller_exact"]["applied"]
 
 
+def test_a_clearance_short_between_mesh_points_is_refined_a_limit_is_not():
+    """A converged plan whose verified clearance falls short of the margin (the planes hold at the
+    mesh's points only) is the mesh's to fix, as the attitude error is; an exceeded limit is not."""
+    from types import SimpleNamespace
+
+    session = Session(load_scenario("planar3-flip"), SolverSettings())
+
+    def verification(attitude, clearance=None, success=False):
+        extra = {} if clearance is None else {"min_clearance_m": clearance, "clearance_margin_m": 0.005,
+                                              "min_clearance_links": ["limb2_link2", "limb3_link1"]}
+        return SimpleNamespace(verification=SimpleNamespace(attitude_error_deg=attitude, success=success, extra=extra))
+
+    assert session.mesh_shortfall(verification(0.0473)) == "attitude error 0.0473 deg > 0.01"
+    why = session.mesh_shortfall(verification(0.0008, 0.00417))
+    assert why == "links limb2_link2 and limb3_link1 come within 4.17 mm between the mesh's points (margin 5 mm)"
+    assert session.mesh_shortfall(verification(0.0008, 0.0051)) is None     # failed on something else
+    assert session.mesh_shortfall(verification(0.0008)) is None             # no capsules: a limit, say
+    assert session.mesh_shortfall(verification(0.02, 0.004, success=True)) is None
+
+
 def test_an_aligned_mesh_is_refined_on_the_same_export_samples():
     """The refinement of a controller-exact mesh keeps its export samples and puts fewer of them in
     each interval (a divisor of the sample count), down to one; the refinement loop stops at one."""

@@ -270,22 +270,41 @@ class Session:
 
     def refine(self, sol, result: Result, remesh: Callable[[Any, Result], MeshJob | None],
                settings: SolverSettings, extra: Callable[[MeshJob], dict] | None = None):
-        """Refine while verification fails on the attitude error alone (the collocation error).
+        """Refine while verification fails on what a finer mesh cures (:meth:`mesh_shortfall`).
 
         ``remesh(sol, result)`` gives the finer mesh's job (None: no finer mesh); ``extra(job)`` the
         params its result records. Returns the last ``(solution, result)``."""
         done = 0
-        while (sol.success and not result.verification.success and done < self.settings.max_refinements
-               and result.verification.attitude_error_deg > self.settings.tolerance_deg):
-            job = remesh(sol, result)
+        while sol.success and done < self.settings.max_refinements:
+            why = self.mesh_shortfall(result)
+            job = None if why is None else remesh(sol, result)
             if job is None:
                 break
             done += 1
-            self.say(f"verification: attitude error {result.verification.attitude_error_deg:.3g} deg > "
-                     f"{self.settings.tolerance_deg:g}: refining the mesh to {job.n} intervals")
+            self.say(f"verification: {why}: refining the mesh to {job.n} intervals")
             sol = self.solve_mesh(job)
             result = self.finish(sol, settings, None if extra is None else extra(job))
         return sol, result
+
+    def mesh_shortfall(self, result: Result) -> str | None:
+        """Why ``result``'s verification fails on what the collocation error explains, else None.
+
+        Two failures are the mesh's: the attitude error (the dynamics integrated between collocation
+        points), and a clearance short of the margin while the NLP kept its planes (they hold at the
+        mesh's points only: corpus tree0, 180 deg, came within 4.17 mm of a 5 mm margin between
+        them; the finer mesh's solve also adds any pair its plan brings near). Any other reason (a
+        limit exceeded, an unconverged solve) is not the mesh's."""
+        ver = result.verification
+        if ver.success:
+            return None
+        if ver.attitude_error_deg > self.settings.tolerance_deg:
+            return f"attitude error {ver.attitude_error_deg:.3g} deg > {self.settings.tolerance_deg:g}"
+        clearance, margin = ver.extra.get("min_clearance_m"), ver.extra.get("clearance_margin_m")
+        if clearance is not None and margin is not None and clearance < margin:
+            links = ver.extra.get("min_clearance_links") or ("?", "?")
+            return (f"links {links[0]} and {links[1]} come within {1000 * clearance:.3g} mm between the mesh's "
+                    f"points (margin {1000 * margin:g} mm)")
+        return None
 
     def finer_mesh(self, sol: NLPSolution, result: Result) -> MeshJob | None:
         """The refinement of a free mesh: intervals multiplied by a factor from the error and the degree."""
