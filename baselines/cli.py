@@ -128,6 +128,7 @@ def _run_gradient(args: argparse.Namespace) -> int:
 
     started = time.perf_counter()
     problem = load_scenario(args.scenario)
+    problem.check_zero_momentum_rest_to_rest(f"the {args.method} method")
     if args.search_budget < 0:
         raise InputError("--search-budget must be >= 0")
     base = gradient.default_params(problem)

@@ -9,6 +9,10 @@ verifies it, :func:`ocp.tools.compare.run_method`).
 ``gradient-search`` with our stored search result for the scenario
 (:data:`baselines.gradient.FOUND_BY_SCENARIO`); ``adaptive`` starts from the thesis's table, as
 the thesis does.
+
+The thesis's methods turn the robot at zero angular momentum and bring it back to rest in its
+start shape (its ``K dlambda = 0``, eq. 1.29): a problem with ``initial_momentum``, a landing shape
+or a deadline is refused in one line (:meth:`ocp.problem.ReorientationProblem.check_zero_momentum_rest_to_rest`).
 """
 
 from __future__ import annotations
@@ -32,6 +36,7 @@ def run_sinusoid(problem: ReorientationProblem, settings: MethodSettings, progre
     """
     from baselines.sinusoid import plan_sinusoid
 
+    problem.check_zero_momentum_rest_to_rest("the sinusoid method")
     options = settings.options_for("sinusoid", ("amplitudes", "omega", "ratio", "starts", "max_cycles"))
     return plan_sinusoid(problem.robot, problem.limits, problem.initial_quaternion, problem.turn_axis_world,
                          problem.turn_angle, theta0=problem.joint_start, seed=settings.seed, rate_hz=settings.rate_hz,
@@ -41,6 +46,7 @@ def run_sinusoid(problem: ReorientationProblem, settings: MethodSettings, progre
 def _run_gradient(name: str, problem: ReorientationProblem, settings: MethodSettings, search: bool) -> Result:
     from baselines import gradient
 
+    problem.check_zero_momentum_rest_to_rest(f"the {name} method")
     options = settings.options_for(name, ("params", "initial_quaternion"))
     params = options.pop("params", None)
     if params is None:
@@ -73,6 +79,7 @@ def run_adaptive(problem: ReorientationProblem, settings: MethodSettings, progre
     from baselines import gradient
     from baselines.adaptive import run_adaptive as adaptive
 
+    problem.check_zero_momentum_rest_to_rest("the adaptive method")
     options = settings.options_for("adaptive", ("params", "t_lim", "initial_psi_offset"))
     params = options.pop("params", None)
     if params is None:

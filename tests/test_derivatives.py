@@ -57,7 +57,20 @@ CASES = [("planar3", "radau", 3, "acceleration", False), ("spatial4", "radau", 3
 
 @pytest.mark.parametrize("robot_name,scheme,degree,control,fixed", CASES)
 def test_assembled_derivatives_equal_casadi_ad_of_the_whole_nlp(robot_name, scheme, degree, control, fixed):
-    problem = _problem(robot_name, control, fixed)
+    _check_assembled(_problem(robot_name, control, fixed), scheme, degree)
+
+
+FALLS = [("planar3", "acceleration", False, {"initial_momentum": [0.001, -0.0005, 0.002]}),
+         ("spatial4", "jerk", True, {"initial_momentum": [0.03, -0.02, 0.05]})]
+
+
+@pytest.mark.parametrize("robot_name,control,fixed,changes", FALLS)
+def test_assembled_derivatives_of_falling_robots_equal_casadi_ad(robot_name, control, fixed, changes):
+    """With angular momentum (a constant of the dynamics)."""
+    _check_assembled(_problem(robot_name, control, fixed).replace(**changes), "radau", 3)
+
+
+def _check_assembled(problem, scheme: str, degree: int) -> None:
     nlp = build_nlp(problem, make_transcription(scheme, degree), 7)
     derivs = interval_derivatives(nlp.interval, "never")
     opts = assembled_options(nlp, nlp.interval, derivs)

@@ -81,11 +81,12 @@ def _problem(robot: ocp.Robot, res: ocp.Result) -> ReorientationProblem:
                                 target_quaternion=res.target_quaternion, joint_start=res.theta[0], limits=lim,
                                 duration=(0.25, 7.5), objective={"time": 1.0, "jerk": 1e-9}, control="jerk",
                                 jerk_limit=np.array([5000.0, 6000.0]), wrap=np.array([False, True]),
-                                pointing=pointing, name="every-field", collision_margin=0.0125)
+                                pointing=pointing, name="every-field", collision_margin=0.0125,
+                                initial_momentum=np.array([0.001, -0.002, 0.003]))
 
 
 def _same_problem(a: ReorientationProblem, b: ReorientationProblem) -> None:
-    for name in ("initial_quaternion", "target_quaternion", "joint_start", "jerk_limit", "wrap"):
+    for name in ("initial_quaternion", "target_quaternion", "joint_start", "jerk_limit", "wrap", "initial_momentum"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     for name in ("position", "velocity", "acceleration", "torque"):
         assert np.array_equal(getattr(a.limits, name), getattr(b.limits, name)), name
@@ -112,7 +113,7 @@ def test_problem_block_reads_back_as_the_problem(block_dir):
     assert summary["schema_version"] == 2 and summary["limits"] == summary["problem"]["limits"]
     assert set(summary["problem"]) == {"name", "initial_quaternion", "target_quaternion", "joint_start", "limits",
                                        "duration", "objective", "control", "jerk_limit", "wrap", "collision_margin",
-                                       "pointing", "initial_joints", "initial_rates"}
+                                       "pointing", "initial_joints", "initial_rates", "initial_momentum"}
     plan = Plan.read(out)
     _same_problem(plan.problem(), problem)
     # the in-memory plan of the same result reads the same problem

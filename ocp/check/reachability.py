@@ -50,9 +50,15 @@ def check_reachable(problem: ReorientationProblem, tolerance_deg: float = 0.01) 
     if turn_deg <= tolerance_deg:
         return
     if robot.n_joints == 1:
-        _check_single_joint(problem, turn_deg, tolerance_deg)
+        if not problem.drifts:   # with angular momentum the attitude also drifts with time
+            _check_single_joint(problem, turn_deg, tolerance_deg)
         return
     a = planar_axis(robot)
+    if a is not None and problem.drifts:
+        # the body still turns about a alone when the momentum is along that axis (world R0 a)
+        along = quat_to_matrix(q0) @ a
+        if np.linalg.norm(np.cross(problem.initial_momentum, along)) > 1e-12 * np.linalg.norm(problem.initial_momentum):
+            a = None
     if a is not None:
         rel = quat_multiply(quat_conjugate(q0), qt)  # body-frame rotation from start to target
         if rel[0] < 0:
@@ -133,6 +139,8 @@ def _check_duration(problem: ReorientationProblem, turn_deg: float) -> None:
     b = np.asarray(model.B.map(len(thetas))(thetas.T)).reshape(3, len(thetas), j).transpose(1, 0, 2)
     gains = np.linalg.norm(np.linalg.solve(a, b), ord=2, axis=(1, 2))
     fastest = 2.0 * float(np.max(gains)) * float(np.linalg.norm(v))  # factor 2: margin over the sampled maximum
+    if problem.drifts:   # |A^-1 R1^T L| <= |L| / (A's smallest eigenvalue)
+        fastest += 2.0 * float(np.linalg.norm(problem.initial_momentum)) / float(np.min(np.linalg.eigvalsh(a)))
     t_min = math.radians(turn_deg) / fastest
     hi = problem.duration_bounds[1]
     if hi < t_min:

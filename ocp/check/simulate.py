@@ -1,7 +1,8 @@
 """Independent re-simulation of the base attitude under a prescribed joint motion.
 
 This is the check every trajectory is verified with: it integrates
-``dq/dt = 1/2 q (x) [0, w1(theta, dtheta)]`` at tight tolerances (scipy's DOP853, or CasADi's
+``dq/dt = 1/2 q (x) [0, w1(theta, dtheta)]`` (``w1(theta, dtheta, R1^T L)`` for a robot with angular
+momentum ``L``) at tight tolerances (scipy's DOP853, or CasADi's
 CVODES for sampled motions), where the joint motion is a callable or a piecewise polynomial
 through samples, read the way a controller reads them (:class:`JointMotion`): rates linear between
 samples (a velocity-controlled motor), a C1 cubic Hermite through angles and rates, or a C2
@@ -200,8 +201,9 @@ class Simulation:
 
 
 @lru_cache(maxsize=32)
-def _piece_rhs(robot: Robot, order: int = 4) -> ca.Function:
-    """``dq/dt`` with the joint motion one polynomial piece: (q[4], s, coef[order j]) -> (4,).
+def _piece_rhs(robot: Robot, order: int = 4, momentum: bool = False) -> ca.Function:
+    """``dq/dt`` with the joint motion one polynomial piece: (q[4], s, coef[order j]) -> (4,), and
+    ``L[3]`` (the angular momentum, world frame) after ``coef`` with ``momentum``.
 
     ``coef`` is the (j, order) block of one piece, row per joint, highest power first (degree
     ``order - 1``).
@@ -216,18 +218,27 @@ def _piece_rhs(robot: Robot, order: int = 4) -> ca.Function:
         theta = theta * s + c[i, :]
         if i < order - 1:
             dtheta = dtheta * s + (order - 1 - i) * c[i, :]
+    if momentum:
+        big_l = ca.SX.sym("L", 3)
+        return ca.Function("piece_rhs", [q, s, ca.vec(c), big_l], [model.qdot_momentum(q, theta.T, dtheta.T, big_l)])
     return ca.Function("piece_rhs", [q, s, ca.vec(c)], [model.qdot(q, theta.T, dtheta.T)])
 
 
 def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
-                      t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
+                      t_eval: np.ndarray, rtol: float, atol: float,
+                      momentum: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """scipy DOP853, restarted at the motion's knots. Returns (N, 4) attitudes and nfev."""
-    qdot = momentum_model(robot).qdot
-    piece_rhs = _piece_rhs(robot, motion.coefficients.shape[0]) if motion.coefficients is not None else None
+    model = momentum_model(robot)
+    drifts = momentum is not None
+    order = motion.coefficients.shape[0] if motion.coefficients is not None else None
+    piece = _piece_rhs(robot, order, drifts) if order is not None else None
+    piece_rhs = piece if piece is None or not drifts else (lambda q, s, c: piece(q, s, c, momentum))
 
     def rhs(t: float, q: np.ndarray) -> np.ndarray:
         theta, dtheta = motion(t)
-        return np.asarray(qdot(q, theta, dtheta)).ravel()
+        if drifts:
+            return np.asarray(model.qdot_momentum(q, theta, dtheta, momentum)).ravel()
+        return np.asarray(model.qdot(q, theta, dtheta)).ravel()
 
     from scipy.integrate import solve_ivp  # here: the sampled motions of verification use CVODES, not this
 
@@ -255,30 +266,44 @@ def _integrate_dop853(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: flo
 
 
 @lru_cache(maxsize=32)
-def _piece_integrator(robot: Robot, rtol: float, atol: float, order: int = 4) -> ca.Function:
-    """CVODES over one polynomial piece: (q0[4], [coef (order j); h]) -> q(h), time scaled to [0, 1]."""
-    rhs = _piece_rhs(robot, order)
+def _piece_integrator(robot: Robot, rtol: float, atol: float, order: int = 4, momentum: bool = False) -> ca.Function:
+    """CVODES over one polynomial piece: (q0[4], [coef (order j); h]) -> q(h), time scaled to [0, 1]; with
+    ``momentum``, the parameters end with ``L[3]`` (world frame)."""
+    rhs = _piece_rhs(robot, order, momentum)
     j = robot.n_joints
     q = ca.SX.sym("q", 4)
     s = ca.SX.sym("s")
     c = ca.SX.sym("c", order * j)
     h = ca.SX.sym("h")
-    f = ca.integrator("piece", "cvodes", {"x": q, "t": s, "p": ca.vertcat(c, h), "ode": h * rhs(q, h * s, c)},
+    if momentum:
+        big_l = ca.SX.sym("L", 3)
+        p, ode = ca.vertcat(c, h, big_l), h * rhs(q, h * s, c, big_l)
+    else:
+        p, ode = ca.vertcat(c, h), h * rhs(q, h * s, c)
+    f = ca.integrator("piece", "cvodes", {"x": q, "t": s, "p": p, "ode": ode},
                       0.0, 1.0, {"abstol": atol, "reltol": rtol, "linear_multistep_method": "adams",
                                  "max_num_steps": 100000})
-    return ca.Function("piece_step", [q, ca.vertcat(c, h)], [f(x0=q, p=ca.vertcat(c, h))["xf"]])
+    return ca.Function("piece_step", [q, p], [f(x0=q, p=p)["xf"]])
 
 
 def _integrate_pieces_cvodes(robot: Robot, motion: JointMotion, q0: np.ndarray, t0: float, t1: float,
-                             t_eval: np.ndarray, rtol: float, atol: float) -> tuple[np.ndarray, int]:
+                             t_eval: np.ndarray, rtol: float, atol: float,
+                             momentum: np.ndarray | None = None) -> tuple[np.ndarray, int]:
     """CVODES chained over the polynomial pieces (one compiled call), then to each output time."""
     knots = motion.knots
     if t0 != knots[0] or t1 != knots[-1]:
         raise InputError("simulate: a sampled motion is integrated over its own span only")
-    step = _piece_integrator(robot, rtol, atol, motion.coefficients.shape[0])
+    drifts = momentum is not None
+    step = _piece_integrator(robot, rtol, atol, motion.coefficients.shape[0], drifts)
     n_pieces = len(knots) - 1
     coef = np.transpose(motion.coefficients, (1, 2, 0)).reshape(n_pieces, -1)  # (pieces, order j)
-    params = np.column_stack([coef, np.diff(knots)]).T
+
+    def parameters(rows: np.ndarray, spans: np.ndarray) -> np.ndarray:
+        """The pieces' integrator parameters (np, M): coefficients, span (and the momentum)."""
+        columns = [rows, spans] + ([np.tile(momentum, (len(spans), 1))] if drifts else [])
+        return np.column_stack(columns).T
+
+    params = parameters(coef, np.diff(knots))
     at_knots = np.asarray(step.mapaccum(n_pieces)(ca.DM(q0), params)).T  # q at knots[1:]
     at_knots = np.vstack([q0, at_knots])
     piece = np.clip(np.searchsorted(knots, t_eval, side="right") - 1, 0, n_pieces - 1)
@@ -287,7 +312,7 @@ def _integrate_pieces_cvodes(robot: Robot, motion: JointMotion, q0: np.ndarray, 
     partial = offset > 1e-15 * max(1.0, abs(t1))
     if np.any(partial):
         idx = np.flatnonzero(partial)
-        p = np.column_stack([coef[piece[idx]], offset[idx]]).T
+        p = parameters(coef[piece[idx]], offset[idx])
         q_out[idx] = np.asarray(step.map(len(idx))(at_knots[piece[idx]].T, p)).T
     return q_out, -1
 
@@ -304,7 +329,7 @@ def eta_series(robot: Robot, quaternion: np.ndarray, theta: np.ndarray, pointing
 def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
              t_span: tuple[float, float] | None = None, t_eval=None,
              pointing: Pointing | None = None, rtol: float = 1e-11, atol: float = 1e-12,
-             method: str = "auto") -> Simulation:
+             method: str = "auto", momentum=None) -> Simulation:
     """Integrate the base attitude of ``robot`` under a prescribed joint motion.
 
     Parameters
@@ -327,6 +352,9 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
         ``cvodes``: CasADi's CVODES (Adams), all pieces of a sampled motion chained in one
         compiled call, about ten times faster; ``auto``: cvodes for sampled motions (dop853
         when CVODES gives up on a piece), dop853 for callables.
+    momentum : array_like, shape (3,), optional
+        Angular momentum ``L`` about the CM (N m s), world frame, conserved: the base turns at
+        ``w1 = A^-1 (B dtheta + R1^T L)``. Default zero (``A w1 = B dtheta``).
 
     Returns
     -------
@@ -345,10 +373,17 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
         raise InputError(f"simulate: method must be auto, dop853 or cvodes (got {method!r})")
     if method == "cvodes" and motion.coefficients is None:
         raise InputError("simulate: method 'cvodes' needs a sampled motion (JointMotion.from_samples)")
+    if momentum is not None:
+        momentum = np.asarray(momentum, float).ravel()
+        if momentum.shape != (3,) or not np.all(np.isfinite(momentum)):
+            raise InputError(f"simulate: momentum must be 3 finite numbers (got {momentum.tolist()})",
+                             field="initial_momentum")
+        if not np.any(momentum != 0.0):
+            momentum = None   # zero momentum: the zero-momentum map, as computed before momentum existed
     use_cvodes = motion.coefficients is not None and method in ("auto", "cvodes")
     if use_cvodes:
         try:
-            q_out, nfev = _integrate_pieces_cvodes(robot, motion, q0, t0, t1, t_eval, rtol, atol)
+            q_out, nfev = _integrate_pieces_cvodes(robot, motion, q0, t0, t1, t_eval, rtol, atol, momentum)
         except RuntimeError:
             # CVODES gives up on a piece (its step budget, e.g. on a wild multi-start candidate):
             # ``auto`` then takes the other integrator at the same tolerances
@@ -356,7 +391,7 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
                 raise
             use_cvodes = False
     if not use_cvodes:
-        q_out, nfev = _integrate_dop853(robot, motion, q0, t0, t1, t_eval, rtol, atol)
+        q_out, nfev = _integrate_dop853(robot, motion, q0, t0, t1, t_eval, rtol, atol, momentum)
     q_out = normalize_quat(q_out)
 
     if motion.coefficients is not None:  # splines evaluate whole arrays at once
@@ -367,9 +402,13 @@ def simulate(robot: Robot, motion: JointMotion | MotionFunc, initial_attitude,
         dtheta = np.array([s[1] for s in samples]).reshape(len(t_eval), -1)
     n = len(t_eval)
     model = momentum_model(robot)
-    w_body = np.asarray(model.omega.map(n)(theta.T, dtheta.T)).T
-    h_body, p_body = (np.asarray(v).T for v in model.momentum.map(n)(theta.T, dtheta.T, w_body.T))
     rot = quat_to_matrix(q_out)
+    if momentum is None:
+        w_body = np.asarray(model.omega.map(n)(theta.T, dtheta.T)).T
+    else:
+        w_body = np.asarray(model.omega_momentum.map(n)(theta.T, dtheta.T, np.einsum("nji,j->ni", rot, momentum).T)).T
+    # the momenta summed from the link velocities: an independent route to the map's h
+    h_body, p_body = (np.asarray(v).T for v in model.momentum.map(n)(theta.T, dtheta.T, w_body.T))
     world = lambda v: np.einsum("nij,nj->ni", rot, v)  # noqa: E731 - tiny local helper
     eta = eta_series(robot, q_out, theta, pointing) if pointing is not None else None
     return Simulation(t=t_eval, quaternion=q_out, euler_xyz=euler_xyz_from_quat(q_out), theta=theta,

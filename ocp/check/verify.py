@@ -73,14 +73,16 @@ def split_error(q_end: np.ndarray, q_target: np.ndarray, axis) -> dict[str, floa
 
 
 def replay(result: Result, interpolation: str, t_eval: np.ndarray | None = None,
-           pointing: Pointing | None = None):
+           pointing: Pointing | None = None, momentum: np.ndarray | None = None):
     """The exported samples of ``result`` replayed as a controller using ``interpolation`` would
     move the joints (:meth:`ocp.check.simulate.JointMotion.from_interpolation`), from
     ``result.initial_quaternion``: ``(motion, Simulation)``; ``t_eval`` defaults to the first and
-    last sample times."""
+    last sample times, ``momentum`` (world frame, N m s) to ``result.initial_momentum``."""
     motion = JointMotion.from_interpolation(interpolation, result.t, result.theta, result.dtheta, result.ddtheta)
     t_eval = result.t[[0, -1]] if t_eval is None else t_eval
-    return motion, simulate(result.robot, motion, result.initial_quaternion, t_eval=t_eval, pointing=pointing)
+    momentum = result.initial_momentum if momentum is None else momentum
+    return motion, simulate(result.robot, motion, result.initial_quaternion, t_eval=t_eval, pointing=pointing,
+                            momentum=momentum)
 
 
 @dataclass(frozen=True)
@@ -130,7 +132,9 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     against ``result.limits.torque``.
 
     What the plan must reach comes from ``problem``, as one object, so that no caller can drop a
-    requirement: the shape to return to (``joint_start``, modulo 2 pi on ``wrap`` joints), the
+    requirement: the angular momentum the motion keeps (``initial_momentum``: the replay turns the
+    base with it, ``momentum_drift`` is the change of the momentum summed from the link velocities,
+    and ``extra['final_body_rate_rad_s']`` the base's world rate at the end), the shape to return to (``joint_start``, modulo 2 pi on ``wrap`` joints), the
     pointing vectors (``eta_final``), the turn axis (the attitude error is split into its part
     about that axis, ``turn_error_deg``, signed, and the rest, ``tilt_error_deg``), and, for robots
     with capsules, the clearance ``collision_margin``: the exact capsule distances are evaluated at
@@ -158,13 +162,15 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     if problem is None:
         pointing, theta_start, wrap, clearance_margin = None, None, None, DEFAULT_MARGIN
         turn_axis = rotation_turn_axis(result.initial_quaternion, result.target_quaternion)
+        momentum = result.initial_momentum
     else:
         pointing, theta_start, wrap = problem.pointing, problem.joint_start, problem.wrap
         turn_axis, clearance_margin = problem.turn_axis_world, problem.collision_margin
+        momentum = problem.initial_momentum
     if result.torque is None:
-        torque = joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta)
+        torque = joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta, result.quaternion, momentum)
         result = dataclasses.replace(result, trajectory=result.trajectory.with_torque(torque))
-    motion, sim = replay(result, interpolation, result.t, pointing)
+    motion, sim = replay(result, interpolation, result.t, pointing, momentum)
     q_end = sim.final_quaternion
     err = float(attitude_error_deg(q_end, result.target_quaternion))
     start = result.theta[0] if theta_start is None else np.asarray(theta_start, float)
@@ -173,7 +179,7 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
                 shape_error(replayed_end, start, wrap))
     excess = limit_excess(result.limits, result.theta, result.dtheta, result.ddtheta, result.torque)
     worst = max(excess.values())
-    drift = float(np.max(np.linalg.norm(sim.angular_momentum, axis=1)))
+    drift = float(np.max(np.linalg.norm(sim.angular_momentum - momentum, axis=1)))
     reasons = []
     if not err <= tolerance_deg:
         reasons.append(f"final attitude off by {err:.4g} deg (tolerance {tolerance_deg:g})")
@@ -184,11 +190,13 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
         reasons.append(f"final shape off by {shape:.3g} rad")
     extra: dict = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
     extra["interpolation"] = interpolation
+    # the base's rate when the motion ends (world frame): with angular momentum it keeps turning
+    extra["final_body_rate_rad_s"] = [float(v) for v in sim.omega_world[-1]]
     # What the other controllers would make of the same samples.
     errors, ends = {interpolation: err}, {interpolation: replayed_end}
     for other in INTERPOLATIONS:
         if other != interpolation:
-            other_motion, other_sim = replay(result, other)
+            other_motion, other_sim = replay(result, other, momentum=momentum)
             errors[other] = float(attitude_error_deg(other_sim.final_quaternion, result.target_quaternion))
             ends[other] = np.asarray(other_motion(result.t[-1])[0], float).ravel()
     extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS}

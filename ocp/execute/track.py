@@ -534,6 +534,10 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     """
     started = time.perf_counter()
     settings = settings or TrackSettings()
+    # its plants, predictions and re-plans start from rest at zero momentum (a plant reset with a
+    # momentum exists, ocp.model.mjcf.MujocoPlant.reset; the closed loop around it does not yet)
+    problem.check_zero_momentum_rest_to_rest("tracking (reorient track)", "its plants and re-plans start from rest "
+                                             "at zero momentum")
     say = progress or (lambda line: None)
     rate, end = plan.rate_hz, plan.end
     if plan.start != 0:

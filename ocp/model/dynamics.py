@@ -1,11 +1,12 @@
-"""Zero-angular-momentum kinematics of a free-floating kinematic tree, as CasADi functions.
+"""Kinematics and momentum map of a free-floating kinematic tree, as CasADi functions.
 
 The model follows the thesis's chapter 1 generalised to any tree of revolute joints in 3D
 (:mod:`ocp.model.tree`; a serial chain is one). Everything is expressed in the frame of link 1,
 the root (the *body frame*), with positions measured from the system centre of mass, so the map
 does not depend on the base attitude:
 
-    A(theta) w1 = B(theta) dtheta          (thesis eq. 1.22)
+    A(theta) w1 = B(theta) dtheta          (thesis eq. 1.22, zero angular momentum)
+    A(theta) w1 = B(theta) dtheta + h       (angular momentum h about the CM, body frame)
     A = sum_i I_i^1 + m_i (|rho_i|^2 1 - rho_i rho_i^T)           (locked inertia, A.17)
     B = -sum_i I_i^1 J^w_i + m_i [rho_i]x J^v_i                     (A.18)
 
@@ -13,6 +14,12 @@ where ``I_i^1 = R_i I_i R_i^T`` is link i's inertia in the body frame, ``rho_i``
 the system CM, ``J^w_i`` and ``J^v_i`` the joint Jacobians of its angular velocity and of
 ``rho_i``: column ``k`` is non-zero only for the links joint ``k`` moves (its subtree). ``w1`` is the angular velocity of link 1 in link 1's frame; in the world frame it is
 ``R1 w1``.
+
+The angular momentum ``h`` is ``A w1 - B dtheta`` (the sum of the links' momenta). A free-falling
+robot conserves its momentum ``L`` in the world frame (gravity exerts no moment about the CM), so
+in the body frame ``h = R1^T L`` turns with the body: ``qdot_momentum`` takes ``L`` (world) and
+the attitude. With ``L = 0`` it is ``qdot``; the planner keeps ``qdot`` (and its graphs) for
+zero-momentum problems, so that they are computed exactly as before.
 
 Each function is built once per robot (SX graphs) and works both symbolically inside an NLP and
 numerically (numpy in, DM out; wrap with ``np.asarray``).
@@ -30,8 +37,8 @@ import numpy as np
 
 from ocp.model.robot import Robot
 
-__all__ = ["MomentumModel", "momentum_model", "base_angular_velocity", "quat_to_matrix_sx",
-           "axis_rotation_sx", "solve_spd3"]
+__all__ = ["MomentumModel", "momentum_model", "base_angular_velocity", "body_momentum", "has_momentum",
+           "quat_to_matrix_sx", "axis_rotation_sx", "solve_spd3"]
 
 
 def _skew(v) -> ca.SX:
@@ -83,6 +90,10 @@ class MomentumModel:
     momentum : (theta[j], dtheta[j], w1[3]) -> (h (3,), p (3,)), angular momentum about the
         system CM and linear momentum, body frame, summed from the link velocities
     qdot : (q[4], theta[j], dtheta[j]) -> dq/dt (4,) under zero momentum
+    omega_momentum : (theta[j], dtheta[j], h[3]) -> w1 (3,), ``A^-1 (B dtheta + h)``, ``h`` the
+        angular momentum about the CM in the body frame
+    qdot_momentum : (q[4], theta[j], dtheta[j], L[3]) -> dq/dt (4,) with the angular momentum
+        ``L`` about the CM in the world frame (``h = R1(q)^T L``)
     Q1 : (beta[3]) -> (3, 3), Euler XYZ matrix of eq. (1.5)
     S : (beta[3]) -> (3, 3), eq. (1.26): world angular velocity ``w = S dbeta``
     K : (beta[3], theta[j]) -> (3, 3 + j), eq. (1.30): ``K [dbeta; dtheta] = 0``
@@ -99,6 +110,8 @@ class MomentumModel:
     angular_velocities: ca.Function
     momentum: ca.Function
     qdot: ca.Function
+    omega_momentum: ca.Function
+    qdot_momentum: ca.Function
     Q1: ca.Function
     S: ca.Function
     K: ca.Function
@@ -163,6 +176,10 @@ def _build(robot: Robot) -> MomentumModel:
                 for i in range(n))
     b_mat = -sum(inertia[i] @ jw[i] + masses[i] * _skew(rho[i]) @ jv[i] for i in range(n))
     omega = solve_spd3(a_mat, b_mat @ dtheta)
+    h_body = ca.SX.sym("h", 3)
+    l_world = ca.SX.sym("L", 3)
+    omega_h = solve_spd3(a_mat, b_mat @ dtheta + h_body)
+    omega_l = ca.substitute(omega_h, h_body, quat_to_matrix_sx(q).T @ l_world)
 
     # Independent route for the checks: differentiate positions with CasADi, sum momenta.
     rho_all = ca.horzcat(*rho)
@@ -196,6 +213,9 @@ def _build(robot: Robot) -> MomentumModel:
                              ["theta", "dtheta", "w1"], ["w"]),
         momentum=f("momentum", [theta, dtheta, w1], [h, p], ["theta", "dtheta", "w1"], ["h", "p"]),
         qdot=f("qdot", [q, theta, dtheta], [_quat_times_vector(q, omega)], ["q", "theta", "dtheta"], ["dq"]),
+        omega_momentum=f("omega_momentum", [theta, dtheta, h_body], [omega_h], ["theta", "dtheta", "h"], ["w1"]),
+        qdot_momentum=f("qdot_momentum", [q, theta, dtheta, l_world], [_quat_times_vector(q, omega_l)],
+                        ["q", "theta", "dtheta", "L"], ["dq"]),
         Q1=f("Q1", [beta], [q1], ["beta"], ["Q1"]),
         S=f("S", [beta], [s_mat], ["beta"], ["S"]),
         K=f("K", [beta, theta], [k_mat], ["beta", "theta"], ["K"]),
@@ -210,19 +230,38 @@ def momentum_model(robot: Robot) -> MomentumModel:
     return _build(robot)
 
 
-def base_angular_velocity(robot: Robot, theta, dtheta) -> np.ndarray:
-    """Angular velocity of link 1 in link 1's frame under zero angular momentum.
+def has_momentum(momentum) -> bool:
+    """Whether an angular momentum (3,) or None is other than zero."""
+    return momentum is not None and bool(np.any(np.asarray(momentum, float) != 0.0))
+
+
+def body_momentum(quaternion, momentum) -> np.ndarray:
+    """The world-frame angular momentum ``L`` (3,) in the body frame of each attitude (N, 4):
+    ``h = R1^T L`` (N, 3)."""
+    from ocp.model.rotations import quat_to_matrix
+
+    rot = quat_to_matrix(np.atleast_2d(np.asarray(quaternion, float)))
+    return np.einsum("nji,j->ni", rot, np.asarray(momentum, float))
+
+
+def base_angular_velocity(robot: Robot, theta, dtheta, h=None) -> np.ndarray:
+    """Angular velocity of link 1 in link 1's frame.
 
     Parameters
     ----------
     robot : Robot
     theta, dtheta : array_like, shape (j,)
         Joint angles (rad) and rates (rad/s).
+    h : array_like, shape (3,), optional
+        Angular momentum about the CM in link 1's frame (N m s); default zero.
 
     Returns
     -------
     ndarray, shape (3,)
-        ``w1 = A(theta)^-1 B(theta) dtheta`` in rad/s.
+        ``w1 = A(theta)^-1 (B(theta) dtheta + h)`` in rad/s.
     """
     model = momentum_model(robot)
-    return np.asarray(model.omega(np.asarray(theta, float), np.asarray(dtheta, float))).ravel()
+    theta, dtheta = np.asarray(theta, float), np.asarray(dtheta, float)
+    if not has_momentum(h):
+        return np.asarray(model.omega(theta, dtheta)).ravel()
+    return np.asarray(model.omega_momentum(theta, dtheta, np.asarray(h, float))).ravel()

@@ -1,5 +1,8 @@
 """Joint torques of a free-floating robot at zero momentum (no gravity), as CasADi functions.
 
+(:func:`momentum_torques` and :func:`joint_torques` with ``momentum`` give them for a robot with
+angular momentum: the Newton-Euler route below holds for any momentum, only ``w1`` changes.)
+
 The base is free and the total momentum (angular and linear) is zero, so the base velocity is a
 function of the joint state: ``w1 = omega(theta, dtheta)`` and the system CM at rest. Put into
 the kinetic energy, that leaves the *reduced* kinetic energy on the joint space alone
@@ -48,7 +51,7 @@ import numpy as np
 from ocp.model.dynamics import momentum_model, solve_spd3
 from ocp.model.robot import Robot
 
-__all__ = ["InverseDynamics", "inverse_dynamics", "joint_torques", "joint_power"]
+__all__ = ["InverseDynamics", "inverse_dynamics", "momentum_torques", "joint_torques", "joint_power"]
 
 
 @dataclass(frozen=True)
@@ -106,8 +109,9 @@ def _build(robot: Robot) -> InverseDynamics:
     )
 
 
-def _newton_euler(robot: Robot, theta, dtheta, ddtheta) -> ca.SX:
-    """Joint torques (j,) by Newton-Euler (module docstring); SX inputs (j,)."""
+def _newton_euler(robot: Robot, theta, dtheta, ddtheta, h=None) -> ca.SX:
+    """Joint torques (j,) by Newton-Euler (module docstring); SX inputs (j,), and the angular
+    momentum ``h`` (3,) about the CM in the body frame (None: zero)."""
     model = momentum_model(robot)
     n, j = robot.n_links, robot.n_joints
     rot, rho_all = model.rotations(theta), model.positions(theta)
@@ -116,7 +120,7 @@ def _newton_euler(robot: Robot, theta, dtheta, ddtheta) -> ca.SX:
     axes = [rot_i[jt.parent] @ ca.DM(jt.axis) for jt in robot.joints]
     pivots = [rho[jt.parent] + rot_i[jt.parent] @ ca.DM(jt.at_parent) for jt in robot.joints]
     moves = np.array([robot.subtree(k) for k in range(j)]).reshape(j, n)
-    w1 = model.omega(theta, dtheta)
+    w1 = model.omega(theta, dtheta) if h is None else model.omega_momentum(theta, dtheta, h)
     rel = [sum((axes[k] * dtheta[k] for k in range(j) if moves[k, i]), ca.SX.zeros(3)) for i in range(n)]
     # body-frame time derivatives, one forward sweep for all links at once (shared subexpressions)
     rel_all = ca.horzcat(*rel)
@@ -152,7 +156,20 @@ def inverse_dynamics(robot: Robot) -> InverseDynamics:
     return _build(robot)
 
 
-def joint_torques(robot: Robot, theta, dtheta, ddtheta) -> np.ndarray:
+@lru_cache(maxsize=64)
+def momentum_torques(robot: Robot) -> ca.Function:
+    """``tau(theta[j], dtheta[j], ddtheta[j], h[3]) -> (j,)``: the joint torques (N m) with the angular
+    momentum ``h`` about the CM (body frame, N m s). The base then turns at ``w1 = A^-1 (B dtheta + h)``;
+    Euler's laws about the CM and about the pivots are unchanged (a free fall exerts no moment about
+    the CM), so Newton-Euler (module docstring) holds with that ``w1``. Built on first use."""
+    j = robot.n_joints
+    theta, dtheta, ddtheta = (ca.SX.sym(name, j) for name in ("theta", "dtheta", "ddtheta"))
+    h = ca.SX.sym("h", 3)
+    return ca.Function("tau_momentum", [theta, dtheta, ddtheta, h], [_newton_euler(robot, theta, dtheta, ddtheta, h)],
+                       ["theta", "dtheta", "ddtheta", "h"], ["tau"])
+
+
+def joint_torques(robot: Robot, theta, dtheta, ddtheta, quaternion=None, momentum=None) -> np.ndarray:
     """Joint torques along sampled joint motion.
 
     Parameters
@@ -160,18 +177,30 @@ def joint_torques(robot: Robot, theta, dtheta, ddtheta) -> np.ndarray:
     robot : Robot
     theta, dtheta, ddtheta : array_like, shape (N, j)
         Joint angles (rad), rates (rad/s) and accelerations (rad/s^2) of each sample.
+    quaternion : array_like, shape (N, 4), optional
+        Attitude of link 1 at each sample; needed with ``momentum``.
+    momentum : array_like, shape (3,), optional
+        Angular momentum about the CM, world frame (N m s); default zero.
 
     Returns
     -------
     ndarray, shape (N, j)
         ``tau`` (N m) of each sample.
     """
+    from ocp.model.dynamics import body_momentum, has_momentum
+
     j = robot.n_joints
     th, dth, ddth = (np.asarray(a, float).reshape(-1, j) for a in (theta, dtheta, ddtheta))
     if len(th) == 0:
         return np.zeros((0, j))
-    tau = inverse_dynamics(robot).tau.map(len(th))
-    return np.asarray(tau(th.T, dth.T, ddth.T)).T.reshape(len(th), j)
+    if not has_momentum(momentum):
+        tau = inverse_dynamics(robot).tau.map(len(th))
+        return np.asarray(tau(th.T, dth.T, ddth.T)).T.reshape(len(th), j)
+    if quaternion is None:
+        raise ValueError("joint torques with an angular momentum need the attitude of every sample")
+    h = body_momentum(np.asarray(quaternion, float).reshape(-1, 4), momentum)
+    tau = momentum_torques(robot).map(len(th))
+    return np.asarray(tau(th.T, dth.T, ddth.T, h.T)).T.reshape(len(th), j)
 
 
 def joint_power(torque, dtheta) -> np.ndarray:

@@ -238,22 +238,35 @@ class MujocoPlant:
     def _theirs(self, values) -> np.ndarray:
         return np.asarray(values, float)[self._joints]
 
-    def reset(self, quaternion, theta, dtheta=None, t: float = 0.0) -> PlantState:
-        """Set the attitude and joint state; the base velocity makes the total momentum zero."""
+    def reset(self, quaternion, theta, dtheta=None, t: float = 0.0, momentum=None) -> PlantState:
+        """Set the attitude and joint state; the base velocity makes the total linear momentum zero and
+        the angular momentum about the CM ``momentum`` (3,), world frame, N m s (default zero)."""
         mj, d = self._mj, self.data
         j = self.robot.n_joints
         dtheta = np.zeros(j) if dtheta is None else np.asarray(dtheta, float)
         mj.mj_resetData(self.model, d)
         d.time = t
-        d.qpos[3:7] = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
+        q = np.asarray(quaternion, float) / np.linalg.norm(quaternion)
+        d.qpos[3:7] = q
         d.qpos[_FREE_Q:] = self._theirs(theta)
         d.qvel[_FREE:] = self._theirs(dtheta)
         mj.mj_forward(self.model, d)
         mass = self._full_mass()
-        # zero momentum: the base's generalised momentum M_bb v_b + M_bj dtheta vanishes
-        d.qvel[:_FREE] = -np.linalg.solve(mass[:_FREE, :_FREE], mass[:_FREE, _FREE:] @ d.qvel[_FREE:])
+        # the base's generalised momentum M_bb v_b + M_bj dtheta is the linear momentum (world frame,
+        # zero) and the angular momentum about the base's origin in its own frame, which with no
+        # linear momentum is the one about the CM: R1^T L
+        wanted = np.zeros(_FREE)
+        if momentum is not None:
+            from ocp.model.rotations import quat_to_matrix
+            wanted[3:] = quat_to_matrix(q).T @ np.asarray(momentum, float)
+        d.qvel[:_FREE] = np.linalg.solve(mass[:_FREE, :_FREE], wanted - mass[:_FREE, _FREE:] @ d.qvel[_FREE:])
         mj.mj_forward(self.model, d)
         return self.state()
+
+    def angular_momentum(self) -> np.ndarray:
+        """The total angular momentum about the CM (3,), world frame (N m s), by MuJoCo's own sums."""
+        self._mj.mj_subtreeVel(self.model, self.data)
+        return self.data.subtree_angmom[1].copy()
 
     def state(self) -> PlantState:
         d = self.data

@@ -17,7 +17,10 @@ own: the attitude its samples start from, the one they aim at); ``joint_start`` 
 number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``control``;
 ``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
 (m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
-and ``initial_rates`` (null for a motion from rest in ``joint_start``).
+and ``initial_rates`` (null for a motion from rest in ``joint_start``); ``initial_momentum`` (N m s,
+world frame). At the top level, ``initial_momentum`` again (what was asked) and
+``final_body_rate_rad_s`` (the base's world angular velocity at the end, rad/s: non-zero when the
+robot has angular momentum, it keeps turning after the motion).
 :meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
 with the fallbacks described there.
 
@@ -60,7 +63,8 @@ def result_torque(result: Result) -> np.ndarray:
     """``result.torque``, or the inverse dynamics of its samples when the method left it unset (N, j)."""
     if result.torque is not None:
         return np.asarray(result.torque, float)
-    return joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta)
+    return joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta, result.quaternion,
+                         result.initial_momentum)
 
 
 def write_trajectory(path: Path, result: Result) -> None:
@@ -136,7 +140,8 @@ def problem_dict(problem, initial_quaternion=None, target_quaternion=None, limit
             "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
             "wrap": problem.wrap, "collision_margin": problem.collision_margin,
             "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
-            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates}
+            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates,
+            "initial_momentum": problem.initial_momentum}
 
 
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -174,12 +179,22 @@ def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[st
     block = problem_block(result)
     if block is not None:
         out["problem"] = block
+    out.update(_fall_block(result))
     bound = result.params.get("bound")
     if bound is not None:  # the planner's lower bound on the duration (ocp/solver/bound.py), at the top level
         out.update({key: bound.get(key) for key in ("lower_bound_s", "lower_bound_kind", "optimality_gap",
                                                      "lower_bound_note")})
     out.update(extra or {})
     return _clean(out)
+
+
+def _fall_block(result: Result) -> dict[str, Any]:
+    """What a falling robot asked and got, for the summary's top level: ``initial_momentum`` (N m s,
+    world frame, always) and ``final_body_rate_rad_s`` (the base's world rate at the end, from the
+    verification's replay: with angular momentum the body keeps turning)."""
+    ver = result.verification
+    return {"initial_momentum": result.initial_momentum,
+            "final_body_rate_rad_s": None if ver is None else ver.extra.get("final_body_rate_rad_s")}
 
 
 def write_summary(path: Path, result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -303,7 +318,8 @@ def write_refusal(out_dir: str | Path, problem, error: Exception, extra: dict[st
                    "scenario": problem.name, "success": False, "converged": False, "status": "refused",
                    "message": str(error), "field": getattr(error, "field", None), "duration": None,
                    "initial_quaternion": problem.initial_quaternion, "target_quaternion": problem.target_quaternion,
-                   "limits": problem.limits.to_dict(), "problem": problem_dict(problem), "robot_file": copy,
+                   "limits": problem.limits.to_dict(), "initial_momentum": problem.initial_momentum,
+                   "problem": problem_dict(problem), "robot_file": copy,
                    "robot_source": problem.robot.source,
                    **(extra or {})})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")

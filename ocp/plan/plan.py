@@ -12,7 +12,8 @@ Summaries written before that block are read with fallbacks: the attitudes from
 the first row, the limits from ``limits`` (else the robot's), the objective weights and control
 from ``params.objective_weights`` / ``params.control`` (else ``time`` and ``acceleration``), the
 name from ``params.scenario`` / ``scenario`` (else the directory's name), and the problem's
-defaults for the rest (duration bounds, no wrap, no pointing, the default collision margin).
+defaults for the rest (duration bounds, no wrap, no pointing, the default collision margin, zero
+angular momentum).
 """
 
 from __future__ import annotations
@@ -178,6 +179,7 @@ class Plan:
                               or (self.directory.name if self.directory is not None else self.label))),
             "initial_joints": block.get("initial_joints"),
             "initial_rates": block.get("initial_rates"),
+            "initial_momentum": block.get("initial_momentum"),
         }
         if duration is not None:   # else the problem's default bounds
             fields["duration"] = float(duration) if isinstance(duration, (int, float)) else tuple(duration)

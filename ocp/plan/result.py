@@ -29,7 +29,8 @@ class Verification:
     shape_error : float
         Max over joints of ``|theta(T) - theta_start|`` (rad), modulo 2 pi for wrapped joints.
     momentum_drift : float
-        Max norm of the total angular momentum along the re-simulation (kg m^2/s).
+        Max norm of the change of the total angular momentum along the re-simulation, from the
+        problem's ``initial_momentum`` (kg m^2/s; for zero momentum, the momentum itself).
     max_limit_excess : float
         Worst relative excess over any limit (0 when all hold): ``max(|rate|/limit - 1)`` for
         speed and acceleration, the overshoot divided by the range width for positions.
@@ -144,3 +145,8 @@ class Result(TrajectoryView):
     @property
     def n_joints(self) -> int:
         return self.trajectory.n_joints
+
+    @property
+    def initial_momentum(self) -> np.ndarray:
+        """The angular momentum (3,) of the motion (N m s, world frame): its problem's, else zero."""
+        return np.zeros(3) if self.problem is None else np.asarray(self.problem.initial_momentum, float)

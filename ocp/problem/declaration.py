@@ -1,7 +1,7 @@
 """The reorientation problem, declared once and handed to a transcription.
 
 A :class:`ReorientationProblem` says *what* is wanted: turn link 1 from one attitude to another
-with zero angular momentum, starting and ending at rest in the same joint shape (or starting from
+with zero angular momentum (or a given one, conserved: a robot that falls or jumps), starting and ending at rest in the same joint shape (or starting from
 a given joint state, as a re-plan from a measured state does), within joint
 position, speed and acceleration (and optionally jerk) limits, minimising a weighted sum of
 objective terms. It knows nothing of file formats (see :mod:`ocp.problem.scenario`) or of the
@@ -72,6 +72,11 @@ class ReorientationProblem:
     collision_margin : float
         Smallest distance (m) kept between checked capsules (robots with capsules only), in the
         NLP and in verification; 0 allows touching.
+    initial_momentum : ndarray, shape (3,)
+        Angular momentum ``L`` about the system's CM (N m s), world frame (the frame of the
+        attitudes), conserved along the motion: the joints start at rest (unless
+        ``initial_rates``) and the base's initial rate follows, ``A w1 = B dtheta + R1^T L``.
+        Default zero.
     """
 
     robot: Robot
@@ -89,6 +94,7 @@ class ReorientationProblem:
     initial_joints: np.ndarray | None = None
     initial_rates: np.ndarray | None = None
     collision_margin: float = DEFAULT_MARGIN
+    initial_momentum: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         """Each field group checked and normalised in turn (the order decides which error a request
@@ -109,6 +115,26 @@ class ReorientationProblem:
             if getattr(self, name) is not None:
                 set_(self, name, _checked_initial_state(getattr(self, name), name, bound, self.limits, j))
         set_(self, "collision_margin", _checked_margin(self.collision_margin))
+        set_(self, "initial_momentum", _checked_momentum(self.initial_momentum))
+
+    @property
+    def drifts(self) -> bool:
+        """Whether the robot has angular momentum (the base keeps turning with the joints still)."""
+        return bool(np.any(self.initial_momentum != 0.0))
+
+    def fall_fields(self) -> tuple[str, ...]:
+        """The fields of a falling robot's request this problem sets away from a zero-momentum
+        reorientation back to rest in its start shape: ``initial_momentum`` (non-zero)."""
+        return ("initial_momentum",) if self.drifts else ()
+
+    def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve") -> None:
+        """Raise :class:`InputError` naming the first of :meth:`fall_fields` for a method or tool (``what``,
+        e.g. ``"the sinusoid method"``) that only handles zero-momentum motions back to rest in the start
+        shape, with what to do ``instead``."""
+        departures = self.fall_fields()
+        if departures:
+            raise InputError(f"{what} is for zero-momentum motions back to rest in the start shape, with no deadline; "
+                             f"this problem sets {', '.join(departures)} ({instead})", field=departures[0])
 
     @property
     def start_joints(self) -> np.ndarray:
@@ -257,6 +283,17 @@ def _checked_initial_state(value, name: str, bound: np.ndarray | None, lim: Limi
         raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
                          "the limits", field=name)
     return value
+
+
+def _checked_momentum(momentum) -> np.ndarray:
+    """The angular momentum as 3 finite numbers (3,) (N m s, world frame; default zero)."""
+    if momentum is None:
+        return np.zeros(3)
+    value = np.asarray(momentum, float).ravel()
+    if value.shape != (3,) or not np.all(np.isfinite(value)):
+        raise InputError(f"must be 3 finite numbers [Lx, Ly, Lz] in N m s (got {value.tolist()})",
+                         field="initial_momentum")
+    return value + 0.0   # no -0.0
 
 
 def _checked_margin(margin) -> float:

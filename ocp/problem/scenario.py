@@ -21,6 +21,8 @@ Format (every key but ``robot`` and one target attitude is optional)::
     jerk_limit = 5000.0             # a number or one per joint, rad/s^3 (control = "jerk")
     wrap = false                    # a bool or one per joint: continuous joints may end 2 pi off
     collision_margin = 0.005        # m kept between checked capsules (robots with capsules), >= 0
+    initial_momentum = [0, 0, 0]    # angular momentum about the CM, N m s, world frame (the frame of
+                                    # initial_attitude), conserved; the joints start at rest
 
     [pointing]                      # the thesis's eta vectors (eq. 2.4), one 3-vector per link
     body = [[0, 1, 0], [0, 1, 0], [0, 1, 0]]       # s_ir, each in its link's frame
@@ -62,7 +64,8 @@ __all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "default_poin
 
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
-             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin"}
+             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin",
+             "initial_momentum"}
 _POINTING_KEYS = {"body", "target"}
 _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
@@ -150,6 +153,10 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     wrap = _wrap(data.get("wrap", False), j, fail)
     margin = _number(data["collision_margin"], "collision_margin", fail) if "collision_margin" in data \
         else DEFAULT_MARGIN
+    momentum = None
+    if "initial_momentum" in data:
+        momentum = _vector(data["initial_momentum"], 3, "initial_momentum", fail,
+                           what="3 numbers [Lx, Ly, Lz] (N m s, world frame)")
 
     if "pointing" in data:
         pointing = _pointing(data["pointing"], n, fail)
@@ -160,7 +167,8 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
         return ReorientationProblem(robot=robot, initial_quaternion=q0, target_quaternion=q1,
                                     joint_start=start, limits=limits, duration=duration,
                                     objective=objective, control=control, jerk_limit=jerk_limit,
-                                    wrap=wrap, pointing=pointing, name=name, collision_margin=margin)
+                                    wrap=wrap, pointing=pointing, name=name, collision_margin=margin,
+                                    initial_momentum=momentum)
     except RobotFileError:
         raise
     except InputError as exc:

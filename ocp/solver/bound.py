@@ -1,6 +1,8 @@
 """Lower bounds on the minimum reorientation time, and the curvature map behind them.
 
-Two kinds, both reported as ``lower_bound_s`` with ``lower_bound_kind`` in every plan's summary:
+Two kinds, both reported as ``lower_bound_s`` with ``lower_bound_kind`` in every plan's summary.
+Both are for zero angular momentum: with ``initial_momentum`` the body drifts as well as turning by
+its joints, and the summary says "no bound for drifting motion".
 
 **Gait estimate** (any robot a gait applies to). A rest-to-rest motion that ends in its start
 shape is itself one closed loop in ``(theta, dtheta)``: repeated, it is a gait whose mean turn
@@ -156,6 +158,9 @@ def check_certified_applies(problem: ReorientationProblem) -> np.ndarray:
     from ocp.model.rotations import quat_to_matrix
 
     robot = problem.robot
+    if problem.drifts:
+        raise InputError("the certified bound is for motions at zero angular momentum (no bound for drifting "
+                         "motion)", field="initial_momentum")
     if robot.n_joints != 2:
         raise InputError(f"the certified bound is for two-joint robots ({robot.name} has {robot.n_joints} joints); "
                          "use the gait estimate", field="robot")
@@ -425,6 +430,11 @@ def plan_bound(problem: ReorientationProblem, duration: float, progress: Progres
     from ocp.warmstart.gait import cached_gait
 
     empty = {"lower_bound_s": None, "lower_bound_kind": None, "optimality_gap": None}
+    if problem.drifts:
+        # both bounds turn the body by the joints alone (a closed loop's geometric phase); a drift
+        # adds a turn that grows with T, which neither accounts for
+        return {**empty, "lower_bound_note": "no bound for drifting motion: both bounds assume zero angular momentum "
+                                             "(the body turns only by its joints), and initial_momentum adds a drift"}
     try:
         check_certified_applies(problem)
         bound = _cached_certified(problem, 32, progress)

@@ -167,7 +167,7 @@ class Session:
         guesses = make_guesses(self.problem, guess, self.settings.seed, self.progress)
         for candidate in guesses:
             self.working.extend(candidate.theta)
-            self.torques.extend(candidate.theta, candidate.dtheta, candidate.ddtheta)
+            self.torques.extend(candidate.theta, candidate.dtheta, candidate.ddtheta, quaternion=candidate.quaternion)
         self.guess_time = time.perf_counter() - started
         return guesses
 
@@ -326,11 +326,11 @@ class Session:
         working, torques = self.working, self.torques
         if not (len(working.checked) or torques.limited):
             return None
-        _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
+        q, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
         before = working.active.copy()
         nearest = working.nearest(th) if len(working.checked) else None   # every checked pair's clearance
         added, clearance = working.update(th, nearest=nearest)
-        peak = torques.peak(th, dth, ddth)    # every joint's |tau| / limit (0 without a limit)
+        peak = torques.peak(th, dth, ddth, q)    # every joint's |tau| / limit (0 without a limit)
         added_torques = torques.extend(th, dth, ddth, peak)
         if job.carried is not None and nearest is not None:
             # working pairs this solve left out and its solution brings near: new ones for it
@@ -510,7 +510,7 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
         out = sol.sample(np.atleast_1d(s))
         return out[1][0], out[2][0], out[3][0]
 
-    trajectory = Trajectory(t, q, th, dth, ddth, joint_torques(problem.robot, th, dth, ddth))
+    trajectory = Trajectory(t, q, th, dth, ddth, joint_torques(problem.robot, th, dth, ddth, q, problem.initial_momentum))
     result = Result(method=method, robot=problem.robot, trajectory=trajectory,
                     initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
                     converged=sol.success, status=sol.status, message=describe_status(sol.status),

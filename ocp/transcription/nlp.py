@@ -45,8 +45,8 @@ import casadi as ca
 import numpy as np
 
 from ocp.model.collision import CapsulePairs
-from ocp.model.dynamics import momentum_model
-from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques
+from ocp.model.dynamics import momentum_model, quat_to_matrix_sx
+from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques, momentum_torques
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.transcription.separation import Separation, checked_pairs, separation_of
 from ocp.transcription import Transcription
@@ -196,7 +196,9 @@ class NLP:
 
 
 def dynamics_function(problem: ReorientationProblem) -> ca.Function:
-    """``f(x, u)``: zero-momentum attitude rate and joint integrators (state layout above)."""
+    """``f(x, u)``: attitude rate and joint integrators (state layout above). The attitude rate is the
+    zero-momentum one (:attr:`~ocp.model.dynamics.MomentumModel.qdot`), or with the problem's angular
+    momentum, a constant of the function (:attr:`~ocp.model.dynamics.MomentumModel.qdot_momentum`)."""
     model = momentum_model(problem.robot)
     j = problem.n_joints
     jerk = problem.control == "jerk"
@@ -204,7 +206,11 @@ def dynamics_function(problem: ReorientationProblem) -> ca.Function:
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", j)
     q, theta, dtheta = x[0:4], x[4:4 + j], x[4 + j:4 + 2 * j]
-    rates = [model.qdot(q, theta, dtheta), dtheta]
+    if problem.drifts:
+        attitude_rate = model.qdot_momentum(q, theta, dtheta, ca.DM(problem.initial_momentum))
+    else:
+        attitude_rate = model.qdot(q, theta, dtheta)
+    rates = [attitude_rate, dtheta]
     rates += [x[4 + 2 * j:4 + 3 * j], u] if jerk else [u]
     return ca.Function("f", [x, u], [ca.vertcat(*rates)], ["x", "u"], ["dx"])
 
@@ -413,18 +419,27 @@ def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | Non
     if limited.size == 0:
         return ca.SX(0, 1)
     j = problem.n_joints
-    tau_fn = inverse_dynamics(problem.robot).tau
+    if problem.drifts:
+        # with angular momentum the torques depend on the attitude too (h = R1^T L, body frame);
+        # between the collocation points the interval's first attitude stands in for it
+        tau_h = momentum_torques(problem.robot)
+        big_l = ca.DM(problem.initial_momentum)
+        tau_fn = lambda th, dth, acc, q: tau_h(th, dth, acc, quat_to_matrix_sx(q).T @ big_l)  # noqa: E731
+    else:
+        tau_zero = inverse_dynamics(problem.robot).tau
+        tau_fn = lambda th, dth, acc, q: tau_zero(th, dth, acc)  # noqa: E731
     points = []
     for p in range(pts.shape[1]):
         x = pts[:, p]
-        points.append((x[4:4 + j], x[4 + j:4 + 2 * j], x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u))
+        points.append((x[4:4 + j], x[4 + j:4 + 2 * j], x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u,
+                       x[0:4]))
     th0, dth0 = pts[4:4 + j, 0], pts[4 + j:4 + 2 * j, 0]
     for frac in fractions:
         dt = float(frac) * h
-        points.append((th0 + dt * dth0 + 0.5 * dt ** 2 * u, dth0 + dt * u, u))
+        points.append((th0 + dt * dth0 + 0.5 * dt ** 2 * u, dth0 + dt * u, u, pts[0:4, 0]))
     rows = []
-    for th, dth, acc in points:
-        tau = tau_fn(th, dth, acc)
+    for th, dth, acc, q in points:
+        tau = tau_fn(th, dth, acc, q)
         scaled = tau[limited.tolist()] / ca.DM(problem.limits.torque[limited])
         rows += [1 - scaled, 1 + scaled]
     return ca.vertcat(*rows)
@@ -462,6 +477,7 @@ class WorkingTorques:
         self.limit = np.asarray(problem.limits.torque, float)
         self.active = np.zeros(problem.n_joints, bool)
         self.fraction = BIG_TORQUE_WORKING_FRACTION if problem.n_joints >= BIG_ROBOT_JOINTS else TORQUE_WORKING_FRACTION
+        self.momentum = problem.initial_momentum
 
     @property
     def limited(self) -> int:
@@ -473,21 +489,24 @@ class WorkingTorques:
         """The working set (joint indices, possibly empty)."""
         return np.flatnonzero(self.active)
 
-    def peak(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> np.ndarray:
-        """Every joint's largest ``|tau| / limit`` (j,) at the samples (M, j) (0 without a limit)."""
+    def peak(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+             quaternion: np.ndarray | None = None) -> np.ndarray:
+        """Every joint's largest ``|tau| / limit`` (j,) at the samples (M, j) (0 without a limit); with
+        the samples' attitudes (M, 4), the torques include the problem's angular momentum."""
         finite = np.isfinite(self.limit)
         if not finite.any():
             return np.zeros(len(self.limit))
-        tau = joint_torques(self.robot, theta, dtheta, ddtheta)
+        momentum = None if quaternion is None else self.momentum
+        tau = joint_torques(self.robot, theta, dtheta, ddtheta, quaternion, momentum)
         return np.where(finite, np.max(np.abs(tau), axis=0) / np.where(finite, self.limit, 1.0), 0.0)
 
     def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
-               peak: np.ndarray | None = None) -> int:
+               peak: np.ndarray | None = None, quaternion: np.ndarray | None = None) -> int:
         """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many.
         ``peak``: :meth:`peak` of the samples when the caller has it already."""
         if not self.limited:
             return 0
-        peak = self.peak(theta, dtheta, ddtheta) if peak is None else peak
+        peak = self.peak(theta, dtheta, ddtheta, quaternion) if peak is None else peak
         near = np.isfinite(self.limit) & (peak >= self.fraction)
         added = near & ~self.active
         self.active |= near

@@ -174,6 +174,9 @@ def check_gait_applies(problem: ReorientationProblem, axis_body: np.ndarray) -> 
     Returns whether the off-axis rows are needed (False: the robot turns about the axis only).
     """
     robot = problem.robot
+    if problem.drifts:
+        raise InputError("a gait is a closed joint loop that turns the body at zero angular momentum; with "
+                         "initial_momentum the body drifts between cycles, so no gait applies", field="initial_momentum")
     if robot.n_joints < 2:
         raise InputError(f"{robot.name} has {robot.n_joints} joint: a closed loop of one joint angle returns "
                          "its attitude (no gait turns it); a gait needs at least 2 joints", field="robot")

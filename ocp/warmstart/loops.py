@@ -487,8 +487,32 @@ def loops_guess(request: Request) -> Guess:
     problem, turn = request.problem, request.turn
     lim = problem.limits
     loop = searched_loop(problem, request.seed, request.effort)
-    _, repeated, t, q, th, dth, ddth = plan_loops(problem.robot, lim, problem.initial_quaternion,
-                                                  problem.turn_axis_world, turn, problem.joint_start,
-                                                  seed=request.seed, loop=loop, extra_loops=request.variant)
+
+    def planned(angle: float):
+        return plan_loops(problem.robot, lim, problem.initial_quaternion, problem.turn_axis_world, angle,
+                          problem.joint_start, seed=request.seed, loop=loop, extra_loops=request.variant)
+
+    _, repeated, t, q, th, dth, ddth = planned(turn)
+    drift = ""
+    if problem.drifts:
+        # the drift turns the body too: the loops turn what it leaves, over their own duration
+        # (a fixed point, a few steps; the rate is the start shape's, the loops change it a little)
+        rate = drift_rate(problem)
+        for _ in range(DRIFT_STEPS):
+            _, repeated, t, q, th, dth, ddth = planned(turn - rate * t[-1])
+        drift = f", {math.degrees(rate * t[-1]):+.0f} deg of drift"
     return guess_from_arrays(t, q, th, dth, ddth, f"loops ({math.degrees(turn):+.0f} deg, {repeated.loops} loops, "
-                                                  f"{repeated.duration:.3g} s)")
+                                                  f"{repeated.duration:.3g} s{drift})")
+
+
+DRIFT_STEPS = 3
+"""Fixed-point steps of the loops' turn with angular momentum: ``turn - drift rate * duration``."""
+
+
+def drift_rate(problem) -> float:
+    """The body's turn rate (rad/s) about the problem's turn axis with the joints still in the start shape:
+    ``u . R0 A^-1 R0^T L`` (world frame), the drift the angular momentum ``L`` gives."""
+    model = momentum_model(problem.robot)
+    r0 = quat_to_matrix(problem.initial_quaternion)
+    w_body = np.linalg.solve(np.asarray(model.A(problem.joint_start), float), r0.T @ problem.initial_momentum)
+    return float(problem.turn_axis_world @ (r0 @ w_body))

@@ -28,7 +28,8 @@ from ocp.errors import InputError, PluginError, ReorientError
 from ocp.warmstart.guess import Guess
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 
-__all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "ways_round", "auto_family",
+__all__ = ["Request", "Family", "register", "family", "family_names", "make_guesses", "fitted_guess", "ways_round",
+           "auto_family",
            "multistart_family", "PROVIDERS", "GROUP", "Progress"]
 
 Progress = Callable[[str], None]
@@ -283,7 +284,24 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
                             f"({'; '.join(dict.fromkeys(failures))}); give a warm start trajectory "
                             "(--warm-start FILE.csv)")
     found.sort(key=lambda g: g.duration)
-    return found
+    return [fitted_guess(problem, g) for g in found]
+
+
+def fitted_guess(problem: ReorientationProblem, guess: Guess) -> Guess:
+    """``guess`` made to fit what the families do not know of: with angular momentum, its attitude
+    re-simulated under the problem's momentum from its joint motion (the families plan at zero
+    momentum; their joint motion is kept, the drift then adds to its turn). Unchanged otherwise,
+    and for a solved transcription (it carries its own attitude)."""
+    if guess.plan is not None or not problem.drifts:
+        return guess
+    from dataclasses import replace
+
+    from ocp.check.simulate import JointMotion, simulate
+
+    motion = JointMotion.from_samples(guess.t, guess.theta, guess.dtheta)
+    sim = simulate(problem.robot, motion, problem.initial_quaternion, t_eval=guess.t, rtol=1e-8, atol=1e-9,
+                   momentum=problem.initial_momentum)
+    return replace(guess, quaternion=sim.quaternion, source=f"{guess.source}, drifting")
 
 
 def _build(fam: Family, problem: ReorientationProblem, seeds: list[int], one_way: bool, effort: int,

@@ -1,0 +1,167 @@
+"""Falling robots: angular momentum, a landing shape, a deadline.
+
+Tolerances: the momentum the replay sums from the link velocities stays the asked one to 1e-9
+relative (the simulator integrates at rtol 1e-11); a still robot spins as a rigid body, checked
+against the locked inertia summed link by link here (1e-9 rad over 2 s); the zero-momentum plan is
+the committed planar3-flip plan to 1e-6 (the committed file was written on another machine: the
+bits differ at 1e-8); deadlines are met to the sample.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+import ocp
+from ocp.check.simulate import JointMotion, simulate
+from ocp.cli import main
+from ocp.errors import InputError
+from ocp.model.dynamics import momentum_model
+from ocp.model.rotations import attitude_error_deg, quat_to_matrix
+from ocp.plan.io import read_trajectory
+from ocp.problem.scenario import parse_scenario
+
+SPIN = 0.002   # N m s about z: planar3's straight shape then turns at 0.29 rad/s (A_zz = 6.9e-3 kg m^2)
+
+
+def _locked_inertia(robot, theta) -> np.ndarray:
+    """``sum_i R_i I_i R_i^T + m_i (|rho_i|^2 1 - rho_i rho_i^T)`` (body frame), from the link kinematics."""
+    model = momentum_model(robot)
+    rot = np.asarray(model.rotations(theta))
+    rho = np.asarray(model.positions(theta))
+    total = np.zeros((3, 3))
+    for i, link in enumerate(robot.links):
+        r = rot[:, 3 * i:3 * i + 3]
+        total += r @ link.inertia @ r.T + link.mass * (rho[:, i] @ rho[:, i] * np.eye(3) - np.outer(rho[:, i], rho[:, i]))
+    return total
+
+
+def _still(theta, duration: float = 2.0, samples: int = 5) -> JointMotion:
+    t = np.linspace(0.0, duration, samples)
+    return JointMotion.from_samples(t, np.tile(theta, (samples, 1)), np.zeros((samples, len(theta))))
+
+
+def test_still_joints_spin_about_a_principal_axis_at_momentum_over_inertia():
+    # planar3-ideal is exactly planar: z is a principal axis of every shape, so the body turns about z
+    # at L_z / A_zz, a closed form
+    robot = ocp.load_robot("planar3-ideal")
+    theta = np.array([0.4, -1.1])
+    a_zz = _locked_inertia(robot, theta)[2, 2]
+    momentum = np.array([0.0, 0.0, SPIN])
+    t = np.linspace(0.0, 2.0, 9)
+    sim = simulate(robot, _still(theta), [1.0, 0.0, 0.0, 0.0], t_eval=t, momentum=momentum)
+    angle = SPIN / a_zz * t
+    expected = np.column_stack([np.cos(angle / 2), np.zeros_like(t), np.zeros_like(t), np.sin(angle / 2)])
+    assert np.max(np.radians(attitude_error_deg(sim.quaternion, expected))) <= 1e-9
+    assert np.allclose(sim.omega_world[:, 2], SPIN / a_zz, rtol=1e-12, atol=0)
+
+
+def test_still_joints_tumble_as_a_rigid_body():
+    # spatial4 in a folded shape, momentum off every principal axis: w1 = A^-1 R1^T L at the start
+    # and, along the tumble, the momentum and the rigid body's energy 1/2 w . L stay what they were
+    robot = ocp.load_robot("spatial4")
+    theta = np.array([math.pi / 2, 0.3, math.pi / 2])
+    momentum = np.array([0.03, -0.02, 0.05])
+    q0 = np.array([math.cos(0.3), math.sin(0.3) * 0.6, 0.0, math.sin(0.3) * 0.8])
+    sim = simulate(robot, _still(theta, 3.0), q0, t_eval=np.linspace(0.0, 3.0, 301), momentum=momentum)
+    inertia = _locked_inertia(robot, theta)
+    r0 = quat_to_matrix(q0)
+    assert np.allclose(sim.omega_world[0], r0 @ np.linalg.solve(inertia, r0.T @ momentum), rtol=1e-12, atol=1e-14)
+    assert np.max(np.linalg.norm(sim.angular_momentum - momentum, axis=1)) <= 1e-12 * np.linalg.norm(momentum)
+    energy = 0.5 * sim.omega_world @ momentum
+    assert np.ptp(energy) <= 1e-9 * energy[0]
+    assert np.max(np.abs(np.degrees(sim.euler_xyz[-1] - sim.euler_xyz[0]))) > 10   # it does tumble
+
+
+SPIN_SCENARIO = f"""
+robot = "planar3"
+initial_attitude = [0, 0, 0]
+target_attitude = [0, 0, 180]
+initial_momentum = [0, 0, {SPIN}]
+"""
+
+
+@pytest.fixture(scope="module")
+def spin(tmp_path_factory):
+    out = tmp_path_factory.mktemp("spin")
+    path = out / "spin.toml"
+    path.write_text(SPIN_SCENARIO, encoding="utf-8")
+    code = main(["solve", str(path), "--no-plots", "--out", str(out / "plan")])
+    return code, out / "plan", json.loads((out / "plan" / "summary.json").read_text())
+
+
+def test_a_flip_with_spin_is_verified_and_conserves_momentum(spin):
+    code, out, summary = spin
+    assert code == 0 and summary["success"] is True
+    assert summary["initial_momentum"] == [0.0, 0.0, SPIN]
+    assert summary["problem"]["initial_momentum"] == [0.0, 0.0, SPIN]
+    # the drift turns the body too: faster than the 3.0 s flip at zero momentum
+    assert summary["duration"] < 2.9
+    assert "no bound for drifting motion" in summary["lower_bound_note"]
+    # replayed independently (DOP853): the momentum summed from the link velocities is the asked one
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    robot = ocp.load_robot("planar3")
+    sim = simulate(robot, JointMotion.from_linear_rates(traj.t, traj.dtheta, traj.theta[0]), traj.quaternion[0],
+                   t_eval=traj.t, method="dop853", momentum=[0.0, 0.0, SPIN])
+    assert np.max(np.linalg.norm(sim.angular_momentum - [0.0, 0.0, SPIN], axis=1)) <= 1e-9 * SPIN
+    assert summary["momentum_drift"] <= 1e-9 * SPIN
+    assert attitude_error_deg(sim.final_quaternion, [0, 0, 0, 1]) <= 0.01
+    # at rest at the end, the body keeps turning at A^-1 L of the straight shape
+    a_zz = _locked_inertia(robot, traj.theta[-1])
+    rate = np.linalg.solve(a_zz, quat_to_matrix(sim.final_quaternion).T @ [0.0, 0.0, SPIN])
+    assert np.allclose(summary["final_body_rate_rad_s"], quat_to_matrix(sim.final_quaternion) @ rate, atol=1e-9)
+    assert summary["final_body_rate_rad_s"][2] == pytest.approx(0.2885, abs=1e-3)
+
+
+def test_zero_momentum_reproduces_the_committed_flip(tmp_path):
+    from pathlib import Path
+
+    out = tmp_path / "flip"
+    assert main(["solve", "planar3-flip", "--no-plots", "--out", str(out)]) == 0
+    mine = read_trajectory(out / "trajectory.csv", n_joints=2)
+    committed = read_trajectory(Path(__file__).parent.parent / "results/planar3-flip/ocp/trajectory.csv", n_joints=2)
+    assert mine.t.shape == committed.t.shape and mine.t[-1] == committed.t[-1]
+    for name in ("quaternion", "theta", "dtheta"):
+        assert np.max(np.abs(getattr(mine, name) - getattr(committed, name))) <= 1e-6
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["iterations"] == 98 and summary["initial_momentum"] == [0.0, 0.0, 0.0]
+    assert summary["final_body_rate_rad_s"] == [0.0, 0.0, 0.0]
+
+
+def test_mujoco_plant_keeps_the_momentum():
+    pytest.importorskip("mujoco")
+    from ocp.model.dynamics import base_angular_velocity
+    from ocp.model.mjcf import MujocoPlant
+
+    robot = ocp.load_robot("planar3")
+    momentum = np.array([0.0005, -0.0003, SPIN])
+    plant = MujocoPlant(robot, timestep=1e-4)
+    state = plant.reset([1.0, 0.0, 0.0, 0.0], [0.3, -0.2], momentum=momentum)
+    # its base rate is our map's A^-1 (B dtheta + R1^T L), from MuJoCo's own mass matrix
+    assert np.allclose(plant.data.qvel[3:6], base_angular_velocity(robot, state.theta, state.dtheta, momentum),
+                       rtol=1e-9)
+    for k in range(5000):      # 0.5 s of joint torques
+        plant.step(np.array([0.01 * math.sin(20 * k * 1e-4), -0.005]))
+    assert np.linalg.norm(plant.angular_momentum() - momentum) <= 1e-9 * np.linalg.norm(momentum)
+
+
+def test_momentum_errors_are_one_line(tmp_path, capsys):
+    path = tmp_path / "bad.toml"
+    path.write_text(SPIN_SCENARIO.replace(f"[0, 0, {SPIN}]", "[0, 0.002]"), encoding="utf-8")
+    with pytest.raises(InputError, match=r"initial_momentum: must be a list of 3 numbers"):
+        parse_scenario(path.read_text(), source=str(path))
+    assert main(["solve", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "initial_momentum" in err[0]
+
+
+def test_thesis_methods_refuse_a_drifting_robot(tmp_path, capsys):
+    path = tmp_path / "spin.toml"
+    path.write_text(SPIN_SCENARIO, encoding="utf-8")
+    assert main(["baseline", "gradient", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "initial_momentum" in err[0] and "zero-momentum" in err[0]
+    assert main(["gait", str(path), "--no-plots", "--out", str(tmp_path / "gait")]) == 2
