@@ -165,3 +165,57 @@ def test_thesis_methods_refuse_a_drifting_robot(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "initial_momentum" in err[0] and "zero-momentum" in err[0]
     assert main(["gait", str(path), "--no-plots", "--out", str(tmp_path / "gait")]) == 2
+
+
+LAND_SCENARIO = """
+robot = "planar3"
+initial_attitude = [0, 0, 0]
+target_attitude = [0, 0, 180]
+joint_end = {j1 = 0.8, j2 = -1.2}
+"""
+
+
+@pytest.mark.parametrize("at_rest", [True, False])
+def test_a_landing_shape_is_met(tmp_path, at_rest):
+    path = tmp_path / "land.toml"
+    path.write_text(LAND_SCENARIO + ("" if at_rest else "end_at_rest = false\n"), encoding="utf-8")
+    problem = parse_scenario(path.read_text(), source=str(path))
+    assert problem.joint_end.tolist() == [0.8, -1.2] and problem.end_at_rest is at_rest
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    # the end shape is the landing shape, the start shape the start (to the NLP's bounds: 1e-9 rad)
+    assert np.max(np.abs(traj.theta[-1] - [0.8, -1.2])) <= 1e-9 and np.max(np.abs(traj.theta[0])) <= 1e-12
+    assert summary["shape_error"] <= 1e-6 and summary["problem"]["joint_end"] == [0.8, -1.2]
+    assert summary["lower_bound_s"] is None and "joint_end" in summary["lower_bound_note"]
+    rates = np.abs(traj.dtheta[-1])
+    if at_rest:
+        assert np.max(rates) <= 1e-9
+        assert summary["verification"]["final_joint_rate_rad_s"] <= 1e-9
+    else:   # a landing leg arrives moving, here at the speed limit (7 rad/s)
+        assert np.max(rates) > 1.0 and np.max(rates) <= 7.0 * (1 + 1e-6)
+    # a plan that misses the landing shape fails its verification (checked against joint_end)
+    from ocp.plan.plan import Plan
+    from ocp.check.verify import verify
+
+    plan = Plan.read(out)
+    problem = plan.problem()
+    assert problem.joint_end.tolist() == [0.8, -1.2] and problem.end_at_rest is at_rest
+    moved = problem.replace(joint_end=np.array([0.8, -1.1]))
+    from ocp.plan.result import Result
+    result = Result(method="ocp", robot=plan.robot, trajectory=plan.trajectory, initial_quaternion=plan.initial_quaternion,
+                    target_quaternion=plan.target_quaternion, converged=True, status="x", message="x",
+                    limits=plan.limits)
+    ver = verify(result, moved).verification
+    assert not ver.success and ver.shape_error == pytest.approx(0.1, abs=1e-9)
+    assert any("final shape off by 0.1 rad" in reason for reason in ver.reasons)
+
+
+def test_landing_shape_errors_are_one_line(tmp_path):
+    for text, match in [("joint_end = [0.8]", r"joint_end: must be a list of 2 angles"),
+                        ("joint_end = {knee = 0.1}", r"joint_end.knee: unknown or locked joint"),
+                        ("end_at_rest = 1", r"end_at_rest: must be true or false"),
+                        ("joint_end = [3.0, 0]\njoint_limits = [[-1, 1], [-1, 1]]", r"joint_end: joint 1 ends at 3")]:
+        with pytest.raises(InputError, match=match):
+            parse_scenario(SPIN_SCENARIO + text, source="x.toml")

@@ -82,17 +82,19 @@ def _problem(robot: ocp.Robot, res: ocp.Result) -> ReorientationProblem:
                                 duration=(0.25, 7.5), objective={"time": 1.0, "jerk": 1e-9}, control="jerk",
                                 jerk_limit=np.array([5000.0, 6000.0]), wrap=np.array([False, True]),
                                 pointing=pointing, name="every-field", collision_margin=0.0125,
-                                initial_momentum=np.array([0.001, -0.002, 0.003]))
+                                initial_momentum=np.array([0.001, -0.002, 0.003]), joint_end=res.theta[0] + [0.1, -0.2],
+                                end_at_rest=False)
 
 
 def _same_problem(a: ReorientationProblem, b: ReorientationProblem) -> None:
-    for name in ("initial_quaternion", "target_quaternion", "joint_start", "jerk_limit", "wrap", "initial_momentum"):
+    for name in ("initial_quaternion", "target_quaternion", "joint_start", "jerk_limit", "wrap", "initial_momentum",
+                 "joint_end"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
     for name in ("position", "velocity", "acceleration", "torque"):
         assert np.array_equal(getattr(a.limits, name), getattr(b.limits, name)), name
     assert np.array_equal(a.pointing.body, b.pointing.body) and np.array_equal(a.pointing.target, b.pointing.target)
-    assert (a.duration, a.objective, a.control, a.name, a.collision_margin, a.robot) == \
-        (b.duration, b.objective, b.control, b.name, b.collision_margin, b.robot)
+    assert (a.duration, a.objective, a.control, a.name, a.collision_margin, a.robot, a.end_at_rest) == \
+        (b.duration, b.objective, b.control, b.name, b.collision_margin, b.robot, b.end_at_rest)
     assert a.initial_joints is None and b.initial_joints is None and b.initial_rates is None
 
 
@@ -113,7 +115,8 @@ def test_problem_block_reads_back_as_the_problem(block_dir):
     assert summary["schema_version"] == 2 and summary["limits"] == summary["problem"]["limits"]
     assert set(summary["problem"]) == {"name", "initial_quaternion", "target_quaternion", "joint_start", "limits",
                                        "duration", "objective", "control", "jerk_limit", "wrap", "collision_margin",
-                                       "pointing", "initial_joints", "initial_rates", "initial_momentum"}
+                                       "pointing", "initial_joints", "initial_rates", "initial_momentum", "joint_end",
+                                       "end_at_rest"}
     plan = Plan.read(out)
     _same_problem(plan.problem(), problem)
     # the in-memory plan of the same result reads the same problem

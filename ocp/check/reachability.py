@@ -50,7 +50,8 @@ def check_reachable(problem: ReorientationProblem, tolerance_deg: float = 0.01) 
     if turn_deg <= tolerance_deg:
         return
     if robot.n_joints == 1:
-        if not problem.drifts:   # with angular momentum the attitude also drifts with time
+        # with angular momentum the attitude also drifts with time; a landing shape is another attitude
+        if not problem.drifts and problem.returns:
             _check_single_joint(problem, turn_deg, tolerance_deg)
         return
     a = planar_axis(robot)
@@ -82,7 +83,8 @@ def check_shapes_clear(problem: ReorientationProblem) -> None:
     pairs = capsule_pairs(robot)
     if len(pairs) == 0:
         return
-    shapes = [("start", problem.start_joints, "joint_start"), ("end", problem.joint_start, "joint_start")]
+    shapes = [("start", problem.start_joints, "joint_start"),
+              ("end", problem.end_joints, "joint_start" if problem.joint_end is None else "joint_end")]
     for which, theta, name in shapes:
         clear = clearances(robot, theta, pairs)[0]
         k = int(np.argmin(clear))

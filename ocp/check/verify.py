@@ -98,7 +98,8 @@ class VerifySettings:
     limit_tolerance : float
         Largest relative limit excess counted as success.
     shape_tolerance : float
-        Largest final shape error (rad) counted as success.
+        Largest final shape error (rad) counted as success; for a problem that ends at rest, also
+        the largest final joint rate (rad/s).
     """
 
     tolerance_deg: float = DEFAULT_TOLERANCE_DEG
@@ -134,7 +135,10 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     What the plan must reach comes from ``problem``, as one object, so that no caller can drop a
     requirement: the angular momentum the motion keeps (``initial_momentum``: the replay turns the
     base with it, ``momentum_drift`` is the change of the momentum summed from the link velocities,
-    and ``extra['final_body_rate_rad_s']`` the base's world rate at the end), the shape to return to (``joint_start``, modulo 2 pi on ``wrap`` joints), the
+    and ``extra['final_body_rate_rad_s']`` the base's world rate at the end), the shapes to start
+    from and end in (``joint_start``, ``end_joints``, modulo 2 pi on ``wrap`` joints), rest at the
+    end (``end_at_rest``: the largest final joint rate, of the samples and of the replay, is
+    ``extra['final_joint_rate_rad_s']``, held to ``shape_tolerance`` in rad/s), the
     pointing vectors (``eta_final``), the turn axis (the attitude error is split into its part
     about that axis, ``turn_error_deg``, signed, and the rest, ``tilt_error_deg``), and, for robots
     with capsules, the clearance ``collision_margin``: the exact capsule distances are evaluated at
@@ -160,13 +164,13 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     interpolation, tolerance_deg = settings.interpolation, settings.tolerance_deg
     limit_tolerance, shape_tolerance = settings.limit_tolerance, settings.shape_tolerance
     if problem is None:
-        pointing, theta_start, wrap, clearance_margin = None, None, None, DEFAULT_MARGIN
+        pointing, theta_start, theta_end, wrap, clearance_margin = None, None, None, None, DEFAULT_MARGIN
         turn_axis = rotation_turn_axis(result.initial_quaternion, result.target_quaternion)
-        momentum = result.initial_momentum
+        momentum, at_rest = result.initial_momentum, False
     else:
         pointing, theta_start, wrap = problem.pointing, problem.joint_start, problem.wrap
         turn_axis, clearance_margin = problem.turn_axis_world, problem.collision_margin
-        momentum = problem.initial_momentum
+        momentum, theta_end, at_rest = problem.initial_momentum, problem.end_joints, problem.end_at_rest
     if result.torque is None:
         torque = joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta, result.quaternion, momentum)
         result = dataclasses.replace(result, trajectory=result.trajectory.with_torque(torque))
@@ -174,9 +178,10 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     q_end = sim.final_quaternion
     err = float(attitude_error_deg(q_end, result.target_quaternion))
     start = result.theta[0] if theta_start is None else np.asarray(theta_start, float)
-    replayed_end = np.asarray(motion(result.t[-1])[0], float).ravel()
-    shape = max(shape_error(result.theta[-1], start, wrap), shape_error(result.theta[0], start, wrap),
-                shape_error(replayed_end, start, wrap))
+    end = start if theta_end is None else np.asarray(theta_end, float)
+    replayed_end, replayed_rate = (np.asarray(v, float).ravel() for v in motion(result.t[-1]))
+    shape = max(shape_error(result.theta[-1], end, wrap), shape_error(result.theta[0], start, wrap),
+                shape_error(replayed_end, end, wrap))
     excess = limit_excess(result.limits, result.theta, result.dtheta, result.ddtheta, result.torque)
     worst = max(excess.values())
     drift = float(np.max(np.linalg.norm(sim.angular_momentum - momentum, axis=1)))
@@ -188,6 +193,9 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
         reasons.append(f"{kind} limit exceeded by {100 * excess[kind]:.3g}%")
     if shape > shape_tolerance:
         reasons.append(f"final shape off by {shape:.3g} rad")
+    end_rate = float(np.max(np.abs(np.concatenate([result.dtheta[-1], replayed_rate])), initial=0.0))
+    if at_rest and end_rate > shape_tolerance:
+        reasons.append(f"the joints end moving at up to {end_rate:.3g} rad/s (the problem ends at rest)")
     extra: dict = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
     extra["interpolation"] = interpolation
     # the base's rate when the motion ends (world frame): with angular momentum it keeps turning
@@ -201,7 +209,8 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
             ends[other] = np.asarray(other_motion(result.t[-1])[0], float).ravel()
     extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS}
     extra["linear_rate_error_deg"] = errors["linear"]
-    extra["linear_rate_shape_error"] = shape_error(ends["linear"], start, wrap)
+    extra["linear_rate_shape_error"] = shape_error(ends["linear"], end, wrap)
+    extra["final_joint_rate_rad_s"] = end_rate
     report = min_clearance(result.robot, result.t, result.theta, result.dtheta)
     if report.pairs:
         extra.update(min_clearance_m=report.min_clearance_m, min_clearance_links=list(report.links),

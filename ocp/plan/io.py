@@ -18,7 +18,7 @@ number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``contro
 ``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
 (m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
 and ``initial_rates`` (null for a motion from rest in ``joint_start``); ``initial_momentum`` (N m s,
-world frame). At the top level, ``initial_momentum`` again (what was asked) and
+world frame); ``joint_end`` (rad, or null: the start shape) and ``end_at_rest``. At the top level, ``initial_momentum`` again (what was asked) and
 ``final_body_rate_rad_s`` (the base's world angular velocity at the end, rad/s: non-zero when the
 robot has angular momentum, it keeps turning after the motion).
 :meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
@@ -141,7 +141,8 @@ def problem_dict(problem, initial_quaternion=None, target_quaternion=None, limit
             "wrap": problem.wrap, "collision_margin": problem.collision_margin,
             "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
             "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates,
-            "initial_momentum": problem.initial_momentum}
+            "initial_momentum": problem.initial_momentum, "joint_end": problem.joint_end,
+            "end_at_rest": problem.end_at_rest}
 
 
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -13,7 +13,7 @@ the first row, the limits from ``limits`` (else the robot's), the objective weig
 from ``params.objective_weights`` / ``params.control`` (else ``time`` and ``acceleration``), the
 name from ``params.scenario`` / ``scenario`` (else the directory's name), and the problem's
 defaults for the rest (duration bounds, no wrap, no pointing, the default collision margin, zero
-angular momentum).
+angular momentum, the end at rest in the start shape).
 """
 
 from __future__ import annotations
@@ -180,6 +180,8 @@ class Plan:
             "initial_joints": block.get("initial_joints"),
             "initial_rates": block.get("initial_rates"),
             "initial_momentum": block.get("initial_momentum"),
+            "joint_end": block.get("joint_end"),
+            "end_at_rest": given("end_at_rest", True),
         }
         if duration is not None:   # else the problem's default bounds
             fields["duration"] = float(duration) if isinstance(duration, (int, float)) else tuple(duration)

@@ -1,8 +1,9 @@
 """The reorientation problem, declared once and handed to a transcription.
 
 A :class:`ReorientationProblem` says *what* is wanted: turn link 1 from one attitude to another
-with zero angular momentum (or a given one, conserved: a robot that falls or jumps), starting and ending at rest in the same joint shape (or starting from
-a given joint state, as a re-plan from a measured state does), within joint
+with zero angular momentum (or a given one, conserved: a robot that falls or jumps), starting
+and ending at rest in the same joint shape (or starting from a given joint state, as a re-plan
+from a measured state does; or ending in a landing shape, at rest or moving), within joint
 position, speed and acceleration (and optionally jerk) limits, minimising a weighted sum of
 objective terms. It knows nothing of file formats (see :mod:`ocp.problem.scenario`) or of the
 discretisation (see :mod:`ocp.transcription`).
@@ -46,7 +47,8 @@ class ReorientationProblem:
     initial_quaternion, target_quaternion : ndarray, shape (4,)
         Attitudes of link 1, unit, scalar first.
     joint_start : ndarray, shape (j,)
-        Start shape (rad); the final shape equals it (modulo 2 pi on ``wrap`` joints).
+        Start shape (rad); the final shape equals it (modulo 2 pi on ``wrap`` joints) unless
+        ``joint_end`` says otherwise.
     limits : Limits
         Position, speed, acceleration and torque limits (``inf`` where free).
     duration : float or (float, float)
@@ -77,6 +79,12 @@ class ReorientationProblem:
         attitudes), conserved along the motion: the joints start at rest (unless
         ``initial_rates``) and the base's initial rate follows, ``A w1 = B dtheta + R1^T L``.
         Default zero.
+    joint_end : ndarray, shape (j,), or None
+        The shape at the end (rad), a landing shape (modulo 2 pi on ``wrap`` joints); None:
+        ``joint_start`` (:attr:`end_joints`).
+    end_at_rest : bool
+        Whether the joints end at rest (default); False lets them arrive moving, within their
+        speed limits, as a landing leg might.
     """
 
     robot: Robot
@@ -95,6 +103,8 @@ class ReorientationProblem:
     initial_rates: np.ndarray | None = None
     collision_margin: float = DEFAULT_MARGIN
     initial_momentum: np.ndarray | None = None
+    joint_end: np.ndarray | None = None
+    end_at_rest: bool = True
 
     def __post_init__(self) -> None:
         """Each field group checked and normalised in turn (the order decides which error a request
@@ -116,6 +126,22 @@ class ReorientationProblem:
                 set_(self, name, _checked_initial_state(getattr(self, name), name, bound, self.limits, j))
         set_(self, "collision_margin", _checked_margin(self.collision_margin))
         set_(self, "initial_momentum", _checked_momentum(self.initial_momentum))
+        if self.joint_end is not None:
+            set_(self, "joint_end", _checked_end_shape(self.joint_end, self.limits, j))
+        if not isinstance(self.end_at_rest, (bool, np.bool_)):
+            raise InputError(f"must be true or false (got {self.end_at_rest!r})", field="end_at_rest")
+        set_(self, "end_at_rest", bool(self.end_at_rest))
+
+    @property
+    def end_joints(self) -> np.ndarray:
+        """Joint angles (j,) at the end: ``joint_end``, else ``joint_start``."""
+        return self.joint_start if self.joint_end is None else self.joint_end
+
+    @property
+    def returns(self) -> bool:
+        """Whether the motion ends in its start shape (a closed joint path; 2 pi turns of ``wrap``
+        joints aside)."""
+        return self.joint_end is None or bool(np.array_equal(self.joint_end, self.joint_start))
 
     @property
     def drifts(self) -> bool:
@@ -124,8 +150,10 @@ class ReorientationProblem:
 
     def fall_fields(self) -> tuple[str, ...]:
         """The fields of a falling robot's request this problem sets away from a zero-momentum
-        reorientation back to rest in its start shape: ``initial_momentum`` (non-zero)."""
-        return ("initial_momentum",) if self.drifts else ()
+        reorientation back to rest in its start shape: ``initial_momentum`` (non-zero), ``joint_end``
+        (other than ``joint_start``), ``end_at_rest`` (false)."""
+        return tuple(name for name, departs in (("initial_momentum", self.drifts), ("joint_end", not self.returns),
+                                                ("end_at_rest", not self.end_at_rest)) if departs)
 
     def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve") -> None:
         """Raise :class:`InputError` naming the first of :meth:`fall_fields` for a method or tool (``what``,
@@ -294,6 +322,19 @@ def _checked_momentum(momentum) -> np.ndarray:
         raise InputError(f"must be 3 finite numbers [Lx, Ly, Lz] in N m s (got {value.tolist()})",
                          field="initial_momentum")
     return value + 0.0   # no -0.0
+
+
+def _checked_end_shape(joint_end, lim: Limits, j: int) -> np.ndarray:
+    """The end shape as ``j`` finite angles (j,) within the position limits."""
+    end = np.asarray(joint_end, float).ravel()
+    if end.shape != (j,) or not np.all(np.isfinite(end)):
+        raise InputError(f"needs {j} finite angles (rad), one per joint (got {end.tolist()})", field="joint_end")
+    outside = (end < lim.position[:, 0]) | (end > lim.position[:, 1])
+    if np.any(outside):
+        k = int(np.argmax(outside)) + 1
+        raise InputError(f"joint {k} ends at {end[k - 1]:.4g} rad, outside its limits {lim.position[k - 1].tolist()}; "
+                         "move joint_end or widen the limits", field="joint_end")
+    return end
 
 
 def _checked_margin(margin) -> float:

@@ -8,7 +8,7 @@ Format (every key but ``robot`` and one target attitude is optional)::
     initial_attitude = [0, 0, 0]    # Euler XYZ in degrees, Q1 = Rx(phi) Ry(rho) Rz(psi);
                                     # or initial_quaternion = [w, x, y, z] (default identity)
     target_attitude = [0, 0, 180]   # or target_quaternion = [w, x, y, z]: exactly one
-    joint_start = [0, 0]            # rad; the final shape equals it (default zeros); or a table
+    joint_start = [0, 0]            # rad; the final shape too, unless joint_end (default zeros); or a table
                                     # by joint name, {FL_KFE = -1.6, ...} (joints not named: 0)
     locked = {left_knee_Z = 0.3}    # joints held at an angle (rad): their links merge
     joint_limits = "robot"          # "robot" | "none" | [[lo, hi], ...] in rad, one per joint
@@ -23,6 +23,9 @@ Format (every key but ``robot`` and one target attitude is optional)::
     collision_margin = 0.005        # m kept between checked capsules (robots with capsules), >= 0
     initial_momentum = [0, 0, 0]    # angular momentum about the CM, N m s, world frame (the frame of
                                     # initial_attitude), conserved; the joints start at rest
+    joint_end = [0.5, -0.5]         # rad: the shape at the end (default joint_start); or a table by
+                                    # joint name (joints not named end as they start)
+    end_at_rest = true              # false: the joints may arrive moving, within their speed limits
 
     [pointing]                      # the thesis's eta vectors (eq. 2.4), one 3-vector per link
     body = [[0, 1, 0], [0, 1, 0], [0, 1, 0]]       # s_ir, each in its link's frame
@@ -31,8 +34,9 @@ Format (every key but ``robot`` and one target attitude is optional)::
 ``joint_limits = "none"`` drops the position limits only; speed and acceleration limits still
 come from the robot unless overridden (``inf`` is accepted and means no limit). Without a
 ``[pointing]`` table every link's body vector is ``[0, 1, 0]`` and its target is where that
-vector would point if the robot, in its start shape, were turned rigidly from the initial to
-the target attitude: ``s_i0 = R_target R_i(joint_start) s_ir``.
+vector would point if the robot, in its end shape, were turned rigidly from the initial to
+the target attitude: ``s_i0 = R_target R_i(joint_end) s_ir`` (``joint_end`` defaults to
+``joint_start``).
 
 Array indices in field names count from 0, as in TOML (``joint_limits[1]`` is joint 2's
 pair); messages also name the joint or link by its number (from 1).
@@ -65,7 +69,7 @@ __all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "default_poin
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
              "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin",
-             "initial_momentum"}
+             "initial_momentum", "joint_end", "end_at_rest"}
 _POINTING_KEYS = {"body", "target"}
 _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
@@ -141,6 +145,10 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     q0 = _attitude(data, "initial", fail, required=False)
     q1 = _attitude(data, "target", fail, required=True)
     start = _joint_start(data["joint_start"], robot, fail) if "joint_start" in data else np.zeros(j)
+    end = _joint_start(data["joint_end"], robot, fail, "joint_end", start) if "joint_end" in data else None
+    end_at_rest = data.get("end_at_rest", True)
+    if not isinstance(end_at_rest, bool):
+        raise fail("end_at_rest", f"must be true or false (got {end_at_rest!r})")
     limits = _limits(data, robot, fail)
     objective = _objective(data.get("objective", "time"), fail)
     duration = _duration(data.get("duration", [0.1, 200.0]), fail)
@@ -161,14 +169,14 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     if "pointing" in data:
         pointing = _pointing(data["pointing"], n, fail)
     else:
-        pointing = default_pointing(robot, q0, q1, start)
+        pointing = default_pointing(robot, q0, q1, start if end is None else end)
 
     try:
         return ReorientationProblem(robot=robot, initial_quaternion=q0, target_quaternion=q1,
                                     joint_start=start, limits=limits, duration=duration,
                                     objective=objective, control=control, jerk_limit=jerk_limit,
                                     wrap=wrap, pointing=pointing, name=name, collision_margin=margin,
-                                    initial_momentum=momentum)
+                                    initial_momentum=momentum, joint_end=end, end_at_rest=end_at_rest)
     except RobotFileError:
         raise
     except InputError as exc:
@@ -240,18 +248,18 @@ def _lock(table: Any, robot: Robot, source: str, fail) -> Robot:
         raise fail(exc.field, exc.detail) from None
 
 
-def _joint_start(value: Any, robot: Robot, fail) -> np.ndarray:
-    """A list of one angle per joint, or a table by joint name (joints not named start at 0)."""
+def _joint_start(value: Any, robot: Robot, fail, key: str = "joint_start", default=None) -> np.ndarray:
+    """A list of one angle per joint, or a table by joint name (joints not named take ``default``, (j,),
+    else 0): the shape of ``key``."""
     j = robot.n_joints
     if not isinstance(value, dict):
-        return _vector(value, j, "joint_start", fail, what=f"{j} angles (rad), one per joint, or a table by "
-                                                           "joint name")
-    start = np.zeros(j)
+        return _vector(value, j, key, fail, what=f"{j} angles (rad), one per joint, or a table by joint name")
+    start = np.zeros(j) if default is None else np.array(default, float)
     names = robot.joint_names
     for name, angle in value.items():
         if name not in names:
-            raise fail(f"joint_start.{name}", f"unknown or locked joint; the robot's joints are {', '.join(names)}")
-        start[names.index(name)] = _number(angle, f"joint_start.{name}", fail)
+            raise fail(f"{key}.{name}", f"unknown or locked joint; the robot's joints are {', '.join(names)}")
+        start[names.index(name)] = _number(angle, f"{key}.{name}", fail)
     return start
 
 

@@ -1,8 +1,11 @@
 """Lower bounds on the minimum reorientation time, and the curvature map behind them.
 
 Two kinds, both reported as ``lower_bound_s`` with ``lower_bound_kind`` in every plan's summary.
-Both are for zero angular momentum: with ``initial_momentum`` the body drifts as well as turning by
-its joints, and the summary says "no bound for drifting motion".
+Both are for zero angular momentum and a joint path that closes: with ``initial_momentum`` the
+body drifts as well as turning by its joints (the summary says "no bound for drifting motion"),
+and a motion that ends in another shape (``joint_end``) is no closed loop. The certified bound
+uses the speed limits alone, so it still holds for a motion that ends moving (``end_at_rest =
+false``); the gait estimate, a repeated rest-to-rest cycle, does not.
 
 **Gait estimate** (any robot a gait applies to). A rest-to-rest motion that ends in its start
 shape is itself one closed loop in ``(theta, dtheta)``: repeated, it is a gait whose mean turn
@@ -435,11 +438,17 @@ def plan_bound(problem: ReorientationProblem, duration: float, progress: Progres
         # adds a turn that grows with T, which neither accounts for
         return {**empty, "lower_bound_note": "no bound for drifting motion: both bounds assume zero angular momentum "
                                              "(the body turns only by its joints), and initial_momentum adds a drift"}
+    if not problem.returns:
+        return {**empty, "lower_bound_note": "no bound: both bounds are for joint paths that close (the motion ends "
+                                             "in joint_end, not in its start shape)"}
     try:
         check_certified_applies(problem)
         bound = _cached_certified(problem, 32, progress)
         seconds, note = bound.seconds, "certified: the speed-limit relaxation solved as a linear program (ocp/solver/bound.py)"
     except InputError:
+        if not problem.end_at_rest:
+            return {**empty, "lower_bound_note": "no bound: the gait estimate is for motions that end at rest, as a "
+                                                 "repeated gait cycle does (end_at_rest = false)"}
         try:
             # the fastest gait under acceleration control bounds jerk-controlled plans too (their motions
             # are among its candidates), and one gait serves both: the bound does not depend on which

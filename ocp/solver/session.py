@@ -237,7 +237,7 @@ class Session:
 
     def job(self, n: int, start: Guess, duration: float | None, label: str, **changes) -> MeshJob:
         """A :class:`MeshJob` from ``start`` (its wrap turns computed here)."""
-        turns = wrap_turns_of(start, self.problem.joint_start, self.problem.wrap)
+        turns = wrap_turns_of(start, self.problem.end_joints, self.problem.wrap)
         return MeshJob(n=n, start=start, duration=duration, label=label, turns=turns, **changes)
 
     def solve_mesh(self, job: MeshJob) -> NLPSolution:

@@ -109,7 +109,7 @@ def screen(problem: ReorientationProblem, settings: SolverSettings, guess: Guess
                          plan.solution.solve_time_s, None)
     transcription = make_transcription(settings.transcription, settings.degree)
     nlp = build_nlp(problem, transcription, settings.nodes or coarse_nodes(guess, settings),
-                    wrap_turns_of(guess, problem.joint_start, problem.wrap))
+                    wrap_turns_of(guess, problem.end_joints, problem.wrap))
     sol = solve_nlp(nlp, guess_to_w(nlp, guess), settings)
     sampled = replace(guess_from_solution(sol), source=f"{guess.source}, screened")
     return Screening(guess.source, sol.success, cost_of(sol), sol.duration, sol.iterations, sol.solve_time_s, sampled)

@@ -541,13 +541,14 @@ def state_box(problem: ReorientationProblem, planes: Separation | None = None
 def variable_bounds(problem: ReorientationProblem, layout: Layout,
                     wrap_turns: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``lbx, ubx`` (layout.size,): the bounds :func:`build_nlp` gives a decision vector of ``layout``
-    (start state, end shape at rest, every limit), for NLPs built elsewhere on the same layout."""
+    (start state, end shape (at rest), every limit), for NLPs built elsewhere on the same layout."""
     return _bounds(problem, layout, np.zeros(problem.n_joints) if wrap_turns is None else np.asarray(wrap_turns, float))
 
 
 def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Physical bounds on every state, stage and control, packed and scaled like ``w``: the start
-    state is fixed (``problem.start_joints`` and ``start_rates``), the end at rest in the start shape."""
+    state is fixed (``problem.start_joints`` and ``start_rates``), the end shape is ``problem.end_joints``,
+    at rest unless ``problem.end_at_rest`` is false (then the rates, and accelerations, are only limited)."""
     j, n, ns = problem.n_joints, layout.n_intervals, layout.n_stage
     jerk = problem.control == "jerk"
     lo, hi, ulim = state_box(problem, layout.separation)
@@ -556,8 +557,11 @@ def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarra
     start = np.concatenate([problem.initial_quaternion, problem.start_joints, problem.start_rates]
                            + ([np.zeros(j)] if jerk else []))
     s_lo[:, 0] = s_hi[:, 0] = start
-    end = problem.joint_start + 2 * math.pi * wrap_turns
-    s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    end = problem.end_joints + 2 * math.pi * wrap_turns
+    if problem.end_at_rest:
+        s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    else:
+        s_lo[4:4 + j, n] = s_hi[4:4 + j, n] = end
     c_lo = np.tile(lo[:, None, None], (1, ns, n))
     c_hi = np.tile(hi[:, None, None], (1, ns, n))
     u_lo = np.tile(-ulim[:, None], (1, n))

@@ -288,20 +288,31 @@ def make_guesses(problem: ReorientationProblem, strategy: str | Path | Guess = "
 
 
 def fitted_guess(problem: ReorientationProblem, guess: Guess) -> Guess:
-    """``guess`` made to fit what the families do not know of: with angular momentum, its attitude
-    re-simulated under the problem's momentum from its joint motion (the families plan at zero
-    momentum; their joint motion is kept, the drift then adds to its turn). Unchanged otherwise,
-    and for a solved transcription (it carries its own attitude)."""
-    if guess.plan is not None or not problem.drifts:
+    """``guess`` made to fit what the families do not know of (they plan zero-momentum motions back to
+    the start shape): with a landing shape, the joints carried to it along the way by a smooth blend
+    ``theta + (1 - cos(pi t / T)) / 2 (end - start)``; with angular momentum or a landing shape, the
+    attitude re-simulated from the joint motion (under the problem's momentum: the drift adds to the
+    turn). Unchanged otherwise, and for a solved transcription (it carries its own attitude)."""
+    if guess.plan is not None or not (problem.drifts or not problem.returns):
         return guess
     from dataclasses import replace
 
     from ocp.check.simulate import JointMotion, simulate
 
-    motion = JointMotion.from_samples(guess.t, guess.theta, guess.dtheta)
+    theta, dtheta, ddtheta, source = guess.theta, guess.dtheta, guess.ddtheta, guess.source
+    if not problem.returns:
+        span = guess.duration
+        phase = np.pi * guess.t / span
+        shift = problem.end_joints - problem.joint_start
+        theta = theta + 0.5 * (1 - np.cos(phase))[:, None] * shift
+        dtheta = dtheta + (0.5 * np.pi / span * np.sin(phase))[:, None] * shift
+        ddtheta = ddtheta + (0.5 * (np.pi / span) ** 2 * np.cos(phase))[:, None] * shift
+        source += ", blended to the end shape"
+    motion = JointMotion.from_samples(guess.t, theta, dtheta)
     sim = simulate(problem.robot, motion, problem.initial_quaternion, t_eval=guess.t, rtol=1e-8, atol=1e-9,
                    momentum=problem.initial_momentum)
-    return replace(guess, quaternion=sim.quaternion, source=f"{guess.source}, drifting")
+    return replace(guess, quaternion=sim.quaternion, theta=theta, dtheta=dtheta, ddtheta=ddtheta,
+                   source=source + (", drifting" if problem.drifts else ""))
 
 
 def _build(fam: Family, problem: ReorientationProblem, seeds: list[int], one_way: bool, effort: int,

@@ -57,7 +57,7 @@ def prefers_gait(problem) -> bool:
     """
     from ocp.warmstart.loops import searched_loop
 
-    if problem.control != "acceleration" or problem.drifts:
+    if problem.control != "acceleration" or problem.fall_fields():
         return False
     if len(checked_pairs(problem.robot, problem.limits.position, problem.collision_margin)):
         return False
@@ -73,9 +73,9 @@ def prefers_gait(problem) -> bool:
 def gait_guess(request: Request) -> Guess:
     """The gait plan turning ``request.turn`` (a :class:`ReorientError` when the turn is under two cycles)."""
     problem = request.problem
-    if problem.drifts:
-        raise ReorientError("the gait transcription repeats cycles at zero angular momentum (the problem has "
-                            "initial_momentum)")
+    if problem.fall_fields():
+        raise ReorientError("the gait transcription repeats cycles at zero angular momentum back to rest in the "
+                            f"start shape (the problem sets {', '.join(problem.fall_fields())})")
     gait = cached_gait(problem, constrain_axis=False, progress=request.progress)
     _check_duration_bound(problem, gait, request.turn)
     plan = plan_gait(problem, gait, request.turn, GaitPlanSettings(shift=request.variant), progress=request.progress)
