@@ -61,12 +61,16 @@ def test_assembled_derivatives_equal_casadi_ad_of_the_whole_nlp(robot_name, sche
 
 
 FALLS = [("planar3", "acceleration", False, {"initial_momentum": [0.001, -0.0005, 0.002]}),
-         ("spatial4", "jerk", True, {"initial_momentum": [0.03, -0.02, 0.05]})]
+         ("spatial4", "jerk", True, {"initial_momentum": [0.03, -0.02, 0.05]}),
+         ("planar3", "acceleration", True, {"objective": {"attitude": 10.0, "acceleration": 1e-3}}),
+         ("spatial4", "acceleration", True, {"objective": {"attitude": 3.0, "energy": 0.1},
+                                             "initial_momentum": [0.0, 0.01, -0.02]})]
 
 
 @pytest.mark.parametrize("robot_name,control,fixed,changes", FALLS)
 def test_assembled_derivatives_of_falling_robots_equal_casadi_ad(robot_name, control, fixed, changes):
-    """With angular momentum (a constant of the dynamics)."""
+    """With angular momentum (a constant of the dynamics), and the best effort's attitude penalty (the
+    terminal rows free, their squares in the objective: a constant Hessian block)."""
     _check_assembled(_problem(robot_name, control, fixed).replace(**changes), "radau", 3)
 
 

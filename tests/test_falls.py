@@ -219,3 +219,88 @@ def test_landing_shape_errors_are_one_line(tmp_path):
                         ("joint_end = [3.0, 0]\njoint_limits = [[-1, 1], [-1, 1]]", r"joint_end: joint 1 ends at 3")]:
         with pytest.raises(InputError, match=match):
             parse_scenario(SPIN_SCENARIO + text, source="x.toml")
+
+
+FLIP = """
+robot = "planar3"
+initial_attitude = [0, 0, 0]
+target_attitude = [0, 0, 180]
+"""
+
+
+def test_ballistic_deadlines():
+    from ocp.problem.deadline import Deadline
+
+    assert Deadline.from_drop(47.0).seconds == pytest.approx(math.sqrt(2 * 47.0 / 9.81), rel=1e-15)
+    # thrown up at 3 m/s from 2 m: up 0.31 s, then down 2.46 m
+    jump = Deadline.from_drop(2.0, 9.81, 3.0)
+    assert 3.0 * jump.seconds - 0.5 * 9.81 * jump.seconds ** 2 == pytest.approx(-2.0, abs=1e-12)
+    assert jump.height_for(jump.seconds) == pytest.approx(2.0, abs=1e-12)
+    assert Deadline.from_drop(0.0, 9.81, 2.0).seconds == pytest.approx(4.0 / 9.81, rel=1e-15)
+    problem = parse_scenario(FLIP + "drop_height = 2.0\ngravity = 3.71\ninitial_vertical_velocity = 3.0\n")
+    assert problem.deadline == Deadline.from_drop(2.0, 3.71, 3.0)
+    assert problem.duration_bounds == (0.1, problem.deadline.seconds)
+
+
+def test_a_deadline_is_met(tmp_path):
+    path = tmp_path / "drop.toml"
+    path.write_text(FLIP + "drop_height = 47.0\n", encoding="utf-8")
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    deadline = math.sqrt(2 * 47.0 / 9.81)
+    assert summary["deadline_s"] == pytest.approx(deadline, rel=1e-15) and summary["drop_height_m"] == 47.0
+    assert summary["deadline_met"] is True and "min_deadline_s" not in summary
+    assert summary["duration"] <= deadline and summary["success"] is True
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    assert traj.t[-1] <= deadline
+    from ocp.plan.plan import Plan
+    assert Plan.read(out).problem().deadline.seconds == pytest.approx(deadline, rel=1e-15)
+
+
+def test_an_unreachable_deadline_gives_a_verified_best_effort(tmp_path):
+    from pathlib import Path
+
+    path = tmp_path / "late.toml"
+    path.write_text(FLIP + "deadline = 2.5\n", encoding="utf-8")
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 1
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["deadline_s"] == 2.5 and summary["deadline_met"] is False and summary["best_effort"] is True
+    # what would make it: the plain time-optimal flip (the committed plan: 3.000 s), and its fall
+    plain = json.loads((Path(__file__).parent.parent / "results/planar3-flip/ocp/summary.json").read_text())["duration"]
+    assert summary["min_deadline_s"] == pytest.approx(plain, rel=0.02)
+    assert summary["min_drop_height_m"] == pytest.approx(0.5 * 9.81 * summary["min_deadline_s"] ** 2, rel=1e-12)
+    # the best effort ends by the deadline, whole samples, as close to the target as it can (41.2 deg)
+    assert summary["duration"] == pytest.approx(2.496, abs=1e-12)
+    assert 30.0 < summary["attitude_error_deg"] < 50.0
+    # verified: only the attitude fails, and the replay ends where the plan says it does
+    ver = summary["verification"]
+    assert len(ver["reasons"]) == 1 and ver["reasons"][0].startswith("final attitude off by")
+    assert ver["replay_vs_plan_deg"] <= 0.01
+    assert summary["shape_error"] <= 1e-6 and summary["max_limit_excess"] <= 1e-6
+    assert summary["problem"]["objective"]["attitude"] > 0 and summary["problem"]["duration"] == summary["duration"]
+
+
+@pytest.mark.parametrize("text,field,words", [
+    ("deadline = 2.0\ndrop_height = 5.0", "drop_height", "not both"),
+    ("drop_height = -1.0", "drop_height", "must be a height >= 0 m"),
+    ("deadline = -0.5", "deadline", "must be a positive number of seconds"),
+    ("deadline = 0", "deadline", "must be a positive number of seconds"),
+    ("drop_height = 2.0\ngravity = 0", "gravity", "must be > 0 m/s^2"),
+    ("drop_height = 2.0\ngravity = -9.81", "gravity", "must be > 0 m/s^2"),
+    ("gravity = 9.81", "gravity", "needs drop_height (m) or deadline (s)"),
+    ("drop_height = 0.0", "drop_height", "takes no time"),
+    ("deadline = 0.05", "duration", "not before the deadline"),
+    ("deadline = 1.0\nduration = 2.0\nobjective = \"energy\"", "duration", "ends after the deadline"),
+    ("initial_momentum = [1, 2, 3, 4]", "initial_momentum", "must be a list of 3 numbers"),
+])
+def test_fall_errors_are_one_line(tmp_path, capsys, text, field, words):
+    path = tmp_path / "bad.toml"
+    path.write_text(FLIP + text + "\n", encoding="utf-8")
+    with pytest.raises(InputError) as info:
+        parse_scenario(path.read_text(), source=str(path))
+    assert info.value.field == field and words in info.value.detail
+    assert main(["solve", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0] and words in err[0]

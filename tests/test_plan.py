@@ -21,7 +21,7 @@ from ocp.cli import main
 from ocp.plan.io import write_result
 from ocp.plan.plan import Plan
 from ocp.plan.trajectory import Trajectory
-from ocp.problem import Limits, Pointing, ReorientationProblem
+from ocp.problem import Deadline, Limits, Pointing, ReorientationProblem
 
 from vizdata import sinusoid_result
 
@@ -83,7 +83,7 @@ def _problem(robot: ocp.Robot, res: ocp.Result) -> ReorientationProblem:
                                 jerk_limit=np.array([5000.0, 6000.0]), wrap=np.array([False, True]),
                                 pointing=pointing, name="every-field", collision_margin=0.0125,
                                 initial_momentum=np.array([0.001, -0.002, 0.003]), joint_end=res.theta[0] + [0.1, -0.2],
-                                end_at_rest=False)
+                                end_at_rest=False, deadline=Deadline.from_drop(40.0, 3.71, 1.5))
 
 
 def _same_problem(a: ReorientationProblem, b: ReorientationProblem) -> None:
@@ -93,8 +93,8 @@ def _same_problem(a: ReorientationProblem, b: ReorientationProblem) -> None:
     for name in ("position", "velocity", "acceleration", "torque"):
         assert np.array_equal(getattr(a.limits, name), getattr(b.limits, name)), name
     assert np.array_equal(a.pointing.body, b.pointing.body) and np.array_equal(a.pointing.target, b.pointing.target)
-    assert (a.duration, a.objective, a.control, a.name, a.collision_margin, a.robot, a.end_at_rest) == \
-        (b.duration, b.objective, b.control, b.name, b.collision_margin, b.robot, b.end_at_rest)
+    assert (a.duration, a.objective, a.control, a.name, a.collision_margin, a.robot, a.end_at_rest, a.deadline) == \
+        (b.duration, b.objective, b.control, b.name, b.collision_margin, b.robot, b.end_at_rest, b.deadline)
     assert a.initial_joints is None and b.initial_joints is None and b.initial_rates is None
 
 
@@ -116,7 +116,7 @@ def test_problem_block_reads_back_as_the_problem(block_dir):
     assert set(summary["problem"]) == {"name", "initial_quaternion", "target_quaternion", "joint_start", "limits",
                                        "duration", "objective", "control", "jerk_limit", "wrap", "collision_margin",
                                        "pointing", "initial_joints", "initial_rates", "initial_momentum", "joint_end",
-                                       "end_at_rest"}
+                                       "end_at_rest", "deadline"}
     plan = Plan.read(out)
     _same_problem(plan.problem(), problem)
     # the in-memory plan of the same result reads the same problem

@@ -198,6 +198,9 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
         reasons.append(f"the joints end moving at up to {end_rate:.3g} rad/s (the problem ends at rest)")
     extra: dict = {} if turn_axis is None else split_error(q_end, result.target_quaternion, turn_axis)
     extra["interpolation"] = interpolation
+    # how far the replay ends from the plan's own last attitude: the collocation error alone, also when
+    # the plan is a best effort that does not reach the target
+    extra["replay_vs_plan_deg"] = float(attitude_error_deg(q_end, result.quaternion[-1]))
     # the base's rate when the motion ends (world frame): with angular momentum it keeps turning
     extra["final_body_rate_rad_s"] = [float(v) for v in sim.omega_world[-1]]
     # What the other controllers would make of the same samples.

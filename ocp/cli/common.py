@@ -315,12 +315,35 @@ def print_summary(result, summary: dict, out: Path, figures: list) -> None:
                          f"{exact['duration_after_s']:.4f} s ({100 * exact['duration_increase']:+.2f} %), "
                          f"{exact['extra_solve_s']:.2f} s and {exact['extra_iterations']} iterations more{gain}"
                          + ("" if exact.get("applied") else "; NOT applied (the aligned re-solve failed)"))
+    lines += _fall_lines(summary)
     verdict = "SUCCESS" if result.success else "FAILED: " + summary["message"]
     lines.append(f"  {verdict}")
     names = ["trajectory.csv", "summary.json"] + (["robot.toml"] if summary.get("robot_file") else []) + \
         [f.name for f in figures]
     lines.append(f"  wrote {out}/: " + ", ".join(names))
     print("\n".join(lines))
+
+
+def _fall_lines(summary: dict) -> list[str]:
+    """The summary's momentum and deadline, when the request had them (ocp/solver/deadline.py)."""
+    lines = []
+    momentum = summary.get("initial_momentum") or [0.0, 0.0, 0.0]
+    rate = summary.get("final_body_rate_rad_s")
+    if any(momentum) and rate is not None:
+        lines.append("  falling: angular momentum [" + ", ".join(f"{v:g}" for v in momentum) + "] N m s; the body "
+                     "turns at [" + ", ".join(f"{v:.4g}" for v in rate) + "] rad/s (world) when the motion ends")
+    if summary.get("deadline_s") is not None:
+        drop = f" (a drop of {summary['drop_height_m']:g} m)" if summary.get("drop_height_m") is not None else ""
+        if summary.get("deadline_met"):
+            lines.append(f"  deadline: {summary['deadline_s']:.4g} s{drop}, met in {summary['duration']:.4g} s")
+        elif summary.get("min_deadline_s") is not None:
+            lines.append(f"  deadline: {summary['deadline_s']:.4g} s{drop}, missed: best effort "
+                         f"{summary['attitude_error_deg']:.3g} deg off at {summary['duration']:.4g} s; the time-optimal "
+                         f"plan needs {summary['min_deadline_s']:.4g} s (a drop of {summary['min_drop_height_m']:.3g} m)")
+        else:
+            lines.append(f"  deadline: {summary['deadline_s']:.4g} s{drop}, missed: best effort "
+                         f"{summary['attitude_error_deg']:.3g} deg off at {summary['duration']:.4g} s")
+    return lines
 
 
 def rotate(v, axis, angle: float) -> tuple[float, float, float]:

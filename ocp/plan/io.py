@@ -18,9 +18,11 @@ number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``contro
 ``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
 (m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
 and ``initial_rates`` (null for a motion from rest in ``joint_start``); ``initial_momentum`` (N m s,
-world frame); ``joint_end`` (rad, or null: the start shape) and ``end_at_rest``. At the top level, ``initial_momentum`` again (what was asked) and
+world frame); ``joint_end`` (rad, or null: the start shape) and ``end_at_rest``; ``deadline`` (null,
+or ``seconds``, ``drop_height`` (m or null), ``gravity``, ``vertical_velocity``). At the top level, ``initial_momentum`` again (what was asked) and
 ``final_body_rate_rad_s`` (the base's world angular velocity at the end, rad/s: non-zero when the
-robot has angular momentum, it keeps turning after the motion).
+robot has angular momentum, it keeps turning after the motion), and with a deadline ``deadline_s``,
+``deadline_met`` and, when it was missed, ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m``.
 :meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
 with the fallbacks described there.
 
@@ -136,13 +138,15 @@ def problem_dict(problem, initial_quaternion=None, target_quaternion=None, limit
             "initial_quaternion": problem.initial_quaternion if initial_quaternion is None else initial_quaternion,
             "target_quaternion": problem.target_quaternion if target_quaternion is None else target_quaternion,
             "joint_start": problem.joint_start, "limits": (problem.limits if limits is None else limits).to_dict(),
-            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration_bounds),
+            # the asked bounds, not duration_bounds (capped by a deadline that the block carries too)
+            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration),
             "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
             "wrap": problem.wrap, "collision_margin": problem.collision_margin,
             "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
             "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates,
             "initial_momentum": problem.initial_momentum, "joint_end": problem.joint_end,
-            "end_at_rest": problem.end_at_rest}
+            "end_at_rest": problem.end_at_rest,
+            "deadline": None if problem.deadline is None else problem.deadline.to_dict()}
 
 
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -192,10 +196,24 @@ def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[st
 def _fall_block(result: Result) -> dict[str, Any]:
     """What a falling robot asked and got, for the summary's top level: ``initial_momentum`` (N m s,
     world frame, always) and ``final_body_rate_rad_s`` (the base's world rate at the end, from the
-    verification's replay: with angular momentum the body keeps turning)."""
+    verification's replay: with angular momentum the body keeps turning); with a deadline,
+    ``deadline_s`` (and ``drop_height_m`` when it is a fall), ``deadline_met``, and when it was missed
+    ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m`` (:mod:`ocp.solver.deadline`)."""
     ver = result.verification
-    return {"initial_momentum": result.initial_momentum,
-            "final_body_rate_rad_s": None if ver is None else ver.extra.get("final_body_rate_rad_s")}
+    out = {"initial_momentum": result.initial_momentum,
+           "final_body_rate_rad_s": None if ver is None else ver.extra.get("final_body_rate_rad_s")}
+    problem = result.problem
+    if problem is not None and problem.deadline is not None:
+        out["deadline_s"] = problem.deadline.seconds
+        if problem.deadline.drop_height is not None:
+            out["drop_height_m"] = problem.deadline.drop_height
+    report = result.params.get("deadline")
+    if isinstance(report, dict) and report.get("met") is False:
+        out.update(deadline_met=False, best_effort=True, min_deadline_s=report.get("min_deadline_s"),
+                   min_drop_height_m=report.get("min_drop_height_m"))
+    elif isinstance(report, dict):
+        out["deadline_met"] = True
+    return out
 
 
 def write_summary(path: Path, result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:

@@ -30,6 +30,7 @@ from ocp.model.robot import Robot, load_robot
 from ocp.plan.io import load_plan_robot, read_trajectory, summary_dict
 from ocp.plan.result import Result
 from ocp.plan.trajectory import Trajectory
+from ocp.problem.deadline import Deadline
 from ocp.problem.declaration import ReorientationProblem
 from ocp.problem.limits import Limits, Pointing
 
@@ -182,6 +183,7 @@ class Plan:
             "initial_momentum": block.get("initial_momentum"),
             "joint_end": block.get("joint_end"),
             "end_at_rest": given("end_at_rest", True),
+            "deadline": None if block.get("deadline") is None else _deadline(block["deadline"], self.source),
         }
         if duration is not None:   # else the problem's default bounds
             fields["duration"] = float(duration) if isinstance(duration, (int, float)) else tuple(duration)
@@ -194,6 +196,17 @@ class Plan:
             detail = exc.detail if isinstance(exc, InputError) else " ".join(str(exc).split())
             raise InputError(f"{detail}; fix the problem block or remove it (the plan is then read with its "
                              "fallbacks)", source=self.source, field=where) from None
+
+
+def _deadline(data: Any, source: str) -> Deadline:
+    """The problem block's ``deadline`` object as a :class:`~ocp.problem.deadline.Deadline`."""
+    if not isinstance(data, dict) or not isinstance(data.get("seconds", data.get("drop_height")), (int, float)):
+        raise InputError("must be an object with seconds (or drop_height), gravity and vertical_velocity",
+                         source=source, field="problem.deadline")
+    try:
+        return Deadline.from_dict(data)
+    except InputError as exc:
+        raise InputError(exc.detail, source=source, field=f"problem.deadline.{exc.field}") from None
 
 
 def _read_summary(path: Path) -> dict[str, Any]:

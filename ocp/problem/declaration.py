@@ -20,12 +20,13 @@ import numpy as np
 from ocp.errors import InputError
 from ocp.model.collision import DEFAULT_MARGIN
 from ocp.model.robot import Robot
+from ocp.problem.deadline import Deadline
 from ocp.problem.limits import Limits
 from ocp.problem.limits import Pointing
 
 __all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder", "BIG_ROBOT_JOINTS"]
 
-OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk")
+OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk", "attitude")
 ControlOrder = Literal["acceleration", "jerk"]
 
 BIG_ROBOT_JOINTS = 6
@@ -56,7 +57,9 @@ class ReorientationProblem:
     objective : mapping of str to float
         Weights of the terms ``time`` (T), ``energy`` (integral of |dtheta|^2),
         ``acceleration`` (integral of |ddtheta|^2), ``jerk`` (integral of |dddtheta|^2,
-        jerk control only).
+        jerk control only) and ``attitude`` (the final attitude error, ``|vec(conj(q_target) q(T))|^2
+        = sin^2(error / 2)``, fixed duration only: the target becomes a wish, not a constraint; the
+        best effort of a plan that cannot meet its deadline).
     control : {"acceleration", "jerk"}
         What the optimiser chooses piecewise constant: joint accelerations, or jerks (smoother
         motor commands; accelerations become states, zero at both ends).
@@ -85,6 +88,11 @@ class ReorientationProblem:
     end_at_rest : bool
         Whether the joints end at rest (default); False lets them arrive moving, within their
         speed limits, as a landing leg might.
+    deadline : Deadline or None
+        The motion ends by ``deadline.seconds`` (a touchdown; :mod:`ocp.problem.deadline`): the
+        free duration's upper bound becomes at most that (:attr:`duration_bounds`), a fixed one
+        must be within it. :func:`ocp.solver.solve.solve` answers a deadline no motion can meet with
+        a best-effort plan.
     """
 
     robot: Robot
@@ -105,6 +113,7 @@ class ReorientationProblem:
     initial_momentum: np.ndarray | None = None
     joint_end: np.ndarray | None = None
     end_at_rest: bool = True
+    deadline: Deadline | None = None
 
     def __post_init__(self) -> None:
         """Each field group checked and normalised in turn (the order decides which error a request
@@ -131,6 +140,7 @@ class ReorientationProblem:
         if not isinstance(self.end_at_rest, (bool, np.bool_)):
             raise InputError(f"must be true or false (got {self.end_at_rest!r})", field="end_at_rest")
         set_(self, "end_at_rest", bool(self.end_at_rest))
+        _check_deadline(self.deadline, self.duration)
 
     @property
     def end_joints(self) -> np.ndarray:
@@ -151,9 +161,10 @@ class ReorientationProblem:
     def fall_fields(self) -> tuple[str, ...]:
         """The fields of a falling robot's request this problem sets away from a zero-momentum
         reorientation back to rest in its start shape: ``initial_momentum`` (non-zero), ``joint_end``
-        (other than ``joint_start``), ``end_at_rest`` (false)."""
+        (other than ``joint_start``), ``end_at_rest`` (false), ``deadline``."""
         return tuple(name for name, departs in (("initial_momentum", self.drifts), ("joint_end", not self.returns),
-                                                ("end_at_rest", not self.end_at_rest)) if departs)
+                                                ("end_at_rest", not self.end_at_rest),
+                                                ("deadline", self.deadline is not None)) if departs)
 
     def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve") -> None:
         """Raise :class:`InputError` naming the first of :meth:`fall_fields` for a method or tool (``what``,
@@ -184,7 +195,13 @@ class ReorientationProblem:
 
     @property
     def duration_bounds(self) -> tuple[float, float]:
-        return (self.duration, self.duration) if isinstance(self.duration, float) else self.duration
+        """``(lo, hi)`` of the duration (s): the fixed one twice, else the free one's bounds, ``hi`` at
+        most the deadline."""
+        if isinstance(self.duration, float):
+            return (self.duration, self.duration)
+        if self.deadline is None:
+            return self.duration
+        return (self.duration[0], min(self.duration[1], self.deadline.seconds))
 
     @property
     def turn_angle(self) -> float:
@@ -266,6 +283,9 @@ def _checked_objective(objective: Mapping[str, float], control: str, fixed_durat
     if fixed_duration and weights.get("time", 0.0) > 0 and len(weights) == 1:
         raise InputError("objective \"time\" needs a free duration: give duration = [lo, hi]",
                          field="objective")
+    if weights.get("attitude", 0.0) > 0 and not fixed_duration:
+        raise InputError("the attitude term is the error at a given time: it needs a fixed duration (duration = S)",
+                         field="objective")
     return weights
 
 
@@ -322,6 +342,21 @@ def _checked_momentum(momentum) -> np.ndarray:
         raise InputError(f"must be 3 finite numbers [Lx, Ly, Lz] in N m s (got {value.tolist()})",
                          field="initial_momentum")
     return value + 0.0   # no -0.0
+
+
+def _check_deadline(deadline, duration) -> None:
+    """A deadline (a :class:`Deadline`) the duration can meet: a fixed duration within it, free bounds
+    whose lower one is before it."""
+    if deadline is None:
+        return
+    if not isinstance(deadline, Deadline):
+        raise InputError(f"must be a Deadline (got {type(deadline).__name__})", field="deadline")
+    if isinstance(duration, float) and duration > deadline.seconds * (1 + 1e-12):
+        raise InputError(f"a fixed duration of {duration:g} s ends after the deadline ({deadline.seconds:.6g} s)",
+                         field="duration")
+    if not isinstance(duration, float) and duration[0] >= deadline.seconds:
+        raise InputError(f"the duration's lower bound {duration[0]:g} s is not before the deadline "
+                         f"({deadline.seconds:.6g} s); lower it (duration = [lo, hi])", field="duration")
 
 
 def _checked_end_shape(joint_end, lim: Limits, j: int) -> np.ndarray:

@@ -26,6 +26,10 @@ Format (every key but ``robot`` and one target attitude is optional)::
     joint_end = [0.5, -0.5]         # rad: the shape at the end (default joint_start); or a table by
                                     # joint name (joints not named end as they start)
     end_at_rest = true              # false: the joints may arrive moving, within their speed limits
+    deadline = 0.8                  # s: the motion ends by then (a touchdown); or instead
+    drop_height = 3.0               # m: the deadline is the fall time sqrt(2 H / g), with
+    gravity = 9.81                  # m/s^2 (> 0), and from
+    initial_vertical_velocity = 0.0 # m/s, up positive: (v0 + sqrt(v0^2 + 2 g H)) / g
 
     [pointing]                      # the thesis's eta vectors (eq. 2.4), one 3-vector per link
     body = [[0, 1, 0], [0, 1, 0], [0, 1, 0]]       # s_ir, each in its link's frame
@@ -59,6 +63,7 @@ import numpy as np
 from ocp.errors import InputError, RobotFileError
 from ocp.model.collision import DEFAULT_MARGIN
 from ocp.problem import OBJECTIVE_TERMS, ReorientationProblem
+from ocp.problem.deadline import GRAVITY, Deadline
 from ocp.problem.limits import Limits
 from ocp.model.robot import Robot, builtin_names, builtin_robots, load_robot, lock_joints, read_named_toml
 from ocp.model.rotations import quat_from_euler_xyz, quat_to_matrix
@@ -69,7 +74,8 @@ __all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "default_poin
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
              "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin",
-             "initial_momentum", "joint_end", "end_at_rest"}
+             "initial_momentum", "joint_end", "end_at_rest", "deadline", "drop_height", "gravity",
+             "initial_vertical_velocity"}
 _POINTING_KEYS = {"body", "target"}
 _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
@@ -146,6 +152,7 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     q1 = _attitude(data, "target", fail, required=True)
     start = _joint_start(data["joint_start"], robot, fail) if "joint_start" in data else np.zeros(j)
     end = _joint_start(data["joint_end"], robot, fail, "joint_end", start) if "joint_end" in data else None
+    deadline = _deadline(data, fail)
     end_at_rest = data.get("end_at_rest", True)
     if not isinstance(end_at_rest, bool):
         raise fail("end_at_rest", f"must be true or false (got {end_at_rest!r})")
@@ -176,7 +183,8 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
                                     joint_start=start, limits=limits, duration=duration,
                                     objective=objective, control=control, jerk_limit=jerk_limit,
                                     wrap=wrap, pointing=pointing, name=name, collision_margin=margin,
-                                    initial_momentum=momentum, joint_end=end, end_at_rest=end_at_rest)
+                                    initial_momentum=momentum, joint_end=end, end_at_rest=end_at_rest,
+                                    deadline=deadline)
     except RobotFileError:
         raise
     except InputError as exc:
@@ -261,6 +269,36 @@ def _joint_start(value: Any, robot: Robot, fail, key: str = "joint_start", defau
             raise fail(f"{key}.{name}", f"unknown or locked joint; the robot's joints are {', '.join(names)}")
         start[names.index(name)] = _number(angle, f"{key}.{name}", fail)
     return start
+
+
+def _deadline(data: dict[str, Any], fail) -> Deadline | None:
+    """``deadline`` (s) or ``drop_height`` (m, with ``gravity`` and ``initial_vertical_velocity``), or None."""
+    has_time, has_drop = "deadline" in data, "drop_height" in data
+    if has_time and has_drop:
+        raise fail("drop_height", "give deadline (s) or drop_height (m), not both")
+    if not (has_time or has_drop):
+        for key in ("gravity", "initial_vertical_velocity"):
+            if key in data:
+                raise fail(key, "needs drop_height (m) or deadline (s)")
+        return None
+    gravity = _number(data.get("gravity", GRAVITY), "gravity", fail)
+    if not gravity > 0:
+        raise fail("gravity", f"must be > 0 m/s^2 (got {gravity:g})")
+    v0 = _number(data.get("initial_vertical_velocity", 0.0), "initial_vertical_velocity", fail)
+    try:
+        if has_time:
+            seconds = _number(data["deadline"], "deadline", fail)
+            if not seconds > 0:
+                raise fail("deadline", f"must be a positive number of seconds (got {seconds:g})")
+            return Deadline(seconds, None, gravity, v0)
+        height = _number(data["drop_height"], "drop_height", fail)
+        if height < 0:
+            raise fail("drop_height", f"must be a height >= 0 m (got {height:g})")
+        return Deadline.from_drop(height, gravity, v0)
+    except InputError as exc:
+        if exc.source is not None:
+            raise
+        raise fail(exc.field, exc.detail) from None
 
 
 def _load_robot(data: dict[str, Any], base_dir, fail, max_acceleration: float | None = None) -> Robot:

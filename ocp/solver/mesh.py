@@ -76,10 +76,12 @@ ALIGN_RETRY_MARGIN = 0.002
 whole samples only, does not converge: the aligned mesh's own minimum time may be a little longer."""
 
 
-def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int | None = None) -> tuple[int, int]:
+def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int | None = None,
+                 most: int | None = None) -> tuple[int, int]:
     """``(samples, per)``: the fewest whole samples covering ``duration`` that split into intervals of
     ``per`` samples, each no longer than the solved mesh's (``duration / n_intervals``) nor ``longest``
-    samples, with at most :data:`ALIGN_MAX_GROWTH` times ``n_intervals`` intervals.
+    samples, with at most :data:`ALIGN_MAX_GROWTH` times ``n_intervals`` intervals; and at most ``most``
+    samples (a deadline) when given, counting down from there when none above ``duration`` fits.
 
     The samples count up from ``ceil(duration * rate_hz)``; for each, ``per`` is its largest divisor
     within the length bound. Measured: planar3-flip (2.9988 s, 80 intervals, 125 Hz) gets 375 samples
@@ -89,8 +91,17 @@ def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int
     need = max(1, math.ceil(duration * rate_hz - 1e-9))
     per_max = max(1, min(need // n_intervals, longest or need))
     cap = max(n_intervals, int(ALIGN_MAX_GROWTH * n_intervals))
+    if most is not None:
+        need = min(need, most)
     for samples in range(need, need + per_max):
+        if most is not None and samples > most:
+            break
         per = next(p for p in range(per_max, 0, -1) if samples % p == 0)
         if samples // per <= cap:
             return samples, per
+    if most is not None:
+        for samples in range(need, 0, -1):
+            per = next(p for p in range(per_max, 0, -1) if samples % p == 0)
+            if samples // per <= cap:
+                return samples, per
     return math.ceil(need / per_max) * per_max, per_max

@@ -101,6 +101,9 @@ def solve_multistart(problem: ReorientationProblem, settings: SolverSettings | N
     """
     if starts < 1 or jobs < 1:
         raise InputError(f"--starts and --jobs must be >= 1 (got {starts}, {jobs})", field="starts")
+    if problem.deadline is not None:   # its best effort and min_deadline_s come from solve's steps
+        raise InputError("a multi-start run does not take a deadline (a missed one needs the best effort of "
+                         "ocp/solver/deadline.py); drop --starts", field="deadline")
     settings = settings or SolverSettings()
     say = progress or (lambda line: None)
     tasks = [(problem, settings, k) for k in range(starts)]

@@ -51,9 +51,9 @@ class NLPSolution:
         return sample_solution(self, times)
 
     def objective_terms(self) -> dict[str, float]:
-        """Values of the objective terms ``time, energy, acceleration, jerk``."""
+        """Values of the objective terms ``time, energy, acceleration, jerk, attitude``."""
         terms = np.asarray(self.nlp.terms(self.w)).ravel()
-        return dict(zip(("time", "energy", "acceleration", "jerk"), map(float, terms)))
+        return dict(zip(("time", "energy", "acceleration", "jerk", "attitude"), map(float, terms)))
 
 
 def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,

@@ -136,6 +136,17 @@ class Session:
         self.guess_time = 0.0
         self.start_guess: Guess | None = None
 
+    @property
+    def best_effort(self) -> bool:
+        """Whether the target is a wish (the ``attitude`` objective term), not a constraint."""
+        return self.problem.objective.get("attitude", 0.0) > 0
+
+    def collocation_error(self, result: Result) -> float:
+        """The attitude error (deg) a finer mesh reduces: the replay's from the target, or for a best effort
+        from the plan's own last attitude (its error from the target is what it is)."""
+        ver = result.verification
+        return ver.extra["replay_vs_plan_deg"] if self.best_effort else ver.attitude_error_deg
+
     def say(self, line: str) -> None:
         if self.progress is not None:
             self.progress(line)
@@ -145,7 +156,8 @@ class Session:
     def run(self, guess: Any = "auto") -> Result:
         """Plan the problem from ``guess`` (see :func:`ocp.solver.solve.solve`): a verified :class:`Result`."""
         check_controller_exact(self.problem, self.final)
-        check_reachable(self.problem, self.final.tolerance_deg)
+        if not self.best_effort:   # a best effort need not reach the target
+            check_reachable(self.problem, self.final.tolerance_deg)
         check_shapes_clear(self.problem)
         sol = self.coarse(self.starts(guess))
         if self.start_guess.plan is not None and sol is self.start_guess.plan:
@@ -212,12 +224,13 @@ class Session:
         params its result records. Returns the last ``(solution, result)``."""
         done = 0
         while (sol.success and not result.verification.success and done < self.settings.max_refinements
-               and result.verification.attitude_error_deg > self.settings.tolerance_deg):
+               and self.collocation_error(result) > self.settings.tolerance_deg):
             job = remesh(sol, result)
             if job is None:
                 break
             done += 1
-            self.say(f"verification: attitude error {result.verification.attitude_error_deg:.3g} deg > "
+            what = "the replay ends off the plan's own attitude by" if self.best_effort else "attitude error"
+            self.say(f"verification: {what} {self.collocation_error(result):.3g} deg > "
                      f"{self.settings.tolerance_deg:g}: refining the mesh to {job.n} intervals")
             sol = self.solve_mesh(job)
             result = self.finish(sol, settings, None if extra is None else extra(job))
@@ -228,7 +241,7 @@ class Session:
         settings = self.settings
         if sol.nlp.n_intervals >= settings.max_nodes:
             return None
-        err = result.verification.attitude_error_deg
+        err = self.collocation_error(result)
         factor = max(2, math.ceil(1.3 * (err / settings.tolerance_deg) ** (1.0 / (2 * settings.degree - 1))))
         n = int(min(settings.max_nodes, sol.nlp.n_intervals * factor))
         return self.job(n, guess_from_solution(sol), sol.duration, f"mesh {n}")
@@ -377,8 +390,12 @@ class Session:
         # jerk control every sample is a mesh point (solo12-righting: 46 intervals of three samples
         # instead of 138 of one)
         one = problem.control == "jerk" and problem.limits.has_torque_limits
+        # a deadline caps the free duration: the rounded duration stays within it
+        most = None if problem.is_fixed_duration or problem.deadline is None else \
+            math.floor(problem.duration_bounds[1] * rate + 1e-9)
         for margin in margins:
-            samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None)
+            samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None,
+                                        most)
             job = self.aligned_job(sol, samples, per)
             aligned = self.solve_mesh(job)
             if aligned.success:
@@ -415,7 +432,7 @@ class Session:
         ``samples``, at most the current count over the factor :meth:`finer_mesh` would take); None at one
         sample per interval."""
         per = samples // sol.nlp.n_intervals
-        err = result.verification.attitude_error_deg
+        err = self.collocation_error(result)
         factor = max(2, math.ceil(1.3 * (err / self.settings.tolerance_deg) ** (1.0 / (2 * self.settings.degree - 1))))
         finer = [p for p in range(1, per) if samples % p == 0 and p <= max(1, per // factor)]
         if not finer:

@@ -53,13 +53,22 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     Result
         Verified (``result.verification``); ``result.success`` says whether it converged and
         verified. Structural impossibilities raise :class:`~ocp.check.reachability.UnreachableError`.
+        With a deadline (:mod:`ocp.solver.deadline`): the plan within it, or when none makes it the
+        best effort (``params["deadline"]``), whose ``success`` is false.
     """
     settings = settings or SolverSettings()
-    result = replace(Session(problem, settings, progress).run(guess), problem=problem)  # the problem asked
-    started = time.perf_counter()
-    result.params["bound"] = _bound_of(problem, result, progress)
-    result.params["bound_time_s"] = time.perf_counter() - started
-    return result
+
+    def run(asked: ReorientationProblem) -> Result:
+        result = replace(Session(asked, settings, progress).run(guess), problem=asked)  # the problem asked
+        started = time.perf_counter()
+        result.params["bound"] = _bound_of(asked, result, progress)
+        result.params["bound_time_s"] = time.perf_counter() - started
+        return result
+
+    if problem.deadline is not None:
+        from ocp.solver.deadline import solve_by_deadline
+        return solve_by_deadline(problem, run, settings.rate_hz, progress)
+    return run(problem)
 
 
 def _bound_of(problem: ReorientationProblem, result: Result, progress: Progress | None) -> dict:

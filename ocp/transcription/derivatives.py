@@ -401,9 +401,27 @@ def assembled_options(nlp, interval: ca.Function, derivatives: IntervalDerivativ
     weights = problem.objective
     objective_mu = ca.vertcat(*(lam_f * weights.get(name, 0.0) for name in ("energy", "acceleration", "jerk")))
     mu = blocks.multipliers(lam_g, objective_mu)
-    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [blocks.hessian(hess_pattern, inputs, mu)],
+    hess = blocks.hessian(hess_pattern, inputs, mu)
+    if weights.get("attitude", 0.0) > 0:
+        # the terminal rows are linear in q(T): the penalty weight |rows|^2 adds a constant block
+        hess = hess + lam_f * _penalty_block(problem.target_quaternion, layout.sx, int(free) + n * nx, nw,
+                                             weights["attitude"])
+    hess_lag = ca.Function("nlp_hess_l", [w, p, lam_f, lam_g], [ca.triu(hess) if weights.get("attitude", 0.0) > 0
+                                                                else hess],
                            ["x", "p", "lam_f", "lam_g"], ["triu_hess_gamma_x_x"])
     return {"jac_g": jac_g, "hess_lag": hess_lag}
+
+
+def _penalty_block(target: np.ndarray, sx: np.ndarray, first_var: int, nw: int, weight: float) -> ca.DM:
+    """The upper triangle (nw, nw) of the Hessian of ``weight |terminal rows|^2`` in ``w``: ``2 weight T' T``
+    on the final quaternion's variables from ``first_var`` (``T`` the rows' constant Jacobian, scaled)."""
+    rows, cols, values = _terminal_entries(target, sx, 0, 0)
+    jac = np.zeros((3, 4))
+    jac[rows, cols] = values
+    block = 2.0 * weight * jac.T @ jac
+    r, c = np.triu_indices(4)
+    at = first_var + np.arange(4)
+    return ca.DM.triplet(at[r].tolist(), at[c].tolist(), ca.DM(block[r, c]), nw, nw)
 
 
 def multiphase_options(mp, derivatives: IntervalDerivatives, objective, interval_weights: dict) -> dict:

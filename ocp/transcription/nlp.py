@@ -23,7 +23,8 @@ objective. Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states
 
 Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), continuity
 ``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, and the terminal attitude as **3**
-equations, the vector part of ``conj(q_target) (x) q(T)``; then, per interval, rows >= 0: for
+equations, the vector part of ``conj(q_target) (x) q(T)`` (with the ``attitude`` objective term they
+stay in ``g``, free, and their squares weigh in the objective instead); then, per interval, rows >= 0: for
 joints with a finite range, rows that keep each interval's position polynomial inside the range
 between the points too (see ``_range_rows``), for joints with a torque limit, rows that keep the
 torque within it at every collocation point (``_torque_rows``; in the controller-exact solve
@@ -175,7 +176,7 @@ class NLP:
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
-    terms: ca.Function          # w -> [T, energy, acceleration, jerk]
+    terms: ca.Function          # w -> [T, energy, acceleration, jerk, attitude]
     dynamics: ca.Function       # (x, u) -> dx/dt
     wrap_turns: np.ndarray      # final shape = start + 2 pi * wrap_turns
     build_time_s: float
@@ -348,15 +349,20 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     lbg_range = np.zeros(ctrl_k.numel())  # range and torque rows: all >= 0
     if lbg_range.size:
         g = ca.vertcat(g, ca.vec(ctrl_k))
-    terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k))
+    terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k), ca.sumsqr(terminal))
     weights = problem.objective
     cost = sum(weights.get(name, 0.0) * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk")))
+    lbg_terminal = ubg_terminal = np.zeros(3)
+    if weights.get("attitude", 0.0) > 0:
+        # the best effort: the terminal rows stay in g (the same layout) but free, their squares a penalty
+        cost = cost + weights["attitude"] * terms[4]
+        lbg_terminal, ubg_terminal = np.full(3, -np.inf), np.full(3, np.inf)
 
     lbx, ubx = _bounds(problem, layout, np.zeros(j) if wrap_turns is None else np.asarray(wrap_turns, float))
     built = NLP(problem=problem, transcription=transcription, layout=layout,
                 nlp={"x": w, "f": cost, "g": g}, lbx=lbx, ubx=ubx,
-                lbg=np.concatenate([np.zeros(n_eq), lbg_range]),
-                ubg=np.concatenate([np.zeros(n_eq), np.full(lbg_range.size, np.inf)]),
+                lbg=np.concatenate([np.zeros(n_eq - 3), lbg_terminal, lbg_range]),
+                ubg=np.concatenate([np.zeros(n_eq - 3), ubg_terminal, np.full(lbg_range.size, np.inf)]),
                 terms=ca.Function("terms", [w], [terms]), dynamics=f,
                 wrap_turns=np.zeros(j, int) if wrap_turns is None else np.asarray(wrap_turns, int),
                 build_time_s=0.0, interval=interval)
