@@ -6,7 +6,7 @@ import argparse
 import shlex
 from pathlib import Path
 
-from ocp.cli.common import EXIT_FAILED, EXIT_OK, add_executor, ints, positive, progress
+from ocp.cli.common import DEFAULT_OUT, EXIT_FAILED, EXIT_OK, add_executor, ints, positive, progress
 from ocp.errors import InputError
 
 
@@ -17,8 +17,9 @@ def add_parsers(sub) -> None:
                                                      "and spatial4-flip; the planar3 ones with --peers; the "
                                                      "optimality set with --optimality)")
     bench.add_argument("--repeat", type=int, default=1, help="runs per scenario; the median is reported")
-    bench.add_argument("--out", type=Path, help="markdown table (default results/bench.md; results/peers.md with "
-                                                "--peers, results/variants.md with --variants)")
+    bench.add_argument("--out", type=Path, help="markdown table (default out/bench.md; out/peers.md with --peers, "
+                                                "out/variants.md with --variants; the committed tables: --out "
+                                                "results/NAME.md)")
     add_executor(bench, "the scenario runs", note="; runs sharing a machine slow each other down")
     bench.add_argument("--solve-args", default="", metavar="'ARGS'",
                        help="extra reorient solve arguments for every run, e.g. '--starts 4 --jobs 2'")
@@ -32,7 +33,7 @@ def add_parsers(sub) -> None:
                             "coarse and refined meshes reorient solve uses from the warm start, up to 400)")
     bench.add_argument("--optimality", action="store_true",
                        help="instead: per scenario the default and multi-start plans against the gait estimate and "
-                            "the certified bound; writes optimality.md and optimality.png (default into results/)")
+                            "the certified bound; writes optimality.md and optimality.png (default into out/)")
     bench.add_argument("--starts", type=int, default=8, metavar="K", help="with --optimality: multi-start starts "
                                                                           "(default 8)")
     bench.add_argument("--scaling", action="store_true",
@@ -47,10 +48,10 @@ def add_parsers(sub) -> None:
     bench.add_argument("--links", type=int, nargs="*", metavar="L",
                        help="with --scaling: numbers of links, each >= 3 (default 3 4 5 6 7 8 9 10; none: skip)")
     bench.add_argument("--seed", type=int, help="with --scaling: seed of the random chains (default 0)")
-    bench.add_argument("--out-dir", type=Path, help="with --scaling or --optimality: output directory (default results)")
+    bench.add_argument("--out-dir", type=Path, help="with --scaling or --optimality: output directory (default out)")
     bench.add_argument("--corpus", action="store_true", help="the robot corpus instead (ocp/tools/corpus.py): seeded "
                        "random chains and trees and public URDFs, seeded turns, each solved by reorient solve; writes "
-                       "corpus.md and corpus.csv (into --out-dir, default results; --seed, --jobs, --scheduler apply)")
+                       "corpus.md and corpus.csv (into --out-dir, default out; --seed, --jobs, --scheduler apply)")
     bench.add_argument("--only", metavar="PATTERN", help="with --corpus: robots whose name matches (e.g. 'chain*,a1')")
     bench.add_argument("--quick", action="store_true", help="with --corpus: a smoke subset (3 chains, 1 tree, 90 deg)")
     bench.add_argument("--timeout", type=positive, metavar="S", help="with --corpus: seconds per run (default 900)")
@@ -66,7 +67,7 @@ def _run_bench(args: argparse.Namespace) -> int:
         from ocp.tools.optimality import optimality_table, run_optimality
         if args.starts < 1 or args.jobs < 1:
             raise InputError(f"--starts and --jobs must be >= 1 (got {args.starts}, {args.jobs})")
-        out = args.out_dir if args.out_dir is not None else Path("results")
+        out = args.out_dir if args.out_dir is not None else DEFAULT_OUT
         rows = run_optimality(args.scenarios, args.starts, args.jobs, out, progress=progress)
         print(optimality_table(rows))
         print(f"wrote {out}/: optimality.md, optimality.png")
@@ -77,12 +78,12 @@ def _run_bench(args: argparse.Namespace) -> int:
         return _run_variants(args)
     if args.peers:
         from ocp.tools.peers import run_peers
-        return run_peers(args.scenarios, args.repeat, args.nodes, args.out or Path("results/peers.md"), progress=progress)
+        return run_peers(args.scenarios, args.repeat, args.nodes, args.out or DEFAULT_OUT / "peers.md", progress=progress)
     if args.nodes is not None:
         raise InputError("--nodes goes with --peers or --variants (reorient bench times whole solves, which pick "
                          "their own mesh)")
     from ocp.tools.bench import run_bench
-    return run_bench(args.scenarios, args.repeat, args.out or Path("results/bench.md"), progress=progress,
+    return run_bench(args.scenarios, args.repeat, args.out or DEFAULT_OUT / "bench.md", progress=progress,
                      jobs=args.jobs, scheduler=args.scheduler, solve_args=tuple(shlex.split(args.solve_args)))
 
 
@@ -96,7 +97,7 @@ def _run_variants(args: argparse.Namespace) -> int:
     rows = run_variants(scenarios, nodes, args.repeat, progress=progress)
     table = variants_table(rows)
     print(table)
-    out = args.out or Path("results/variants.md")
+    out = args.out or DEFAULT_OUT / "variants.md"
     out.parent.mkdir(parents=True, exist_ok=True)
     command = f"reorient bench --variants --nodes {nodes} --repeat {args.repeat}"
     out.write_text(f"# Solver variants\n\nGenerated by `{command}` on a {machine_description()}: the same mesh and "
@@ -116,7 +117,7 @@ def _run_scaling(args: argparse.Namespace) -> int:
         raise InputError("--repeat does not apply to --scaling (each point is one run)")
     if args.scenarios is not None and len(args.scenarios) != 1:
         raise InputError(f"--scaling takes one scenario for its intervals sweep (got {len(args.scenarios)})")
-    out = args.out_dir if args.out_dir is not None else Path("results")
+    out = args.out_dir if args.out_dir is not None else DEFAULT_OUT
     if out.exists() and not out.is_dir():
         raise InputError(f"--out-dir {out} exists and is not a directory; choose another --out-dir")
     changes: dict = {}

@@ -625,7 +625,7 @@ def run_corpus_command(args, progress: Progress) -> int:
     if seed < 0:
         raise InputError(f"must be >= 0 (got {seed})", field="--seed")
     timeout = DEFAULT_TIMEOUT_S if args.timeout is None else args.timeout
-    out = args.out_dir if args.out_dir is not None else Path("results")
+    out = args.out_dir if args.out_dir is not None else Path("out")
     if out.exists() and not out.is_dir():
         raise InputError(f"--out-dir {out} exists and is not a directory; choose another --out-dir")
     runs, notes = corpus_runs(seed, quick=args.quick, only=args.only)

@@ -28,8 +28,10 @@ from ocp.plan.result import Result
 from ocp.problem.limits import Limits
 from ocp.check.simulate import eta_series
 from ocp.problem.limits import Pointing
+from ocp.viz.overlap import overlay
 
 __all__ = ["plot_sweep", "plot_monte_carlo", "plot_eta", "plot_euler", "plot_joints", "plot_rates", "plot_attitude", "plot_strobe",
+           "strobe_figure", "joint_path_figure", "plot_robustness", "robustness_figure",
            "plot_joint_path", "save_figure_set"]
 
 DPI = 120
@@ -160,6 +162,25 @@ def _title(ax_or_fig, title: str | None) -> None:
         ax_or_fig.suptitle(title) if isinstance(ax_or_fig, Figure) else ax_or_fig.set_title(title)
 
 
+_DASHED = (0, (4.0, 2.5))
+
+
+def _overlay_styles(curves: Sequence[np.ndarray], labels: Sequence[str],
+                    extent: Sequence[float] | None = None) -> list[tuple[str, dict]]:
+    """``(label, line keywords)`` per overlaid curve: one that a later curve would hide
+    (:func:`ocp.viz.overlap.hidden_under`) is drawn wide and says so in its label, the one on top
+    dashed, so that both show where they coincide."""
+    styles = []
+    for label, depth, dashed in overlay(curves, labels, extent):
+        style: dict = {"linewidth": 1.5 + 2.2 * depth}
+        if depth:
+            style.update(alpha=0.55, solid_capstyle="butt")
+        if dashed:
+            style.update(linestyle=_DASHED)
+        styles.append((label, style))
+    return styles
+
+
 # --------------------------------------------------------------------------------------------
 # time series
 # --------------------------------------------------------------------------------------------
@@ -183,10 +204,12 @@ def plot_eta(series: EtaSeries, path: str | Path, title: str | None = None) -> P
         raise InputError("plot_eta needs at least one (label, t, eta) series")
     fig = Figure(figsize=(7, 4), layout="constrained")
     ax = fig.add_subplot()
+    curves = []
     for label, t, eta in series:
         t = _time(t)
-        eta = _series(t, eta, f"eta of {label!r}", 1)[:, 0]
-        ax.plot(t, eta, label=label)
+        curves.append(np.column_stack([t, _series(t, eta, f"eta of {label!r}", 1)[:, 0]]))
+    for curve, (label, style) in zip(curves, _overlay_styles(curves, [s[0] for s in series])):
+        ax.plot(curve[:, 0], curve[:, 1], label=label, **style)
     _finish(ax, "time (s)", r"$\eta$ (-)", legend=len(series) > 1 or bool(series[0][0]))
     _title(ax, title or r"Potential $\eta$")
     return _save(fig, path)
@@ -335,7 +358,8 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
     ----------
     series : sequence of (str, ndarray (N, 2))
         ``(label, theta)`` per method, joint angles in rad. Each path's start is a dot, its
-        end a cross.
+        end a cross; a "path" that stays in one place (a shape) is one dot. A path that another
+        drawn after it would hide is drawn wide under it, the other dashed (the legend says so).
     path : str or Path
     title : str, optional
     curvature : (theta1 (P,), theta2 (Q,), F (P, Q)), optional
@@ -343,12 +367,20 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
         heat map behind the paths (red turns the body positively about the axis for a
         counter-clockwise loop, blue negatively): loops enclose where it is strongest.
     region : (theta1 (P,), theta2 (Q,), w (P, Q)), optional
-        A winding-number field (the certified bound's optimal one) drawn as a dashed contour.
+        A winding-number field (the certified bound's optimal one) drawn as a dashed contour at half
+        its largest value: where the bound's optimal loop runs (in the legend).
 
     Returns
     -------
     Path
     """
+    return _save(joint_path_figure(series, title, curvature, region), path)
+
+
+def joint_path_figure(series: PathSeries, title: str | None = None,
+                      curvature: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                      region: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_joint_path` (same arguments, no file)."""
     if not series:
         raise InputError("plot_joint_path needs at least one (label, theta) series")
     fig = Figure(figsize=(6.2 if curvature is not None else 5.5, 5.5), layout="constrained")
@@ -364,19 +396,32 @@ def plot_joint_path(series: PathSeries, path: str | Path, title: str | None = No
         level = 0.5 * float(np.max(np.abs(w))) if np.any(w) else 0.5
         ax.contour(np.degrees(r1), np.degrees(r2), np.abs(np.asarray(w)).T, levels=[level], colors="k",
                    linestyles="--", linewidths=1.0)
-    for (label, theta), colour in zip(series, _colours(len(series))):
+        ax.plot([], [], color="k", linestyle="--", linewidth=1.0, label="certified bound's optimal loop")
+    paths = []
+    for label, theta in series:
         theta = np.degrees(np.asarray(theta, float))
         if theta.ndim != 2 or theta.shape[1] != 2:
             raise InputError(f"joint path {label!r} must have shape (N, 2) (got {theta.shape}); "
                              "the theta1-theta2 plane needs a 2-joint robot")
+        paths.append(theta)
+    box = np.ptp(np.vstack(paths), axis=0)
+    styles = _overlay_styles(paths, [s[0] for s in series], extent=[box.max()] * 2)   # equal aspect
+    for (name, _), theta, (label, style), colour in zip(series, paths, styles, _colours(len(series))):
+        if not np.any(np.ptp(theta, axis=0)):   # a shape, not a path: one marker, as the legend shows it
+            ax.plot(*theta[0], "o", color=colour, markersize=8, markeredgecolor="k", label=name)
+            continue
         ax.plot(theta[:, 0], theta[:, 1], color="k" if curvature is not None and len(series) == 1 else colour,
-                label=label)
+                label=label, **style)
         ax.plot(*theta[0], "o", color=colour)
         ax.plot(*theta[-1], "x", color=colour, markersize=8)
+    if any(np.any(np.ptp(theta, axis=0)) for theta in paths):
+        ax.plot([], [], "o", color="0.4", label="start")
+        ax.plot([], [], "x", color="0.4", markersize=8, label="end")
     ax.set_aspect("equal", adjustable="datalim")
     _finish(ax, r"$\theta_1$ (deg)", r"$\theta_2$ (deg)")
     _title(ax, title or "Joint paths")
-    return _save(fig, path)
+    fig.draw_without_rendering()   # the equal aspect widens the limits as it draws: lay out again with their ticks
+    return fig
 
 
 # --------------------------------------------------------------------------------------------
@@ -398,10 +443,12 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
 
     At ``n_frames`` evenly spaced times (attitude slerped, joints interpolated between
     samples) every link is drawn by :func:`link_polylines`, lighter early and darker late;
-    the first and last frames are drawn thicker and opaque, and link 1 has its own colour so
-    that its rotation is visible. Joints are dots, the system CM a cross; links with capsules
-    have their outlines shaded (each capsule's orthographic projection). A planar robot (all
-    joint axes along z) is drawn in top view (x-y); otherwise in two panels, x-y and x-z.
+    the first and last frames are drawn thicker, opaque and outlined, the first one dashed and
+    on top of all (so that a motion ending where it started still shows its start pose), each
+    named at link 1's free end; link 1 has its own colour so that its rotation is visible.
+    Joints are dots, the system CM a cross; links with capsules have their outlines shaded (each
+    capsule's orthographic projection). A planar robot (all joint axes along z) is drawn in top
+    view (x-y); otherwise in two panels, x-y and x-z.
 
     Parameters
     ----------
@@ -420,6 +467,12 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
     -------
     Path
     """
+    return _save(strobe_figure(robot, t, quaternion, theta, n_frames, title), path)
+
+
+def strobe_figure(robot: Robot, t, quaternion, theta, n_frames: int = 10, title: str | None = None) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_strobe` (same arguments, no file); each frame's
+    link lines carry the gid ``frame K link I``."""
     t = _time(t)
     quaternion = _series(t, quaternion, "quaternion", 4)
     theta = _series(t, theta, "theta", robot.n_joints)
@@ -437,39 +490,59 @@ def plot_strobe(robot: Robot, t, quaternion, theta, path: str | Path, n_frames: 
     base_map = _faded(colormaps["Reds"])    # link 1
     body_map = _faded(colormaps["Blues"])   # the other links and the joints
     span = max(t[-1] - t[0], 1e-300)
+    last = len(times) - 1
+    # the first frame is drawn last, dashed: a motion that ends where it started (a turn in place,
+    # a closed joint loop) would otherwise hide its start pose under the last frame
+    order = list(range(1, last + 1)) + [0]
     for ax, (a, b, xlabel, ylabel) in zip(axes, views):
-        for k, (time, lines) in enumerate(zip(times, frames)):
-            edge = k in (0, len(times) - 1)
-            width, alpha, z = (2.6, 1.0, 3) if edge else (1.2, 0.6, 2)
+        for k in order:
+            time, lines = times[k], frames[k]
+            edge, start = k in (0, last), k == 0
+            width, alpha, z = ((2.0, 1.0, 4) if start else (2.6, 1.0, 3)) if edge else (1.2, 0.6, 2)
             level = (time - t[0]) / span
             for i, pts in enumerate(lines):
                 colour = (base_map if i == 0 else body_map)(level)
                 lw = width + (0.8 if i == 0 else 0.0)
                 outline = [patheffects.withStroke(linewidth=lw + 1.6, foreground="0.15")] if edge else None
-                ax.plot(pts[:, a], pts[:, b], "-", color=colour, linewidth=lw, alpha=alpha, zorder=z,
-                        solid_capstyle="round", path_effects=outline)
+                ax.plot(pts[:, a], pts[:, b], color=colour, linewidth=lw, alpha=alpha, zorder=z,
+                        linestyle=(0, (3.0, 1.6)) if start else "-", solid_capstyle="round", dash_capstyle="butt",
+                        path_effects=outline, gid=f"frame {k} link {i}")
             joints = joint_points[k]
             for i, p0, p1, radius in capsules[k]:  # the collision geometry, as its outline in this view
                 ring = stadium(p0[[a, b]], p1[[a, b]], radius)
                 colour = (base_map if i == 0 else body_map)(level)
                 ax.fill(ring[:, 0], ring[:, 1], color=colour, alpha=0.18 if edge else 0.06, linewidth=0, zorder=1)
                 if edge:
-                    ax.plot(ring[:, 0], ring[:, 1], "-", color=colour, linewidth=0.6, alpha=0.7, zorder=1)
-            ax.plot(joints[:, a], joints[:, b], "o", color=body_map(level), markersize=5 if edge else 3,
-                    markeredgecolor="k" if edge else "none", markeredgewidth=0.6, alpha=alpha, zorder=z + 1)
+                    ax.plot(ring[:, 0], ring[:, 1], "--" if start else "-", color=colour, linewidth=0.6, alpha=0.7,
+                            zorder=1)
+            ax.plot(joints[:, a], joints[:, b], "o", color="w" if start else body_map(level),
+                    markersize=5 if edge else 3, markeredgecolor="k" if edge else "none", markeredgewidth=0.6,
+                    alpha=alpha, zorder=z + 1)
+        tips = [frames[0][0][0][[a, b]], frames[last][0][0][[a, b]]]   # link 1's free end
+        reach = max(float(np.max(np.abs(np.vstack([np.vstack(f) for f in frames])[:, [a, b]]))), 1e-300)
+        same = np.linalg.norm(tips[0] - tips[1]) < 0.05 * reach
+        for tip, word in ([(tips[0], "start = end")] if same else list(zip(tips, ("start", "end")))):
+            away = tip / (np.linalg.norm(tip) or 1.0)   # outwards, away from the CM
+            ax.annotate(word, tip, xytext=(8 * away[0], 8 * away[1]), textcoords="offset points",
+                        ha="left" if away[0] >= 0 else "right", va="bottom" if away[1] > 0.5 else
+                        "top" if away[1] < -0.5 else "center", fontsize=8, color="0.15", zorder=6)
+            ax.update_datalim([tip + 0.25 * reach * away])   # room for the word inside the axes
         ax.plot(0.0, 0.0, "k+", markersize=10, zorder=5, label="system CM")
         first = ax is axes[0]
         if first:  # legend proxies, on the first panel only
             ax.plot([], [], "-", color=base_map(0.8), linewidth=3, label="link 1")
             ax.plot([], [], "-", color=body_map(0.8), linewidth=2, label="links 2..n, joints")
-            ax.plot([], [], "-", color="w", linewidth=2.6, label="first / last frame (outlined)",
-                    path_effects=[patheffects.withStroke(linewidth=4.2, foreground="0.15")])
+            ax.plot([], [], color=base_map(0.0), linewidth=2.8, linestyle=(0, (3.0, 1.6)), dash_capstyle="butt",
+                    label=f"start, t = {t[0]:.3g} s (dashed, on top)",
+                    path_effects=[patheffects.withStroke(linewidth=4.4, foreground="0.15")])
+            ax.plot([], [], "-", color=base_map(1.0), linewidth=3.4, label=f"end, t = {t[-1]:.3g} s (outlined)",
+                    path_effects=[patheffects.withStroke(linewidth=5.0, foreground="0.15")])
         ax.set_aspect("equal", adjustable="datalim")
         _finish(ax, xlabel, ylabel, legend=first)
     fig.colorbar(ScalarMappable(norm=Normalize(t[0], t[-1]), cmap=body_map), ax=list(axes),
                  label="time (s)", shrink=0.8)
     _title(fig, title or f"Stroboscopic view, {len(times)} frames over {t[-1] - t[0]:.3g} s")
-    return _save(fig, path)
+    return fig
 
 
 def _faded(cmap, lo: float = 0.3) -> ListedColormap:
@@ -740,11 +813,21 @@ def plot_tracking(run, path: str | Path, title: str | None = None) -> Path:
 
 def plot_robustness(study, path: str | Path) -> Path:
     """Final attitude errors open against closed loop (:class:`ocp.tools.studies.Robustness`): box and strip
-    plot on a log scale, and the closed loop's re-plan times."""
-    png_path = Path(path)
+    plot on a log scale, and beside it the closed loop's re-plan times (an open-loop study has none: one
+    panel, and its title says so)."""
+    return _save(robustness_figure(study), path)
+
+
+def robustness_figure(study) -> Figure:
+    """The :class:`~matplotlib.figure.Figure` of :func:`plot_robustness` (no file)."""
     loops = list(study.errors)
-    fig = Figure(figsize=(9, 4.5), layout="constrained")
-    ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    times = study.replan_times_s
+    if times.size:
+        fig = Figure(figsize=(9, 4.5), layout="constrained")
+        ax, bx = fig.subplots(1, 2, width_ratios=[2, 1])
+    else:
+        fig = Figure(figsize=(3.0 + 1.6 * len(loops), 4.5), layout="constrained")
+        ax, bx = fig.add_subplot(), None
     data = [np.maximum(study.errors[loop], 1e-6) for loop in loops]
     ax.boxplot(data, positions=range(1, len(loops) + 1), widths=0.5, showfliers=False)
     jitter = np.random.default_rng(0)  # fixed: the figure is reproducible
@@ -753,15 +836,20 @@ def plot_robustness(study, path: str | Path) -> Path:
         ax.annotate(f"median {np.median(values):.3g}\np90 {np.percentile(values, 90):.3g}", (k + 0.28, np.median(values)),
                     fontsize=8, va="center")
     ax.set_xticks(range(1, len(loops) + 1), loops)
+    if len(loops) == 1:
+        ax.set_xlim(0.4, 1.9)   # one box: not across the whole panel, and room for its note
     ax.set_yscale("log")
     ax.set_ylabel("final attitude error (deg)")
     st = study.settings
-    ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM {100 * st['cm_error']:g} % "
-                 f"of link size; delay {1000 * st['delay_s']:g} ms, noise {st['noise_deg']:g} deg; "
-                 f"{st['samples']} samples", fontsize=9)
-    ax.grid(True, alpha=0.3, axis="y")
-    times = study.replan_times_s
     if times.size:
+        ax.set_title(f"{study.scenario}: \u00b1{100 * st['relative_error']:g} % mass/inertia, CM "
+                     f"{100 * st['cm_error']:g} % of link size; delay {1000 * st['delay_s']:g} ms, noise "
+                     f"{st['noise_deg']:g} deg; {st['samples']} samples", fontsize=9)
+    else:
+        ax.set_title(f"{study.scenario}, open loop only (no re-plans):\n\u00b1{100 * st['relative_error']:g} % "
+                     f"mass/inertia, CM {100 * st['cm_error']:g} % of link size; {st['samples']} samples", fontsize=9)
+    ax.grid(True, alpha=0.3, axis="y")
+    if bx is not None:
         bx.hist(1000 * times, bins=30, color="C1", alpha=0.8)
         bx.axvline(1000 * np.median(times), color="k", linewidth=1.0, label=f"median {1000 * np.median(times):.0f} ms")
         if st["replan_hz"] > 0:
@@ -770,7 +858,4 @@ def plot_robustness(study, path: str | Path) -> Path:
         bx.set_xlabel("re-plan time (ms)")
         bx.set_ylabel("re-plans")
         bx.legend(fontsize=8)
-    else:
-        bx.text(0.5, 0.5, "open loop only", ha="center", va="center", transform=bx.transAxes)
-        bx.set_axis_off()
-    return _save(fig, png_path)
+    return fig
