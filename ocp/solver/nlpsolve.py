@@ -51,9 +51,14 @@ class NLPSolution:
         return sample_solution(self, times)
 
     def objective_terms(self) -> dict[str, float]:
-        """Values of the objective terms ``time, energy, acceleration, jerk, attitude``."""
-        terms = np.asarray(self.nlp.terms(self.w)).ravel()
-        return dict(zip(("time", "energy", "acceleration", "jerk", "attitude"), map(float, terms)))
+        """Values of the objective terms ``time, energy, acceleration, jerk``, and ``attitude`` when the
+        problem weighs it (a best effort; left out otherwise, so that other plans' summaries stay as
+        they were)."""
+        terms = dict(zip(("time", "energy", "acceleration", "jerk", "attitude"),
+                         map(float, np.asarray(self.nlp.terms(self.w)).ravel())))
+        if self.nlp.problem.objective.get("attitude", 0.0) <= 0:
+            del terms["attitude"]
+        return terms
 
 
 def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,
