@@ -68,6 +68,7 @@ nav:
   - Concepts: concepts.md
   - Robots and URDF: robots.md
   - Scenarios: scenarios.md
+  - Falls and jumps: falls.md
   - Commands: commands.md
   - Plan files and exports: plan-files.md
   - On the robot: on-the-robot.md

@@ -86,11 +86,21 @@ initial_momentum = [0, 0, {SPIN}]
 
 @pytest.fixture(scope="module")
 def spin(tmp_path_factory):
+    """The built-in planar3-spin: SPIN_SCENARIO, with a description."""
     out = tmp_path_factory.mktemp("spin")
-    path = out / "spin.toml"
-    path.write_text(SPIN_SCENARIO, encoding="utf-8")
-    code = main(["solve", str(path), "--no-plots", "--out", str(out / "plan")])
+    code = main(["solve", "planar3-spin", "--no-plots", "--out", str(out / "plan")])
     return code, out / "plan", json.loads((out / "plan" / "summary.json").read_text())
+
+
+def test_the_builtin_falls_are_the_requests_tested_here():
+    spin, ours = ocp.load_scenario("planar3-spin"), parse_scenario(SPIN_SCENARIO)
+    assert spin.initial_momentum.tolist() == [0.0, 0.0, SPIN] and spin.deadline is None
+    for name in ("initial_quaternion", "target_quaternion", "joint_start"):
+        assert np.array_equal(getattr(spin, name), getattr(ours, name)), name
+    drop = ocp.load_scenario("planar3-drop")
+    # 45 m: 3.029 s of fall, 1 % more than the 3.000 s time-optimal flip (44.1 m)
+    assert drop.deadline.drop_height == 45.0 and drop.deadline.seconds == pytest.approx(math.sqrt(90 / 9.81), rel=1e-15)
+    assert drop.deadline.height_for(3.0) == pytest.approx(44.145, abs=1e-9) and not drop.drifts
 
 
 def test_a_flip_with_spin_is_verified_and_conserves_momentum(spin):
@@ -114,6 +124,32 @@ def test_a_flip_with_spin_is_verified_and_conserves_momentum(spin):
     rate = np.linalg.solve(a_zz, quat_to_matrix(sim.final_quaternion).T @ [0.0, 0.0, SPIN])
     assert np.allclose(summary["final_body_rate_rad_s"], quat_to_matrix(sim.final_quaternion) @ rate, atol=1e-9)
     assert summary["final_body_rate_rad_s"][2] == pytest.approx(0.2885, abs=1e-3)
+    assert summary["duration"] == pytest.approx(2.176, abs=0.005)   # measured: 2.1760 s (controller-exact)
+
+
+def test_mujoco_replay_of_a_drifting_plan_keeps_the_momentum(spin):
+    # MuJoCo integrates the free joint itself (RK4): the momentum its own mass matrix sums stays the asked one
+    # after every step, to RK4's error (~h^3 here: 2.9e-8 relative at 0.5 ms, 1.9e-9 at 0.2 ms, 2.3e-10 at
+    # 0.1 ms, the step taken), and the base ends where our plan says (measured 2.3e-5 deg)
+    pytest.importorskip("mujoco")
+    from ocp.model.mjcf import MujocoPlant, replay_samples
+
+    class Recording(MujocoPlant):
+        def step(self, tau):
+            state = super().step(tau)
+            self.momenta.append(self.angular_momentum())
+            return state
+
+    _, out, _ = spin
+    traj = read_trajectory(out / "trajectory.csv", n_joints=2)
+    momentum = np.array([0.0, 0.0, SPIN])
+    plant = Recording(ocp.load_robot("planar3"), 1e-4)
+    plant.momenta = []
+    trace = replay_samples(plant.robot, traj.t, traj.theta, traj.dtheta, traj.quaternion[0], plant=plant,
+                           momentum=momentum)
+    assert len(plant.momenta) >= traj.t[-1] / 1e-4
+    assert np.max(np.linalg.norm(np.array(plant.momenta) - momentum, axis=1)) <= 1e-9 * SPIN
+    assert attitude_error_deg(trace.quaternion[-1], traj.quaternion[-1]) <= 1e-3
 
 
 def test_zero_momentum_reproduces_the_committed_flip(tmp_path):
@@ -304,3 +340,41 @@ def test_fall_errors_are_one_line(tmp_path, capsys, text, field, words):
     assert main(["solve", str(path), "--no-plots", "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and field in err[0] and words in err[0]
+
+
+def test_height_grid_and_its_errors():
+    from ocp.tools.falls import height_grid
+
+    assert height_grid("44:45:1").tolist() == [44.0, 45.0]
+    assert height_grid("0.5:1.1:0.2").tolist() == [0.5, 0.7, 0.9, 1.1]
+    for text in ("1:2", "a:2:1", "0:2:1", "3:2:1", "1:2:0"):
+        with pytest.raises(InputError) as info:
+            height_grid(text)
+        assert info.value.field == "heights"
+
+
+def test_fall_sweeps_the_drop_height(tmp_path):
+    import csv
+
+    out = tmp_path / "fall"
+    assert main(["fall", "planar3-drop", "--heights", "44:45:1", "--out", str(out)]) == 0
+    rows = list(csv.DictReader((out / "fall.csv").open(encoding="utf-8")))
+    assert [float(r["height_m"]) for r in rows] == [44.0, 45.0]
+    low, high = rows
+    # 44 m falls for 2.9951 s, 5 ms short of the 3.000 s flip: the best effort at 2.992 s (whole 125 Hz
+    # samples) misses by a fraction of a degree (measured 0.54 deg); 45 m is made by the time-optimal plan
+    assert float(low["deadline_s"]) == pytest.approx(math.sqrt(88 / 9.81), rel=1e-9)
+    assert low["best_effort"] == "True" and low["made"] == "False"
+    assert float(low["duration_s"]) == pytest.approx(2.992, abs=1e-9)
+    assert 0.05 < float(low["attitude_error_deg"]) < 5.0
+    assert high["made"] == "True" and high["best_effort"] == "False" and high["iterations"] == "0"
+    assert float(high["attitude_error_deg"]) <= 0.01 and float(high["duration_s"]) == pytest.approx(3.0, rel=0.02)
+    text = (out / "fall.md").read_text(encoding="utf-8")
+    assert "the least height that makes it is 44.1" in text and "makes it: 45 m" in text
+    assert (out / "fall.png").stat().st_size > 10_000
+
+
+def test_fall_refuses_bad_heights_in_one_line(tmp_path, capsys):
+    assert main(["fall", "planar3-drop", "--heights", "0:2:1", "--out", str(tmp_path / "x")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "heights" in err[0]

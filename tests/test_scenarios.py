@@ -68,8 +68,8 @@ def _expect_error(tmp_path: Path, body: str, field: str | None, *, name: str = "
 
 
 def test_builtin_list():
-    assert builtin_scenarios() == ["astronaut-turn", "planar3-flip", "planar3-flip-limited", "planar3-ideal-flip",
-                                   "planar3-ideal-flip-limited", "solo12-righting",
+    assert builtin_scenarios() == ["astronaut-turn", "planar3-drop", "planar3-flip", "planar3-flip-limited",
+                                   "planar3-ideal-flip", "planar3-ideal-flip-limited", "planar3-spin", "solo12-righting",
                                    "spatial4-flip"]
 
 

@@ -1,7 +1,7 @@
 """The ``reorient`` command line. Thin: parses, calls the library, prints, writes files.
 
 One module per command group (:mod:`ocp.cli.compare`, :mod:`ocp.cli.plan`, :mod:`ocp.cli.execute`,
-:mod:`ocp.cli.study`, :mod:`ocp.cli.robot`, :mod:`ocp.cli.viz`, :mod:`ocp.cli.bench`,
+:mod:`ocp.cli.study`, :mod:`ocp.cli.fall`, :mod:`ocp.cli.robot`, :mod:`ocp.cli.viz`, :mod:`ocp.cli.bench`,
 :mod:`ocp.cli.scenarios`); each registers
 its subcommands with ``add_parsers(sub)`` and imports the library where a command runs, so that
 ``--help`` stays fast. Installed plugins add theirs the same way, after these (the
@@ -18,7 +18,7 @@ import argparse
 import sys
 from typing import Sequence
 
-from ocp.cli import bench, compare, execute, plan, robot, scenarios, study, viz
+from ocp.cli import bench, compare, execute, fall, plan, robot, scenarios, study, viz
 from ocp.cli.common import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, Parser, add_plugin_parsers
 from ocp.errors import InputError, ReorientError
 
@@ -36,7 +36,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = Parser(prog="reorient", description="Reorient a free-floating robot with its own joint motions.")
     parser.add_argument("--version", action=_Version, help="print the installed version and exit")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=Parser)
-    for group in (scenarios, compare, plan, execute, study, robot, viz, bench):
+    for group in (scenarios, compare, plan, execute, study, fall, robot, viz, bench):
         group.add_parsers(sub)
     add_plugin_parsers("reorient.commands", sub)
     return parser

@@ -393,10 +393,12 @@ def follow(plant: MujocoPlant, reference: Reference, t_end: float, bandwidth_hz:
 
 
 def replay_samples(robot: Robot, t, theta, dtheta, initial_quaternion, timestep: float = 5e-4,
-                   bandwidth_hz: float = 50.0, plant: MujocoPlant | None = None) -> PlantTrace:
+                   bandwidth_hz: float = 50.0, plant: MujocoPlant | None = None, momentum=None) -> PlantTrace:
     """Replay exported samples in MuJoCo: the joints follow the C1 cubic Hermite through the
     samples' angles and rates (the motion our verification re-simulates; exact for rows
-    consistent under linear rates), from rest-consistent zero momentum at ``initial_quaternion``.
+    consistent under linear rates), from ``initial_quaternion`` with the angular momentum
+    ``momentum`` (zero by default; the free joint's initial velocity carries it,
+    :meth:`MujocoPlant.reset`).
 
     Parameters
     ----------
@@ -407,6 +409,8 @@ def replay_samples(robot: Robot, t, theta, dtheta, initial_quaternion, timestep:
         MuJoCo step (s) and the PD correction's bandwidth (:func:`follow`).
     plant : MujocoPlant, optional
         Reuse a plant (its time step is kept).
+    momentum : array_like, shape (3,), optional
+        Angular momentum about the CM, world frame (N m s).
     """
     from scipy.interpolate import CubicHermiteSpline
     t = np.asarray(t, float)
@@ -419,5 +423,5 @@ def replay_samples(robot: Robot, t, theta, dtheta, initial_quaternion, timestep:
         return spline(s), rate(s), acc(s)
 
     plant = plant or MujocoPlant(robot, timestep)
-    plant.reset(initial_quaternion, np.asarray(theta, float)[0], np.asarray(dtheta, float)[0], t=t0)
+    plant.reset(initial_quaternion, np.asarray(theta, float)[0], np.asarray(dtheta, float)[0], t=t0, momentum=momentum)
     return follow(plant, reference, t1, bandwidth_hz)

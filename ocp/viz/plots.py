@@ -639,6 +639,36 @@ def plot_sweep(sweep, path: str | Path) -> Path:
     return png_path
 
 
+def plot_fall(sweep, path: str | Path) -> Path:
+    """A drop-height sweep (:class:`ocp.tools.falls.FallSweep`): the attitude error at touchdown against the
+    height (log scale), the heights that make it filled, the tolerance dashed and the least height that makes
+    it (the time-optimal plan's fall) a vertical line."""
+    png_path = Path(path)
+    fig = Figure(figsize=(7, 4), layout="constrained")
+    ax = fig.add_subplot()
+    heights = np.array([p.height_m for p in sweep.points])
+    errors = np.array([p.attitude_error_deg for p in sweep.points])
+    made = np.array([p.made for p in sweep.points], bool)
+    floor = 1e-6   # a plan that ends on the target: drawn on the axis's floor
+    shown = np.where(np.isfinite(errors), np.maximum(errors, floor), np.nan)
+    ax.plot(heights, shown, color="C0", linewidth=1.0)
+    ax.plot(heights[~made], shown[~made], "o", color="C3", markersize=5, label="misses at touchdown")
+    ax.plot(heights[made], shown[made], "o", color="C2", markersize=5, label="makes it")
+    ax.axhline(sweep.tolerance_deg, color="0.4", linestyle="--", linewidth=1.0,
+               label=f"tolerance {sweep.tolerance_deg:g} deg")
+    if sweep.min_drop_height_m is not None:
+        ax.axvline(sweep.min_drop_height_m, color="k", linewidth=1.0,
+                   label=f"least height {sweep.min_drop_height_m:.4g} m ({sweep.min_deadline_s:.4g} s)")
+    ax.set_yscale("log")
+    ax.set_xlabel("drop height (m)")
+    ax.set_ylabel("attitude error at touchdown (deg)")
+    ax.set_title(f"{sweep.scenario}: drop heights at {sweep.gravity:g} m/s^2", fontsize=10)
+    ax.grid(True, alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.savefig(png_path, dpi=DPI)
+    return png_path
+
+
 def plot_monte_carlo(mc, path: str | Path) -> Path:
     """Box and strip plot of a Monte-Carlo study (:class:`ocp.tools.studies.MonteCarlo`), nominal errors marked."""
     png_path = Path(path)
