@@ -294,6 +294,20 @@ def test_a_deadline_is_met(tmp_path):
     assert Plan.read(out).problem().deadline.seconds == pytest.approx(deadline, rel=1e-15)
 
 
+def test_a_deadline_caps_another_objective(tmp_path):
+    # energy falls as T grows, so the minimum-energy flip runs into the deadline: the plan ends on it
+    # (4.000 s, measured), verified, after the time-optimal plan (3.000 s) showed it can be met
+    path = tmp_path / "energy.toml"
+    path.write_text(FLIP + "objective = \"energy\"\ndeadline = 4.0\n", encoding="utf-8")
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["deadline_s"] == 4.0 and summary["deadline_met"] is True and summary["success"] is True
+    assert 4.0 - 1 / 125 <= summary["duration"] <= 4.0 * (1 + 1e-12)
+    assert summary["params"]["deadline"]["plain"]["duration_s"] == pytest.approx(3.0, rel=0.02)
+    assert summary["problem"]["objective"] == {"energy": 1.0} and summary["problem"]["deadline"]["seconds"] == 4.0
+
+
 def test_an_unreachable_deadline_gives_a_verified_best_effort(tmp_path):
     from pathlib import Path
 
