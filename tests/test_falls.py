@@ -201,6 +201,21 @@ def test_thesis_methods_refuse_a_drifting_robot(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "initial_momentum" in err[0] and "zero-momentum" in err[0]
     assert main(["gait", str(path), "--no-plots", "--out", str(tmp_path / "gait")]) == 2
+    capsys.readouterr()
+    # compare refuses before any method runs (not after the planner's solve)
+    assert main(["compare", str(path), "--out", str(tmp_path / "cmp")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "initial_momentum" in err[0] and "--methods ocp" in err[0]
+    assert not (tmp_path / "cmp" / "ocp").exists()
+    # reorient bound gives neither bound a number: both assume the body turns by its joints alone
+    assert main(["bound", str(path), "--out", str(tmp_path / "bound")]) == 0
+    printed = capsys.readouterr().out
+    assert "T ~" not in printed and "T >=" not in printed and printed.count("no bound for drifting motion") == 2
+    written = json.loads((tmp_path / "bound" / "bound.json").read_text())
+    assert written["gait_estimate"]["applies"] is False and written["certified"]["applies"] is False
+    from ocp.solver.bound import gait_estimate
+    with pytest.raises(InputError, match="no bound for drifting motion"):
+        gait_estimate(parse_scenario(SPIN_SCENARIO))
 
 
 LAND_SCENARIO = """

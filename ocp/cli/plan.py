@@ -212,7 +212,8 @@ def _run_bound(args: argparse.Namespace) -> int:
     import json
 
     from ocp.plan.io import _clean
-    from ocp.solver.bound import certified_bound, check_certified_applies, curvature_grid, gait_estimate, joint_box
+    from ocp.solver.bound import (certified_bound, check_certified_applies, check_gait_estimate_applies, curvature_grid,
+                                  gait_estimate, joint_box)
 
     started = time.perf_counter()
     if args.cells < 4:   # checked before anything runs: the certified bound may not apply and never read it
@@ -238,10 +239,16 @@ def _run_bound(args: argparse.Namespace) -> int:
         out["certified"] = {"applies": True, **certified.summary()}
     estimate = None
     if not args.certified:
-        estimate = gait_estimate(problem, progress=progress)
-        lines.append(f"  gait estimate: T ~ {estimate.seconds:.4g} s (fastest loop found {estimate.rate:.4g} rad/s, cycle "
-                     f"{estimate.detail['period_s']:.4g} s; a local search, so an estimate)")
-        out["gait_estimate"] = estimate.summary()
+        try:
+            check_gait_estimate_applies(problem)
+        except InputError as exc:
+            lines.append(f"  gait estimate: does not apply ({exc.detail})")
+            out["gait_estimate"] = {"applies": False, "reason": exc.detail}
+        else:
+            estimate = gait_estimate(problem, progress=progress)
+            lines.append(f"  gait estimate: T ~ {estimate.seconds:.4g} s (fastest loop found {estimate.rate:.4g} rad/s, "
+                         f"cycle {estimate.detail['period_s']:.4g} s; a local search, so an estimate)")
+            out["gait_estimate"] = estimate.summary()
     out["wall_time_s"] = time.perf_counter() - started
     if args.out is not None:
         args.out.mkdir(parents=True, exist_ok=True)

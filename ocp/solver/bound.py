@@ -73,7 +73,7 @@ from ocp.problem import ReorientationProblem
 from ocp.check.reachability import planar_axis
 
 __all__ = ["Bound", "curvature_function", "curvature_grid", "certified_bound", "gait_estimate", "lower_bound",
-           "check_certified_applies", "joint_box", "plan_bound", "CERTIFIED", "ESTIMATE", "SUMMARY_GAIT_MAX_JOINTS"]
+           "check_certified_applies", "check_gait_estimate_applies", "joint_box", "plan_bound", "CERTIFIED", "ESTIMATE", "SUMMARY_GAIT_MAX_JOINTS"]
 
 Progress = Callable[[str], None]
 CERTIFIED = "certified"
@@ -375,10 +375,27 @@ def _line_integrals(a_u: ca.Function, along: int, lines: np.ndarray, fixed: np.n
     return np.einsum("sqf,q->sf", comp, gw) * (0.5 * (b - a))[:, None]             # (S, F)
 
 
+def check_gait_estimate_applies(problem: ReorientationProblem) -> None:
+    """Raise :class:`InputError` saying why the gait estimate is no bound for ``problem``: a drifting robot
+    (a drift turns the body by more than its joints' loops), a motion that ends in another shape (no closed
+    loop) or one that ends moving (a gait cycle is rest to rest)."""
+    if problem.drifts:
+        raise InputError("no bound for drifting motion: the gait estimate assumes zero angular momentum (the body "
+                         "turns only by its joints), and initial_momentum adds a drift", field="initial_momentum")
+    if not problem.returns:
+        raise InputError("no bound: the gait estimate is for joint paths that close (the motion ends in joint_end, "
+                         "not in its start shape)", field="joint_end")
+    if not problem.end_at_rest:
+        raise InputError("no bound: the gait estimate is for motions that end at rest, as a repeated gait cycle "
+                         "does (end_at_rest = false)", field="end_at_rest")
+
+
 def gait_estimate(problem: ReorientationProblem, gait=None, progress: Progress | None = None) -> Bound:
-    """The gait estimate ``angle / r*`` (module docstring), from ``gait`` or the (cached) unconstrained search."""
+    """The gait estimate ``angle / r*`` (module docstring), from ``gait`` or the (cached) unconstrained search;
+    :class:`InputError` where it is no bound (:func:`check_gait_estimate_applies`)."""
     from ocp.warmstart.gait import cached_gait
 
+    check_gait_estimate_applies(problem)
     if gait is None or gait.axis_constrained:
         gait = cached_gait(problem, constrain_axis=False, progress=progress)
     angle = problem.turn_angle

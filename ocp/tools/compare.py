@@ -86,6 +86,9 @@ def compare(problem: ReorientationProblem, out: Path, methods: Sequence[str] | N
     every method's motion side by side, self-contained)."""
     say = progress or (lambda line: None)
     methods = registry.method_names() if methods is None else list(methods)
+    for method in methods:   # refused before any method runs: the thesis's methods plan no falls
+        if method != "ocp":
+            problem.check_zero_momentum_rest_to_rest(f"the {method} method", "compare --methods ocp, or reorient solve")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results: dict[str, Result] = {}
