@@ -33,10 +33,13 @@ __all__ = ["solve_by_deadline", "best_effort_problem", "deadline_report", "BEST_
 
 Progress = Callable[[str], None]
 
-BEST_EFFORT_WEIGHT = 100.0
-"""Weight of ``sin^2(error / 2)`` in the best effort's objective. Against the regulariser (1e-6 times
-the integral of the squared accelerations, 0.03 on planar3's 3 s flip) it leaves the error within
-1e-4 rad of its minimum (the regulariser's pull, 0.03 / (100 x error / 2))."""
+BEST_EFFORT_WEIGHT = 1e4
+"""Weight of ``sin^2(error / 2)`` in the best effort's objective, next to the regulariser (1e-6 times
+the integral of the squared accelerations: 0.03 to 0.06 on planar3's flips near 3 s). The regulariser
+trades attitude for smoothness where the attitude term is flat, near a small error: measured on
+planar3's flip 8 ms short of its 3.000 s minimum (a 44 m drop, 2.992 s), weight 100 ended 0.54 deg
+from the target, 1e4 0.052 deg (0.044 of it the replay's distance from the plan); 2.5 s short of
+nothing changes (41.18 deg either way)."""
 
 
 def best_effort_problem(problem: ReorientationProblem, rate_hz: float) -> ReorientationProblem:

@@ -273,7 +273,7 @@ def write_fall(sweep: FallSweep, out: str | Path, command: str | None = None) ->
     for p in sweep.points:
         duration = "" if p.duration_s is None else f"{p.duration_s:.4f}"
         plan = "failed" if p.duration_s is None else "best effort" if p.best_effort else "in time"
-        lines.append(f"| {p.height_m:g} | {p.deadline_s:.4f} | {duration} | {p.attitude_error_deg:.4g} | "
+        lines.append(f"| {p.height_m:g} | {p.deadline_s:.4f} | {duration} | {p.attitude_error_deg:#.4g} | "
                      f"{'yes' if p.made else 'no'} | {plan} |")
     md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     plot_fall(sweep, png_path)
