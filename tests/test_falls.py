@@ -391,11 +391,12 @@ def test_fall_sweeps_the_drop_height(tmp_path):
     assert [float(r["height_m"]) for r in rows] == [44.0, 45.0]
     low, high = rows
     # 44 m falls for 2.9951 s, 5 ms short of the 3.000 s flip: the best effort at 2.992 s (whole 125 Hz
-    # samples) misses by a twentieth of a degree (measured 0.052 deg); 45 m is made by the time-optimal plan
+    # samples, kept exactly by the controller-exact mesh: 187 intervals of 2) misses by a fiftieth of a degree
+    # (measured 0.022 deg); 45 m is made by the time-optimal plan
     assert float(low["deadline_s"]) == pytest.approx(math.sqrt(88 / 9.81), rel=1e-9)
     assert low["best_effort"] == "True" and low["made"] == "False"
     assert float(low["duration_s"]) == pytest.approx(2.992, abs=1e-9)
-    assert 0.01 < float(low["attitude_error_deg"]) < 0.5
+    assert 0.01 < float(low["attitude_error_deg"]) < 0.035   # 0.052 when the mesh took 375 samples in 75 intervals
     assert high["made"] == "True" and high["best_effort"] == "False" and high["iterations"] == "0"
     assert float(high["attitude_error_deg"]) <= 0.01 and float(high["duration_s"]) == pytest.approx(3.0, rel=0.02)
     text = (out / "fall.md").read_text(encoding="utf-8")

@@ -91,6 +91,10 @@ def test_aligned_mesh_picks_whole_samples():
     samples, per = aligned_mesh(1.0, 125.0, 40)
     assert samples % per == 0 and 125 <= samples < 125 + per and samples / per >= 40
     assert aligned_mesh(1.0, 125.0, 40, longest=1) == (125, 1)
+    # a fixed duration of whole samples keeps them: 374 = 2 x 11 x 17 samples in 187 intervals (not 375 in 75)
+    assert aligned_mesh(2.992, 125.0, 40) == (375, 5)
+    assert aligned_mesh(2.992, 125.0, 40, exact=True) == (374, 2)
+    assert aligned_mesh(3.4, 125.0, 80, exact=True) == aligned_mesh(3.4, 125.0, 80) == (425, 5)
 
 
 def test_linear_export_replays_to_the_collocation_attitude(flip_plans):

@@ -38,8 +38,7 @@ BEST_EFFORT_WEIGHT = 1e4
 the integral of the squared accelerations: 0.03 to 0.06 on planar3's flips near 3 s). The regulariser
 trades attitude for smoothness where the attitude term is flat, near a small error: measured on
 planar3's flip 8 ms short of its 3.000 s minimum (a 44 m drop, 2.992 s), weight 100 ended 0.54 deg
-from the target, 1e4 0.052 deg (0.044 of it the replay's distance from the plan); 2.5 s short of
-nothing changes (41.18 deg either way)."""
+from the target, 1e4 0.022 deg; at 2.496 s nothing changes (41.18 deg either way)."""
 
 
 def best_effort_problem(problem: ReorientationProblem, rate_hz: float) -> ReorientationProblem:

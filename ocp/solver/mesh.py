@@ -77,11 +77,16 @@ whole samples only, does not converge: the aligned mesh's own minimum time may b
 
 
 def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int | None = None,
-                 most: int | None = None) -> tuple[int, int]:
+                 most: int | None = None, exact: bool = False) -> tuple[int, int]:
     """``(samples, per)``: the fewest whole samples covering ``duration`` that split into intervals of
     ``per`` samples, each no longer than the solved mesh's (``duration / n_intervals``) nor ``longest``
     samples, with at most :data:`ALIGN_MAX_GROWTH` times ``n_intervals`` intervals; and at most ``most``
     samples (a deadline) when given, counting down from there when none above ``duration`` fits.
+
+    ``exact``: ``duration`` is a fixed whole number of samples, which the mesh must keep (another count
+    would put the mesh points off the controller's samples: a fixed 2.992 s of 374 samples became 375,
+    intervals of 39.9 ms for 5 samples of 8 ms, and the linear replay ended 0.044 deg off the plan).
+    ``per`` is then its largest divisor within the length bound, however many intervals that makes.
 
     The samples count up from ``ceil(duration * rate_hz)``; for each, ``per`` is its largest divisor
     within the length bound. Measured: planar3-flip (2.9988 s, 80 intervals, 125 Hz) gets 375 samples
@@ -90,6 +95,8 @@ def aligned_mesh(duration: float, rate_hz: float, n_intervals: int, longest: int
     """
     need = max(1, math.ceil(duration * rate_hz - 1e-9))
     per_max = max(1, min(need // n_intervals, longest or need))
+    if exact:
+        return need, next(p for p in range(per_max, 0, -1) if need % p == 0)
     cap = max(n_intervals, int(ALIGN_MAX_GROWTH * n_intervals))
     if most is not None:
         need = min(need, most)

@@ -401,9 +401,11 @@ class Session:
         # a deadline caps the free duration: the rounded duration stays within it
         most = None if problem.is_fixed_duration or problem.deadline is None else \
             math.floor(problem.duration_bounds[1] * rate + 1e-9)
+        # a fixed duration of whole samples keeps exactly those samples (a best effort's, at its deadline)
+        exact = problem.is_fixed_duration and abs(problem.duration * rate - round(problem.duration * rate)) <= 1e-9
         for margin in margins:
             samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None,
-                                        most)
+                                        most, exact)
             job = self.aligned_job(sol, samples, per)
             aligned = self.solve_mesh(job)
             if aligned.success:
