@@ -323,6 +323,24 @@ def test_a_deadline_caps_another_objective(tmp_path):
     assert summary["problem"]["objective"] == {"energy": 1.0} and summary["problem"]["deadline"]["seconds"] == 4.0
 
 
+def test_a_drifting_plan_that_ends_early_reports_its_attitude_at_touchdown(tmp_path):
+    # planar3-spin flips in 2.176 s; with 2.5 s to touchdown it turns on at about its final rate, 0.2885 rad/s
+    # about z, for 0.324 s: ~5.4 deg past the target, which the summary reports next to the plan's 0 deg
+    path = tmp_path / "spin-drop.toml"
+    path.write_text(SPIN_SCENARIO + "deadline = 2.5\n", encoding="utf-8")
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["deadline_met"] is True and summary["attitude_error_deg"] <= 0.01
+    span = 2.5 - summary["duration"]
+    expected = math.degrees(np.linalg.norm(summary["final_body_rate_rad_s"]) * span)
+    assert summary["touchdown_attitude_error_deg"] == pytest.approx(expected, rel=0.02)
+    assert 4.0 < summary["touchdown_attitude_error_deg"] < 7.0
+    from ocp.plan.plan import Plan
+    problem = Plan.read(out).problem()
+    assert problem.deadline.seconds == 2.5 and problem.drifts
+
+
 def test_an_unreachable_deadline_gives_a_verified_best_effort(tmp_path):
     from pathlib import Path
 

@@ -360,6 +360,9 @@ def _fall_lines(summary: dict) -> list[str]:
         else:
             lines.append(f"  deadline: {summary['deadline_s']:.4g} s{drop}, missed: best effort "
                          f"{summary['attitude_error_deg']:.3g} deg off at {summary['duration']:.4g} s")
+        if summary.get("touchdown_attitude_error_deg") is not None:
+            lines.append(f"  at the deadline, the body having turned on with the joints held: "
+                         f"{summary['touchdown_attitude_error_deg']:.4g} deg from the target")
     return lines
 
 

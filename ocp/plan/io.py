@@ -22,7 +22,9 @@ world frame); ``joint_end`` (rad, or null: the start shape) and ``end_at_rest``;
 or ``seconds``, ``drop_height`` (m or null), ``gravity``, ``vertical_velocity``). At the top level, ``initial_momentum`` again (what was asked) and
 ``final_body_rate_rad_s`` (the base's world angular velocity at the end, rad/s: non-zero when the
 robot has angular momentum, it keeps turning after the motion), and with a deadline ``deadline_s``,
-``deadline_met`` and, when it was missed, ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m``.
+``deadline_met`` and, when it was missed, ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m``;
+for a drifting robot ``touchdown_attitude_error_deg`` (deg, the error at the deadline: the body turns on
+after a motion that ends before it).
 :meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
 with the fallbacks described there.
 
@@ -252,6 +254,8 @@ def _fall_block(result: Result) -> dict[str, Any]:
         if problem.deadline.drop_height is not None:
             out["drop_height_m"] = problem.deadline.drop_height
     report = result.params.get("deadline")
+    if isinstance(report, dict) and report.get("touchdown_attitude_error_deg") is not None:
+        out["touchdown_attitude_error_deg"] = report["touchdown_attitude_error_deg"]
     if isinstance(report, dict) and report.get("met") is False:
         out.update(deadline_met=False, best_effort=True, min_deadline_s=report.get("min_deadline_s"),
                    min_drop_height_m=report.get("min_drop_height_m"))

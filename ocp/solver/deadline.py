@@ -16,7 +16,10 @@ duration, :func:`solve_by_deadline` first solves the problem time-optimally with
   that long a fall (``min_drop_height_m``).
 
 ``params["deadline"]`` holds what happened (:func:`deadline_report`); the summary lifts its numbers
-to the top level (:func:`ocp.plan.io.summary_dict`). A fixed duration within the deadline (the
+to the top level (:func:`ocp.plan.io.summary_dict`). A drifting robot (``initial_momentum``) whose
+plan ends before the deadline keeps turning until touchdown: the report adds the attitude error at
+the deadline, the verification's replay carried on with the joints held in their end shape
+(:func:`touchdown_error_deg`). A fixed duration within the deadline (the
 problem checks it) is solved as it is.
 """
 
@@ -29,7 +32,7 @@ from typing import Any, Callable
 from ocp.plan.result import Result
 from ocp.problem import ReorientationProblem
 
-__all__ = ["solve_by_deadline", "best_effort_problem", "deadline_report", "BEST_EFFORT_WEIGHT"]
+__all__ = ["solve_by_deadline", "best_effort_problem", "deadline_report", "touchdown_error_deg", "BEST_EFFORT_WEIGHT"]
 
 Progress = Callable[[str], None]
 
@@ -47,6 +50,26 @@ def best_effort_problem(problem: ReorientationProblem, rate_hz: float) -> Reorie
     samples = max(1, math.floor(problem.deadline.seconds * rate_hz + 1e-9))
     return problem.replace(duration=samples / rate_hz,
                            objective={"attitude": BEST_EFFORT_WEIGHT, "acceleration": 1e-6})
+
+
+def touchdown_error_deg(problem: ReorientationProblem, result: Result, touchdown: float) -> float:
+    """The attitude error (deg) at ``touchdown`` (s) of ``result`` (verified): its replay's final attitude,
+    carried on to ``touchdown`` with the joints held in their end shape. At zero momentum, or for a plan that
+    ends at ``touchdown``, the verification's own error."""
+    import numpy as np
+
+    from ocp.check.simulate import JointMotion, simulate
+    from ocp.model.rotations import attitude_error_deg
+
+    ver = result.verification
+    span = touchdown - result.duration
+    if not problem.drifts or span <= 0:
+        return float(ver.attitude_error_deg)
+    theta = np.asarray(result.theta[-1], float)
+    t = np.array([0.0, span])
+    still = JointMotion.from_samples(t, np.tile(theta, (2, 1)), np.zeros((2, theta.size)))
+    sim = simulate(problem.robot, still, ver.final_quaternion, t_eval=t, momentum=problem.initial_momentum)
+    return float(attitude_error_deg(sim.final_quaternion, problem.target_quaternion))
 
 
 def deadline_report(problem: ReorientationProblem, met: bool, min_duration: float | None,
@@ -72,7 +95,16 @@ def solve_by_deadline(problem: ReorientationProblem, run: Callable[[Reorientatio
     ``run(problem) -> Result`` solves one problem (the planner's pipeline and its bound); the result
     carries ``params["deadline"]``.
     """
-    say = progress or (lambda line: None)
+    result = _by_deadline(problem, run, rate_hz, progress or (lambda line: None))
+    if problem.drifts and result.verification is not None:
+        result.params["deadline"]["touchdown_attitude_error_deg"] = touchdown_error_deg(
+            problem, result, problem.deadline.seconds)
+    return result
+
+
+def _by_deadline(problem: ReorientationProblem, run: Callable[[ReorientationProblem], Result], rate_hz: float,
+                 say: Progress) -> Result:
+    """The steps of :func:`solve_by_deadline`, without the touchdown attitude."""
     deadline = problem.deadline.seconds
     if problem.is_fixed_duration:
         result = run(problem)

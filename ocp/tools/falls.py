@@ -35,6 +35,7 @@ from ocp.errors import InputError, ReorientError
 from ocp.plan.result import Result
 from ocp.problem import Deadline, ReorientationProblem
 from ocp.problem.deadline import GRAVITY
+from ocp.solver.deadline import touchdown_error_deg
 from ocp.solver.settings import SolverSettings
 
 __all__ = ["FallPoint", "FallSweep", "fall_sweep", "height_grid", "write_fall"]
@@ -214,27 +215,10 @@ def _point(problem: ReorientationProblem, deadline: Deadline, result: Result, be
     ver = result.verification
     if ver is None:
         raise ReorientError(f"the plan for a drop of {deadline.drop_height:g} m has no verification")
-    error = ver.attitude_error_deg
-    if problem.drifts and result.duration < deadline.seconds:
-        error = _drifted_error(problem, result, deadline.seconds)
+    error = touchdown_error_deg(problem, result, deadline.seconds)
     made = bool(result.success and not best_effort and error <= ver.tolerance_deg)
     return FallPoint(deadline.drop_height, deadline.seconds, result.duration, float(error), made, best_effort,
                      iterations, result.message)
-
-
-def _drifted_error(problem: ReorientationProblem, result: Result, touchdown: float) -> float:
-    """The attitude error (deg) at ``touchdown`` (s) of a drifting robot whose joints hold their end shape
-    after the plan: its replay's final attitude carried on by the rigid tumble (:func:`simulate`)."""
-    from ocp.check.simulate import JointMotion, simulate
-    from ocp.model.rotations import attitude_error_deg
-
-    theta = np.asarray(result.theta[-1], float)
-    span = touchdown - result.duration
-    t = np.array([0.0, span])
-    still = JointMotion.from_samples(t, np.tile(theta, (2, 1)), np.zeros((2, theta.size)))
-    sim = simulate(problem.robot, still, result.verification.final_quaternion, t_eval=t,
-                   momentum=problem.initial_momentum)
-    return float(attitude_error_deg(sim.final_quaternion, problem.target_quaternion))
 
 
 def _fmt(value: float | None) -> str:
