@@ -17,7 +17,14 @@ own: the attitude its samples start from, the one they aim at); ``joint_start`` 
 number when fixed, else ``[lo, hi]``); ``objective`` (weights by term); ``control``;
 ``jerk_limit`` (rad/s^3 per joint, or null); ``wrap`` (a bool per joint); ``collision_margin``
 (m); ``pointing`` (``body`` and ``target``, one 3-vector per link, or null); ``initial_joints``
-and ``initial_rates`` (null for a motion from rest in ``joint_start``).
+and ``initial_rates`` (null for a motion from rest in ``joint_start``); ``initial_momentum`` (N m s,
+world frame); ``joint_end`` (rad, or null: the start shape) and ``end_at_rest``; ``deadline`` (null,
+or ``seconds``, ``drop_height`` (m or null), ``gravity``, ``vertical_velocity``). At the top level, ``initial_momentum`` again (what was asked) and
+``final_body_rate_rad_s`` (the base's world angular velocity at the end, rad/s: non-zero when the
+robot has angular momentum, it keeps turning after the motion), and with a deadline ``deadline_s``,
+``deadline_met`` and, when it was missed, ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m``;
+for a drifting robot ``touchdown_attitude_error_deg`` (deg, the error at the deadline: the body turns on
+after a motion that ends before it).
 :meth:`ocp.plan.plan.Plan.problem` reads it back; summaries written before it (no block) are read
 with the fallbacks described there.
 
@@ -60,7 +67,8 @@ def result_torque(result: Result) -> np.ndarray:
     """``result.torque``, or the inverse dynamics of its samples when the method left it unset (N, j)."""
     if result.torque is not None:
         return np.asarray(result.torque, float)
-    return joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta)
+    return joint_torques(result.robot, result.theta, result.dtheta, result.ddtheta, result.quaternion,
+                         result.initial_momentum)
 
 
 def write_trajectory(path: Path, result: Result) -> None:
@@ -176,11 +184,15 @@ def problem_dict(problem, initial_quaternion=None, target_quaternion=None, limit
             "initial_quaternion": problem.initial_quaternion if initial_quaternion is None else initial_quaternion,
             "target_quaternion": problem.target_quaternion if target_quaternion is None else target_quaternion,
             "joint_start": problem.joint_start, "limits": (problem.limits if limits is None else limits).to_dict(),
-            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration_bounds),
+            # the asked bounds, not duration_bounds (capped by a deadline that the block carries too)
+            "duration": problem.duration if problem.is_fixed_duration else list(problem.duration),
             "objective": dict(problem.objective), "control": problem.control, "jerk_limit": problem.jerk_limit,
             "wrap": problem.wrap, "collision_margin": problem.collision_margin,
             "pointing": None if problem.pointing is None else problem.pointing.to_dict(),
-            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates}
+            "initial_joints": problem.initial_joints, "initial_rates": problem.initial_rates,
+            "initial_momentum": problem.initial_momentum, "joint_end": problem.joint_end,
+            "end_at_rest": problem.end_at_rest,
+            "deadline": None if problem.deadline is None else problem.deadline.to_dict()}
 
 
 def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -218,12 +230,38 @@ def summary_dict(result: Result, extra: dict[str, Any] | None = None) -> dict[st
     block = problem_block(result)
     if block is not None:
         out["problem"] = block
+    out.update(_fall_block(result))
     bound = result.params.get("bound")
     if bound is not None:  # the planner's lower bound on the duration (ocp/solver/bound.py), at the top level
         out.update({key: bound.get(key) for key in ("lower_bound_s", "lower_bound_kind", "optimality_gap",
                                                      "lower_bound_note")})
     out.update(extra or {})
     return _clean(out)
+
+
+def _fall_block(result: Result) -> dict[str, Any]:
+    """What a falling robot asked and got, for the summary's top level: ``initial_momentum`` (N m s,
+    world frame, always) and ``final_body_rate_rad_s`` (the base's world rate at the end, from the
+    verification's replay: with angular momentum the body keeps turning); with a deadline,
+    ``deadline_s`` (and ``drop_height_m`` when it is a fall), ``deadline_met``, and when it was missed
+    ``best_effort``, ``min_deadline_s`` and ``min_drop_height_m`` (:mod:`ocp.solver.deadline`)."""
+    ver = result.verification
+    out = {"initial_momentum": result.initial_momentum,
+           "final_body_rate_rad_s": None if ver is None else ver.extra.get("final_body_rate_rad_s")}
+    problem = result.problem
+    if problem is not None and problem.deadline is not None:
+        out["deadline_s"] = problem.deadline.seconds
+        if problem.deadline.drop_height is not None:
+            out["drop_height_m"] = problem.deadline.drop_height
+    report = result.params.get("deadline")
+    if isinstance(report, dict) and report.get("touchdown_attitude_error_deg") is not None:
+        out["touchdown_attitude_error_deg"] = report["touchdown_attitude_error_deg"]
+    if isinstance(report, dict) and report.get("met") is False:
+        out.update(deadline_met=False, best_effort=True, min_deadline_s=report.get("min_deadline_s"),
+                   min_drop_height_m=report.get("min_drop_height_m"))
+    elif isinstance(report, dict):
+        out["deadline_met"] = True
+    return out
 
 
 def write_summary(path: Path, result: Result, extra: dict[str, Any] | None = None) -> dict[str, Any]:
@@ -347,7 +385,8 @@ def write_refusal(out_dir: str | Path, problem, error: Exception, extra: dict[st
                    "scenario": problem.name, "success": False, "converged": False, "status": "refused",
                    "message": str(error), "field": getattr(error, "field", None), "duration": None,
                    "initial_quaternion": problem.initial_quaternion, "target_quaternion": problem.target_quaternion,
-                   "limits": problem.limits.to_dict(), "problem": problem_dict(problem), "robot_file": copy,
+                   "limits": problem.limits.to_dict(), "initial_momentum": problem.initial_momentum,
+                   "problem": problem_dict(problem), "robot_file": copy,
                    "robot_source": problem.robot.source,
                    **(extra or {})})
     (out / "summary.json").write_text(json.dumps(data, indent=2) + "\n", encoding="utf-8")

@@ -1,8 +1,9 @@
 """The reorientation problem, declared once and handed to a transcription.
 
 A :class:`ReorientationProblem` says *what* is wanted: turn link 1 from one attitude to another
-with zero angular momentum, starting and ending at rest in the same joint shape (or starting from
-a given joint state, as a re-plan from a measured state does), within joint
+with zero angular momentum (or a given one, conserved: a robot that falls or jumps), starting
+and ending at rest in the same joint shape (or starting from a given joint state, as a re-plan
+from a measured state does; or ending in a landing shape, at rest or moving), within joint
 position, speed and acceleration (and optionally jerk) limits, minimising a weighted sum of
 objective terms. It knows nothing of file formats (see :mod:`ocp.problem.scenario`) or of the
 discretisation (see :mod:`ocp.transcription`).
@@ -19,12 +20,13 @@ import numpy as np
 from ocp.errors import InputError
 from ocp.model.collision import DEFAULT_MARGIN
 from ocp.model.robot import Robot
+from ocp.problem.deadline import Deadline
 from ocp.problem.limits import Limits
 from ocp.problem.limits import Pointing
 
 __all__ = ["ReorientationProblem", "OBJECTIVE_TERMS", "ControlOrder", "BIG_ROBOT_JOINTS"]
 
-OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk")
+OBJECTIVE_TERMS = ("time", "energy", "acceleration", "jerk", "attitude")
 ControlOrder = Literal["acceleration", "jerk"]
 
 BIG_ROBOT_JOINTS = 6
@@ -46,7 +48,8 @@ class ReorientationProblem:
     initial_quaternion, target_quaternion : ndarray, shape (4,)
         Attitudes of link 1, unit, scalar first.
     joint_start : ndarray, shape (j,)
-        Start shape (rad); the final shape equals it (modulo 2 pi on ``wrap`` joints).
+        Start shape (rad); the final shape equals it (modulo 2 pi on ``wrap`` joints) unless
+        ``joint_end`` says otherwise.
     limits : Limits
         Position, speed, acceleration and torque limits (``inf`` where free).
     duration : float or (float, float)
@@ -54,7 +57,9 @@ class ReorientationProblem:
     objective : mapping of str to float
         Weights of the terms ``time`` (T), ``energy`` (integral of |dtheta|^2),
         ``acceleration`` (integral of |ddtheta|^2), ``jerk`` (integral of |dddtheta|^2,
-        jerk control only).
+        jerk control only) and ``attitude`` (the final attitude error, ``|vec(conj(q_target) q(T))|^2
+        = sin^2(error / 2)``, fixed duration only: the target becomes a wish, not a constraint; the
+        best effort of a plan that cannot meet its deadline).
     control : {"acceleration", "jerk"}
         What the optimiser chooses piecewise constant: joint accelerations, or jerks (smoother
         motor commands; accelerations become states, zero at both ends).
@@ -72,6 +77,22 @@ class ReorientationProblem:
     collision_margin : float
         Smallest distance (m) kept between checked capsules (robots with capsules only), in the
         NLP and in verification; 0 allows touching.
+    initial_momentum : ndarray, shape (3,)
+        Angular momentum ``L`` about the system's CM (N m s), world frame (the frame of the
+        attitudes), conserved along the motion: the joints start at rest (unless
+        ``initial_rates``) and the base's initial rate follows, ``A w1 = B dtheta + R1^T L``.
+        Default zero.
+    joint_end : ndarray, shape (j,), or None
+        The shape at the end (rad), a landing shape (modulo 2 pi on ``wrap`` joints); None:
+        ``joint_start`` (:attr:`end_joints`).
+    end_at_rest : bool
+        Whether the joints end at rest (default); False lets them arrive moving, within their
+        speed limits, as a landing leg might.
+    deadline : Deadline or None
+        The motion ends by ``deadline.seconds`` (a touchdown; :mod:`ocp.problem.deadline`): the
+        free duration's upper bound becomes at most that (:attr:`duration_bounds`), a fixed one
+        must be within it. :func:`ocp.solver.solve.solve` answers a deadline no motion can meet with
+        a best-effort plan.
     """
 
     robot: Robot
@@ -89,6 +110,10 @@ class ReorientationProblem:
     initial_joints: np.ndarray | None = None
     initial_rates: np.ndarray | None = None
     collision_margin: float = DEFAULT_MARGIN
+    initial_momentum: np.ndarray | None = None
+    joint_end: np.ndarray | None = None
+    end_at_rest: bool = True
+    deadline: Deadline | None = None
 
     def __post_init__(self) -> None:
         """Each field group checked and normalised in turn (the order decides which error a request
@@ -109,6 +134,46 @@ class ReorientationProblem:
             if getattr(self, name) is not None:
                 set_(self, name, _checked_initial_state(getattr(self, name), name, bound, self.limits, j))
         set_(self, "collision_margin", _checked_margin(self.collision_margin))
+        set_(self, "initial_momentum", _checked_momentum(self.initial_momentum))
+        if self.joint_end is not None:
+            set_(self, "joint_end", _checked_end_shape(self.joint_end, self.limits, j))
+        if not isinstance(self.end_at_rest, (bool, np.bool_)):
+            raise InputError(f"must be true or false (got {self.end_at_rest!r})", field="end_at_rest")
+        set_(self, "end_at_rest", bool(self.end_at_rest))
+        _check_deadline(self.deadline, self.duration)
+
+    @property
+    def end_joints(self) -> np.ndarray:
+        """Joint angles (j,) at the end: ``joint_end``, else ``joint_start``."""
+        return self.joint_start if self.joint_end is None else self.joint_end
+
+    @property
+    def returns(self) -> bool:
+        """Whether the motion ends in its start shape (a closed joint path; 2 pi turns of ``wrap``
+        joints aside)."""
+        return self.joint_end is None or bool(np.array_equal(self.joint_end, self.joint_start))
+
+    @property
+    def drifts(self) -> bool:
+        """Whether the robot has angular momentum (the base keeps turning with the joints still)."""
+        return bool(np.any(self.initial_momentum != 0.0))
+
+    def fall_fields(self) -> tuple[str, ...]:
+        """The fields of a falling robot's request this problem sets away from a zero-momentum
+        reorientation back to rest in its start shape: ``initial_momentum`` (non-zero), ``joint_end``
+        (other than ``joint_start``), ``end_at_rest`` (false), ``deadline``."""
+        return tuple(name for name, departs in (("initial_momentum", self.drifts), ("joint_end", not self.returns),
+                                                ("end_at_rest", not self.end_at_rest),
+                                                ("deadline", self.deadline is not None)) if departs)
+
+    def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve") -> None:
+        """Raise :class:`InputError` naming the first of :meth:`fall_fields` for a method or tool (``what``,
+        e.g. ``"the sinusoid method"``) that only handles zero-momentum motions back to rest in the start
+        shape, with what to do ``instead``."""
+        departures = self.fall_fields()
+        if departures:
+            raise InputError(f"{what} is for zero-momentum motions back to rest in the start shape, with no deadline; "
+                             f"this problem sets {', '.join(departures)} ({instead})", field=departures[0])
 
     @property
     def start_joints(self) -> np.ndarray:
@@ -130,7 +195,13 @@ class ReorientationProblem:
 
     @property
     def duration_bounds(self) -> tuple[float, float]:
-        return (self.duration, self.duration) if isinstance(self.duration, float) else self.duration
+        """``(lo, hi)`` of the duration (s): the fixed one twice, else the free one's bounds, ``hi`` at
+        most the deadline."""
+        if isinstance(self.duration, float):
+            return (self.duration, self.duration)
+        if self.deadline is None:
+            return self.duration
+        return (self.duration[0], min(self.duration[1], self.deadline.seconds))
 
     @property
     def turn_angle(self) -> float:
@@ -212,6 +283,9 @@ def _checked_objective(objective: Mapping[str, float], control: str, fixed_durat
     if fixed_duration and weights.get("time", 0.0) > 0 and len(weights) == 1:
         raise InputError("objective \"time\" needs a free duration: give duration = [lo, hi]",
                          field="objective")
+    if weights.get("attitude", 0.0) > 0 and not fixed_duration:
+        raise InputError("the attitude term is the error at a given time: it needs a fixed duration (duration = S)",
+                         field="objective")
     return weights
 
 
@@ -257,6 +331,45 @@ def _checked_initial_state(value, name: str, bound: np.ndarray | None, lim: Limi
         raise InputError(f"joint {k} starts at {value[k - 1]:.6g}, {what}; clip the measured state into "
                          "the limits", field=name)
     return value
+
+
+def _checked_momentum(momentum) -> np.ndarray:
+    """The angular momentum as 3 finite numbers (3,) (N m s, world frame; default zero)."""
+    if momentum is None:
+        return np.zeros(3)
+    value = np.asarray(momentum, float).ravel()
+    if value.shape != (3,) or not np.all(np.isfinite(value)):
+        raise InputError(f"must be 3 finite numbers [Lx, Ly, Lz] in N m s (got {value.tolist()})",
+                         field="initial_momentum")
+    return value + 0.0   # no -0.0
+
+
+def _check_deadline(deadline, duration) -> None:
+    """A deadline (a :class:`Deadline`) the duration can meet: a fixed duration within it, free bounds
+    whose lower one is before it."""
+    if deadline is None:
+        return
+    if not isinstance(deadline, Deadline):
+        raise InputError(f"must be a Deadline (got {type(deadline).__name__})", field="deadline")
+    if isinstance(duration, float) and duration > deadline.seconds * (1 + 1e-12):
+        raise InputError(f"a fixed duration of {duration:g} s ends after the deadline ({deadline.seconds:.6g} s)",
+                         field="duration")
+    if not isinstance(duration, float) and duration[0] >= deadline.seconds:
+        raise InputError(f"the duration's lower bound {duration[0]:g} s is not before the deadline "
+                         f"({deadline.seconds:.6g} s); lower it (duration = [lo, hi])", field="duration")
+
+
+def _checked_end_shape(joint_end, lim: Limits, j: int) -> np.ndarray:
+    """The end shape as ``j`` finite angles (j,) within the position limits."""
+    end = np.asarray(joint_end, float).ravel()
+    if end.shape != (j,) or not np.all(np.isfinite(end)):
+        raise InputError(f"needs {j} finite angles (rad), one per joint (got {end.tolist()})", field="joint_end")
+    outside = (end < lim.position[:, 0]) | (end > lim.position[:, 1])
+    if np.any(outside):
+        k = int(np.argmax(outside)) + 1
+        raise InputError(f"joint {k} ends at {end[k - 1]:.4g} rad, outside its limits {lim.position[k - 1].tolist()}; "
+                         "move joint_end or widen the limits", field="joint_end")
+    return end
 
 
 def _checked_margin(margin) -> float:

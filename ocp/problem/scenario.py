@@ -8,7 +8,7 @@ Format (every key but ``robot`` and one target attitude is optional)::
     initial_attitude = [0, 0, 0]    # Euler XYZ in degrees, Q1 = Rx(phi) Ry(rho) Rz(psi);
                                     # or initial_quaternion = [w, x, y, z] (default identity)
     target_attitude = [0, 0, 180]   # or target_quaternion = [w, x, y, z]: exactly one
-    joint_start = [0, 0]            # rad; the final shape equals it (default zeros); or a table
+    joint_start = [0, 0]            # rad; the final shape too, unless joint_end (default zeros); or a table
                                     # by joint name, {FL_KFE = -1.6, ...} (joints not named: 0)
     locked = {left_knee_Z = 0.3}    # joints held at an angle (rad): their links merge
     joint_limits = "robot"          # "robot" | "none" | [[lo, hi], ...] in rad, one per joint
@@ -21,6 +21,15 @@ Format (every key but ``robot`` and one target attitude is optional)::
     jerk_limit = 5000.0             # a number or one per joint, rad/s^3 (control = "jerk")
     wrap = false                    # a bool or one per joint: continuous joints may end 2 pi off
     collision_margin = 0.005        # m kept between checked capsules (robots with capsules), >= 0
+    initial_momentum = [0, 0, 0]    # angular momentum about the CM, N m s, world frame (the frame of
+                                    # initial_attitude), conserved; the joints start at rest
+    joint_end = [0.5, -0.5]         # rad: the shape at the end (default joint_start); or a table by
+                                    # joint name (joints not named end as they start)
+    end_at_rest = true              # false: the joints may arrive moving, within their speed limits
+    deadline = 0.8                  # s: the motion ends by then (a touchdown); or instead
+    drop_height = 3.0               # m: the deadline is the fall time sqrt(2 H / g), with
+    gravity = 9.81                  # m/s^2 (> 0), and from
+    initial_vertical_velocity = 0.0 # m/s, up positive: (v0 + sqrt(v0^2 + 2 g H)) / g
 
     [pointing]                      # the thesis's eta vectors (eq. 2.4), one 3-vector per link
     body = [[0, 1, 0], [0, 1, 0], [0, 1, 0]]       # s_ir, each in its link's frame
@@ -29,8 +38,9 @@ Format (every key but ``robot`` and one target attitude is optional)::
 ``joint_limits = "none"`` drops the position limits only; speed and acceleration limits still
 come from the robot unless overridden (``inf`` is accepted and means no limit). Without a
 ``[pointing]`` table every link's body vector is ``[0, 1, 0]`` and its target is where that
-vector would point if the robot, in its start shape, were turned rigidly from the initial to
-the target attitude: ``s_i0 = R_target R_i(joint_start) s_ir``.
+vector would point if the robot, in its end shape, were turned rigidly from the initial to
+the target attitude: ``s_i0 = R_target R_i(joint_end) s_ir`` (``joint_end`` defaults to
+``joint_start``).
 
 Array indices in field names count from 0, as in TOML (``joint_limits[1]`` is joint 2's
 pair); messages also name the joint or link by its number (from 1).
@@ -53,6 +63,7 @@ import numpy as np
 from ocp.errors import InputError, RobotFileError
 from ocp.model.collision import DEFAULT_MARGIN
 from ocp.problem import OBJECTIVE_TERMS, ReorientationProblem
+from ocp.problem.deadline import GRAVITY, Deadline
 from ocp.problem.limits import Limits
 from ocp.model.robot import Robot, builtin_names, builtin_robots, load_robot, lock_joints, read_named_toml
 from ocp.model.rotations import quat_from_euler_xyz, quat_to_matrix
@@ -63,7 +74,9 @@ __all__ = ["load_scenario", "parse_scenario", "builtin_scenarios", "scenario_cat
 
 _TOP_KEYS = {"robot", "description", "initial_attitude", "initial_quaternion", "target_attitude",
              "target_quaternion", "joint_start", "joint_limits", "max_velocity", "max_acceleration",
-             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin"}
+             "objective", "duration", "control", "jerk_limit", "wrap", "pointing", "locked", "collision_margin",
+             "initial_momentum", "joint_end", "end_at_rest", "deadline", "drop_height", "gravity",
+             "initial_vertical_velocity"}
 _POINTING_KEYS = {"body", "target"}
 _DEFAULT_BODY = (0.0, 1.0, 0.0)
 
@@ -158,6 +171,11 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     q0 = _attitude(data, "initial", fail, required=False)
     q1 = _attitude(data, "target", fail, required=True)
     start = _joint_start(data["joint_start"], robot, fail) if "joint_start" in data else np.zeros(j)
+    end = _joint_start(data["joint_end"], robot, fail, "joint_end", start) if "joint_end" in data else None
+    deadline = _deadline(data, fail)
+    end_at_rest = data.get("end_at_rest", True)
+    if not isinstance(end_at_rest, bool):
+        raise fail("end_at_rest", f"must be true or false (got {end_at_rest!r})")
     limits = _limits(data, robot, fail)
     objective = _objective(data.get("objective", "time"), fail)
     duration = _duration(data.get("duration", [0.1, 200.0]), fail)
@@ -170,17 +188,23 @@ def parse_scenario(text: str, source: str = "<string>", base_dir: str | Path | N
     wrap = _wrap(data.get("wrap", False), j, fail)
     margin = _number(data["collision_margin"], "collision_margin", fail) if "collision_margin" in data \
         else DEFAULT_MARGIN
+    momentum = None
+    if "initial_momentum" in data:
+        momentum = _vector(data["initial_momentum"], 3, "initial_momentum", fail,
+                           what="3 numbers [Lx, Ly, Lz] (N m s, world frame)")
 
     if "pointing" in data:
         pointing = _pointing(data["pointing"], n, fail)
     else:
-        pointing = default_pointing(robot, q0, q1, start)
+        pointing = default_pointing(robot, q0, q1, start if end is None else end)
 
     try:
         return ReorientationProblem(robot=robot, initial_quaternion=q0, target_quaternion=q1,
                                     joint_start=start, limits=limits, duration=duration,
                                     objective=objective, control=control, jerk_limit=jerk_limit,
-                                    wrap=wrap, pointing=pointing, name=name, collision_margin=margin)
+                                    wrap=wrap, pointing=pointing, name=name, collision_margin=margin,
+                                    initial_momentum=momentum, joint_end=end, end_at_rest=end_at_rest,
+                                    deadline=deadline)
     except RobotFileError:
         raise
     except InputError as exc:
@@ -252,19 +276,49 @@ def _lock(table: Any, robot: Robot, source: str, fail) -> Robot:
         raise fail(exc.field, exc.detail) from None
 
 
-def _joint_start(value: Any, robot: Robot, fail) -> np.ndarray:
-    """A list of one angle per joint, or a table by joint name (joints not named start at 0)."""
+def _joint_start(value: Any, robot: Robot, fail, key: str = "joint_start", default=None) -> np.ndarray:
+    """A list of one angle per joint, or a table by joint name (joints not named take ``default``, (j,),
+    else 0): the shape of ``key``."""
     j = robot.n_joints
     if not isinstance(value, dict):
-        return _vector(value, j, "joint_start", fail, what=f"{j} angles (rad), one per joint, or a table by "
-                                                           "joint name")
-    start = np.zeros(j)
+        return _vector(value, j, key, fail, what=f"{j} angles (rad), one per joint, or a table by joint name")
+    start = np.zeros(j) if default is None else np.array(default, float)
     names = robot.joint_names
     for name, angle in value.items():
         if name not in names:
-            raise fail(f"joint_start.{name}", f"unknown or locked joint; the robot's joints are {', '.join(names)}")
-        start[names.index(name)] = _number(angle, f"joint_start.{name}", fail)
+            raise fail(f"{key}.{name}", f"unknown or locked joint; the robot's joints are {', '.join(names)}")
+        start[names.index(name)] = _number(angle, f"{key}.{name}", fail)
     return start
+
+
+def _deadline(data: dict[str, Any], fail) -> Deadline | None:
+    """``deadline`` (s) or ``drop_height`` (m, with ``gravity`` and ``initial_vertical_velocity``), or None."""
+    has_time, has_drop = "deadline" in data, "drop_height" in data
+    if has_time and has_drop:
+        raise fail("drop_height", "give deadline (s) or drop_height (m), not both")
+    if not (has_time or has_drop):
+        for key in ("gravity", "initial_vertical_velocity"):
+            if key in data:
+                raise fail(key, "needs drop_height (m) or deadline (s)")
+        return None
+    gravity = _number(data.get("gravity", GRAVITY), "gravity", fail)
+    if not gravity > 0:
+        raise fail("gravity", f"must be > 0 m/s^2 (got {gravity:g})")
+    v0 = _number(data.get("initial_vertical_velocity", 0.0), "initial_vertical_velocity", fail)
+    try:
+        if has_time:
+            seconds = _number(data["deadline"], "deadline", fail)
+            if not seconds > 0:
+                raise fail("deadline", f"must be a positive number of seconds (got {seconds:g})")
+            return Deadline(seconds, None, gravity, v0)
+        height = _number(data["drop_height"], "drop_height", fail)
+        if height < 0:
+            raise fail("drop_height", f"must be a height >= 0 m (got {height:g})")
+        return Deadline.from_drop(height, gravity, v0)
+    except InputError as exc:
+        if exc.source is not None:
+            raise
+        raise fail(exc.field, exc.detail) from None
 
 
 def _load_robot(data: dict[str, Any], base_dir, fail, max_acceleration: float | None = None) -> Robot:

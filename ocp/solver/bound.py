@@ -1,6 +1,11 @@
 """Lower bounds on the minimum reorientation time, and the curvature map behind them.
 
-Two kinds, both reported as ``lower_bound_s`` with ``lower_bound_kind`` in every plan's summary:
+Two kinds, both reported as ``lower_bound_s`` with ``lower_bound_kind`` in every plan's summary.
+Both are for zero angular momentum and a joint path that closes: with ``initial_momentum`` the
+body drifts as well as turning by its joints (the summary says "no bound for drifting motion"),
+and a motion that ends in another shape (``joint_end``) is no closed loop. The certified bound
+uses the speed limits alone, so it still holds for a motion that ends moving (``end_at_rest =
+false``); the gait estimate, a repeated rest-to-rest cycle, does not.
 
 **Gait estimate** (any robot a gait applies to). A rest-to-rest motion that ends in its start
 shape is itself one closed loop in ``(theta, dtheta)``: repeated, it is a gait whose mean turn
@@ -68,7 +73,7 @@ from ocp.problem import ReorientationProblem
 from ocp.check.reachability import planar_axis
 
 __all__ = ["Bound", "curvature_function", "curvature_grid", "certified_bound", "gait_estimate", "lower_bound",
-           "check_certified_applies", "joint_box", "plan_bound", "CERTIFIED", "ESTIMATE", "SUMMARY_GAIT_MAX_JOINTS"]
+           "check_certified_applies", "check_gait_estimate_applies", "joint_box", "plan_bound", "CERTIFIED", "ESTIMATE", "SUMMARY_GAIT_MAX_JOINTS"]
 
 Progress = Callable[[str], None]
 CERTIFIED = "certified"
@@ -156,6 +161,9 @@ def check_certified_applies(problem: ReorientationProblem) -> np.ndarray:
     from ocp.model.rotations import quat_to_matrix
 
     robot = problem.robot
+    if problem.drifts:
+        raise InputError("the certified bound is for motions at zero angular momentum (no bound for drifting "
+                         "motion)", field="initial_momentum")
     if robot.n_joints != 2:
         raise InputError(f"the certified bound is for two-joint robots ({robot.name} has {robot.n_joints} joints); "
                          "use the gait estimate", field="robot")
@@ -367,10 +375,27 @@ def _line_integrals(a_u: ca.Function, along: int, lines: np.ndarray, fixed: np.n
     return np.einsum("sqf,q->sf", comp, gw) * (0.5 * (b - a))[:, None]             # (S, F)
 
 
+def check_gait_estimate_applies(problem: ReorientationProblem) -> None:
+    """Raise :class:`InputError` saying why the gait estimate is no bound for ``problem``: a drifting robot
+    (a drift turns the body by more than its joints' loops), a motion that ends in another shape (no closed
+    loop) or one that ends moving (a gait cycle is rest to rest)."""
+    if problem.drifts:
+        raise InputError("no bound for drifting motion: the gait estimate assumes zero angular momentum (the body "
+                         "turns only by its joints), and initial_momentum adds a drift", field="initial_momentum")
+    if not problem.returns:
+        raise InputError("no bound: the gait estimate is for joint paths that close (the motion ends in joint_end, "
+                         "not in its start shape)", field="joint_end")
+    if not problem.end_at_rest:
+        raise InputError("no bound: the gait estimate is for motions that end at rest, as a repeated gait cycle "
+                         "does (end_at_rest = false)", field="end_at_rest")
+
+
 def gait_estimate(problem: ReorientationProblem, gait=None, progress: Progress | None = None) -> Bound:
-    """The gait estimate ``angle / r*`` (module docstring), from ``gait`` or the (cached) unconstrained search."""
+    """The gait estimate ``angle / r*`` (module docstring), from ``gait`` or the (cached) unconstrained search;
+    :class:`InputError` where it is no bound (:func:`check_gait_estimate_applies`)."""
     from ocp.warmstart.gait import cached_gait
 
+    check_gait_estimate_applies(problem)
     if gait is None or gait.axis_constrained:
         gait = cached_gait(problem, constrain_axis=False, progress=progress)
     angle = problem.turn_angle
@@ -425,11 +450,22 @@ def plan_bound(problem: ReorientationProblem, duration: float, progress: Progres
     from ocp.warmstart.gait import cached_gait
 
     empty = {"lower_bound_s": None, "lower_bound_kind": None, "optimality_gap": None}
+    if problem.drifts:
+        # both bounds turn the body by the joints alone (a closed loop's geometric phase); a drift
+        # adds a turn that grows with T, which neither accounts for
+        return {**empty, "lower_bound_note": "no bound for drifting motion: both bounds assume zero angular momentum "
+                                             "(the body turns only by its joints), and initial_momentum adds a drift"}
+    if not problem.returns:
+        return {**empty, "lower_bound_note": "no bound: both bounds are for joint paths that close (the motion ends "
+                                             "in joint_end, not in its start shape)"}
     try:
         check_certified_applies(problem)
         bound = _cached_certified(problem, 32, progress)
         seconds, note = bound.seconds, "certified: the speed-limit relaxation solved as a linear program (ocp/solver/bound.py)"
     except InputError:
+        if not problem.end_at_rest:
+            return {**empty, "lower_bound_note": "no bound: the gait estimate is for motions that end at rest, as a "
+                                                 "repeated gait cycle does (end_at_rest = false)"}
         try:
             # the fastest gait under acceleration control bounds jerk-controlled plans too (their motions
             # are among its candidates), and one gait serves both: the bound does not depend on which

@@ -169,6 +169,17 @@ class Session:
         self.exact_multipliers: tuple[int, WarmStart] | None = None   # for the first controller-exact solve
         self.after_exact: NLPSolution | None = None    # the controller-exact solution, when it converged
 
+    @property
+    def best_effort(self) -> bool:
+        """Whether the target is a wish (the ``attitude`` objective term), not a constraint."""
+        return self.problem.objective.get("attitude", 0.0) > 0
+
+    def collocation_error(self, result: Result) -> float:
+        """The attitude error (deg) a finer mesh reduces: the replay's from the target, or for a best effort
+        from the plan's own last attitude (its error from the target is what it is)."""
+        ver = result.verification
+        return ver.extra["replay_vs_plan_deg"] if self.best_effort else ver.attitude_error_deg
+
     def say(self, line: str) -> None:
         if self.progress is not None:
             self.progress(line)
@@ -178,7 +189,8 @@ class Session:
     def run(self, guess: Any = "auto") -> Result:
         """Plan the problem from ``guess`` (see :func:`ocp.solver.solve.solve`): a verified :class:`Result`."""
         check_controller_exact(self.problem, self.final)
-        check_reachable(self.problem, self.final.tolerance_deg)
+        if not self.best_effort:   # a best effort need not reach the target
+            check_reachable(self.problem, self.final.tolerance_deg)
         check_shapes_clear(self.problem)
         sol = self.coarse(self.starts(guess))
         if self.start_guess.plan is not None and sol is self.start_guess.plan:
@@ -231,7 +243,7 @@ class Session:
         guesses = make_guesses(self.problem, guess, self.settings.seed, self.progress)
         for candidate in guesses:
             self.working.extend(candidate.theta)
-            self.torques.extend(candidate.theta, candidate.dtheta, candidate.ddtheta)
+            self.torques.extend(candidate.theta, candidate.dtheta, candidate.ddtheta, quaternion=candidate.quaternion)
         self.guess_time = time.perf_counter() - started
         return guesses
 
@@ -290,15 +302,17 @@ class Session:
         """Why ``result``'s verification fails on what the collocation error explains, else None.
 
         Two failures are the mesh's: the attitude error (the dynamics integrated between collocation
-        points), and a clearance short of the margin while the NLP kept its planes (they hold at the
+        points; :meth:`collocation_error`), and a clearance short of the margin while the NLP kept its planes (they hold at the
         mesh's points only: corpus tree0, 180 deg, came within 4.17 mm of a 5 mm margin between
         them; the finer mesh's solve also adds any pair its plan brings near). Any other reason (a
         limit exceeded, an unconverged solve) is not the mesh's."""
         ver = result.verification
         if ver.success:
             return None
-        if ver.attitude_error_deg > self.settings.tolerance_deg:
-            return f"attitude error {ver.attitude_error_deg:.3g} deg > {self.settings.tolerance_deg:g}"
+        error = self.collocation_error(result)
+        if error > self.settings.tolerance_deg:
+            what = "the replay ends off the plan's own attitude by" if self.best_effort else "attitude error"
+            return f"{what} {error:.3g} deg > {self.settings.tolerance_deg:g}"
         clearance, margin = ver.extra.get("min_clearance_m"), ver.extra.get("clearance_margin_m")
         if clearance is not None and margin is not None and clearance < margin:
             links = ver.extra.get("min_clearance_links") or ("?", "?")
@@ -311,7 +325,7 @@ class Session:
         settings = self.settings
         if sol.nlp.n_intervals >= settings.max_nodes:
             return None
-        err = result.verification.attitude_error_deg
+        err = self.collocation_error(result)
         factor = max(2, math.ceil(1.3 * (err / settings.tolerance_deg) ** (1.0 / (2 * settings.degree - 1))))
         n = int(min(settings.max_nodes, sol.nlp.n_intervals * factor))
         return self.job(n, guess_from_solution(sol), sol.duration, f"mesh {n}")
@@ -320,7 +334,7 @@ class Session:
 
     def job(self, n: int, start: Guess, duration: float | None, label: str, **changes) -> MeshJob:
         """A :class:`MeshJob` from ``start`` (its wrap turns computed here)."""
-        turns = wrap_turns_of(start, self.problem.joint_start, self.problem.wrap)
+        turns = wrap_turns_of(start, self.problem.end_joints, self.problem.wrap)
         return MeshJob(n=n, start=start, duration=duration, label=label, turns=turns, **changes)
 
     def solve_mesh(self, job: MeshJob) -> NLPSolution:
@@ -419,11 +433,11 @@ class Session:
         working, torques = self.working, self.torques
         if not (len(working.checked) or torques.limited):
             return None
-        _, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
+        q, th, dth, ddth = sol.sample(np.linspace(0.0, sol.duration, 2000))
         before = working.active.copy()
         nearest = working.nearest(th) if len(working.checked) else None   # every checked pair's clearance
         added, clearance = working.update(th, nearest=nearest)
-        peak = torques.peak(th, dth, ddth)    # every joint's |tau| / limit (0 without a limit)
+        peak = torques.peak(th, dth, ddth, q)    # every joint's |tau| / limit (0 without a limit)
         added_torques = torques.extend(th, dth, ddth, peak)
         if job.carried is not None and nearest is not None:
             # working pairs this solve left out and its solution brings near: new ones for it
@@ -472,8 +486,14 @@ class Session:
         # jerk control every sample is a mesh point (solo12-righting: 46 intervals of three samples
         # instead of 138 of one)
         one = problem.control == "jerk" and problem.limits.has_torque_limits
+        # a deadline caps the free duration: the rounded duration stays within it
+        most = None if problem.is_fixed_duration or problem.deadline is None else \
+            math.floor(problem.duration_bounds[1] * rate + 1e-9)
+        # a fixed duration of whole samples keeps exactly those samples (a best effort's, at its deadline)
+        exact = problem.is_fixed_duration and abs(problem.duration * rate - round(problem.duration * rate)) <= 1e-9
         for margin in margins:
-            samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None)
+            samples, per = aligned_mesh(sol.duration * (1.0 + margin), rate, sol.nlp.n_intervals, 1 if one else None,
+                                        most, exact)
             job = self.aligned_job(sol, samples, per)
             if self.exact_multipliers is not None:   # resumed: the neighbour's controller-exact multipliers
                 job = replace(job, multipliers=self.exact_multipliers)
@@ -516,7 +536,7 @@ class Session:
         ``samples``, at most the current count over the factor :meth:`finer_mesh` would take); None at one
         sample per interval."""
         per = samples // sol.nlp.n_intervals
-        err = result.verification.attitude_error_deg
+        err = self.collocation_error(result)
         factor = max(2, math.ceil(1.3 * (err / self.settings.tolerance_deg) ** (1.0 / (2 * self.settings.degree - 1))))
         finer = [p for p in range(1, per) if samples % p == 0 and p <= max(1, per // factor)]
         if not finer:
@@ -611,7 +631,7 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
         out = sol.sample(np.atleast_1d(s))
         return out[1][0], out[2][0], out[3][0]
 
-    trajectory = Trajectory(t, q, th, dth, ddth, joint_torques(problem.robot, th, dth, ddth))
+    trajectory = Trajectory(t, q, th, dth, ddth, joint_torques(problem.robot, th, dth, ddth, q, problem.initial_momentum))
     result = Result(method=method, robot=problem.robot, trajectory=trajectory,
                     initial_quaternion=problem.initial_quaternion, target_quaternion=problem.target_quaternion,
                     converged=sol.success, status=sol.status, message=describe_status(sol.status),

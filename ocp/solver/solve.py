@@ -53,10 +53,19 @@ def solve(problem: ReorientationProblem, settings: SolverSettings | None = None,
     Result
         Verified (``result.verification``); ``result.success`` says whether it converged and
         verified. Structural impossibilities raise :class:`~ocp.check.reachability.UnreachableError`.
+        With a deadline (:mod:`ocp.solver.deadline`): the plan within it, or when none makes it the
+        best effort (``params["deadline"]``), whose ``success`` is false.
     """
     settings = settings or SolverSettings()
-    result = replace(Session(problem, settings, progress).run(guess), problem=problem)  # the problem asked
-    return add_bound(result, problem, progress)
+
+    def run(asked: ReorientationProblem) -> Result:
+        result = replace(Session(asked, settings, progress).run(guess), problem=asked)  # the problem asked
+        return add_bound(result, asked, progress)
+
+    if problem.deadline is not None:
+        from ocp.solver.deadline import solve_by_deadline
+        return solve_by_deadline(problem, run, settings.rate_hz, progress)
+    return run(problem)
 
 
 def add_bound(result: Result, problem: ReorientationProblem, progress: Progress | None = None) -> Result:
@@ -115,7 +124,7 @@ def screen(problem: ReorientationProblem, settings: SolverSettings, guess: Guess
                          plan.solution.solve_time_s, None)
     transcription = make_transcription(settings.transcription, settings.degree)
     nlp = build_nlp(problem, transcription, settings.nodes or coarse_nodes(guess, settings),
-                    wrap_turns_of(guess, problem.joint_start, problem.wrap))
+                    wrap_turns_of(guess, problem.end_joints, problem.wrap))
     sol = solve_nlp(nlp, guess_to_w(nlp, guess), settings)
     sampled = replace(guess_from_solution(sol), source=f"{guess.source}, screened")
     return Screening(guess.source, sol.success, cost_of(sol), sol.duration, sol.iterations, sol.solve_time_s, sampled)

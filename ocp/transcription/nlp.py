@@ -23,7 +23,8 @@ objective. Symbols: ``N`` intervals of length ``h = T / N``, ``ns`` stage states
 
 Constraints ``g``: equalities first: the transcription's defects (nx * ns, N), continuity
 ``x_{k+1} - x_end(k)`` (nx, N), both divided by ``sx``, and the terminal attitude as **3**
-equations, the vector part of ``conj(q_target) (x) q(T)``; then, per interval, rows >= 0: for
+equations, the vector part of ``conj(q_target) (x) q(T)`` (with the ``attitude`` objective term they
+stay in ``g``, free, and their squares weigh in the objective instead); then, per interval, rows >= 0: for
 joints with a finite range, rows that keep each interval's position polynomial inside the range
 between the points too (see ``_range_rows``), for joints with a torque limit, rows that keep the
 torque within it at every collocation point (``_torque_rows``; in the controller-exact solve
@@ -45,8 +46,8 @@ import casadi as ca
 import numpy as np
 
 from ocp.model.collision import CapsulePairs
-from ocp.model.dynamics import momentum_model
-from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques
+from ocp.model.dynamics import momentum_model, quat_to_matrix_sx
+from ocp.model.inverse_dynamics import inverse_dynamics, joint_torques, momentum_torques
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
 from ocp.transcription.separation import Separation, checked_pairs, separation_of
 from ocp.transcription import Transcription
@@ -175,7 +176,7 @@ class NLP:
     ubx: np.ndarray
     lbg: np.ndarray
     ubg: np.ndarray
-    terms: ca.Function          # w -> [T, energy, acceleration, jerk]
+    terms: ca.Function          # w -> [T, energy, acceleration, jerk, attitude]
     dynamics: ca.Function       # (x, u) -> dx/dt
     wrap_turns: np.ndarray      # final shape = start + 2 pi * wrap_turns
     build_time_s: float
@@ -196,7 +197,9 @@ class NLP:
 
 
 def dynamics_function(problem: ReorientationProblem) -> ca.Function:
-    """``f(x, u)``: zero-momentum attitude rate and joint integrators (state layout above)."""
+    """``f(x, u)``: attitude rate and joint integrators (state layout above). The attitude rate is the
+    zero-momentum one (:attr:`~ocp.model.dynamics.MomentumModel.qdot`), or with the problem's angular
+    momentum, a constant of the function (:attr:`~ocp.model.dynamics.MomentumModel.qdot_momentum`)."""
     model = momentum_model(problem.robot)
     j = problem.n_joints
     jerk = problem.control == "jerk"
@@ -204,7 +207,11 @@ def dynamics_function(problem: ReorientationProblem) -> ca.Function:
     x = ca.SX.sym("x", nx)
     u = ca.SX.sym("u", j)
     q, theta, dtheta = x[0:4], x[4:4 + j], x[4 + j:4 + 2 * j]
-    rates = [model.qdot(q, theta, dtheta), dtheta]
+    if problem.drifts:
+        attitude_rate = model.qdot_momentum(q, theta, dtheta, ca.DM(problem.initial_momentum))
+    else:
+        attitude_rate = model.qdot(q, theta, dtheta)
+    rates = [attitude_rate, dtheta]
     rates += [x[4 + 2 * j:4 + 3 * j], u] if jerk else [u]
     return ca.Function("f", [x, u], [ca.vertcat(*rates)], ["x", "u"], ["dx"])
 
@@ -342,15 +349,20 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     lbg_range = np.zeros(ctrl_k.numel())  # range and torque rows: all >= 0
     if lbg_range.size:
         g = ca.vertcat(g, ca.vec(ctrl_k))
-    terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k))
+    terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k), ca.sumsqr(terminal))
     weights = problem.objective
     cost = sum(weights.get(name, 0.0) * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk")))
+    lbg_terminal = ubg_terminal = np.zeros(3)
+    if weights.get("attitude", 0.0) > 0:
+        # the best effort: the terminal rows stay in g (the same layout) but free, their squares a penalty
+        cost = cost + weights["attitude"] * terms[4]
+        lbg_terminal, ubg_terminal = np.full(3, -np.inf), np.full(3, np.inf)
 
     lbx, ubx = _bounds(problem, layout, np.zeros(j) if wrap_turns is None else np.asarray(wrap_turns, float))
     built = NLP(problem=problem, transcription=transcription, layout=layout,
                 nlp={"x": w, "f": cost, "g": g}, lbx=lbx, ubx=ubx,
-                lbg=np.concatenate([np.zeros(n_eq), lbg_range]),
-                ubg=np.concatenate([np.zeros(n_eq), np.full(lbg_range.size, np.inf)]),
+                lbg=np.concatenate([np.zeros(n_eq - 3), lbg_terminal, lbg_range]),
+                ubg=np.concatenate([np.zeros(n_eq - 3), ubg_terminal, np.full(lbg_range.size, np.inf)]),
                 terms=ca.Function("terms", [w], [terms]), dynamics=f,
                 wrap_turns=np.zeros(j, int) if wrap_turns is None else np.asarray(wrap_turns, int),
                 build_time_s=0.0, interval=interval)
@@ -413,18 +425,27 @@ def _torque_rows(problem: ReorientationProblem, pts, u, joints: np.ndarray | Non
     if limited.size == 0:
         return ca.SX(0, 1)
     j = problem.n_joints
-    tau_fn = inverse_dynamics(problem.robot).tau
+    if problem.drifts:
+        # with angular momentum the torques depend on the attitude too (h = R1^T L, body frame);
+        # between the collocation points the interval's first attitude stands in for it
+        tau_h = momentum_torques(problem.robot)
+        big_l = ca.DM(problem.initial_momentum)
+        tau_fn = lambda th, dth, acc, q: tau_h(th, dth, acc, quat_to_matrix_sx(q).T @ big_l)  # noqa: E731
+    else:
+        tau_zero = inverse_dynamics(problem.robot).tau
+        tau_fn = lambda th, dth, acc, q: tau_zero(th, dth, acc)  # noqa: E731
     points = []
     for p in range(pts.shape[1]):
         x = pts[:, p]
-        points.append((x[4:4 + j], x[4 + j:4 + 2 * j], x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u))
+        points.append((x[4:4 + j], x[4 + j:4 + 2 * j], x[4 + 2 * j:4 + 3 * j] if problem.control == "jerk" else u,
+                       x[0:4]))
     th0, dth0 = pts[4:4 + j, 0], pts[4 + j:4 + 2 * j, 0]
     for frac in fractions:
         dt = float(frac) * h
-        points.append((th0 + dt * dth0 + 0.5 * dt ** 2 * u, dth0 + dt * u, u))
+        points.append((th0 + dt * dth0 + 0.5 * dt ** 2 * u, dth0 + dt * u, u, pts[0:4, 0]))
     rows = []
-    for th, dth, acc in points:
-        tau = tau_fn(th, dth, acc)
+    for th, dth, acc, q in points:
+        tau = tau_fn(th, dth, acc, q)
         scaled = tau[limited.tolist()] / ca.DM(problem.limits.torque[limited])
         rows += [1 - scaled, 1 + scaled]
     return ca.vertcat(*rows)
@@ -462,6 +483,7 @@ class WorkingTorques:
         self.limit = np.asarray(problem.limits.torque, float)
         self.active = np.zeros(problem.n_joints, bool)
         self.fraction = BIG_TORQUE_WORKING_FRACTION if problem.n_joints >= BIG_ROBOT_JOINTS else TORQUE_WORKING_FRACTION
+        self.momentum = problem.initial_momentum
 
     @property
     def limited(self) -> int:
@@ -473,21 +495,24 @@ class WorkingTorques:
         """The working set (joint indices, possibly empty)."""
         return np.flatnonzero(self.active)
 
-    def peak(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray) -> np.ndarray:
-        """Every joint's largest ``|tau| / limit`` (j,) at the samples (M, j) (0 without a limit)."""
+    def peak(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
+             quaternion: np.ndarray | None = None) -> np.ndarray:
+        """Every joint's largest ``|tau| / limit`` (j,) at the samples (M, j) (0 without a limit); with
+        the samples' attitudes (M, 4), the torques include the problem's angular momentum."""
         finite = np.isfinite(self.limit)
         if not finite.any():
             return np.zeros(len(self.limit))
-        tau = joint_torques(self.robot, theta, dtheta, ddtheta)
+        momentum = None if quaternion is None else self.momentum
+        tau = joint_torques(self.robot, theta, dtheta, ddtheta, quaternion, momentum)
         return np.where(finite, np.max(np.abs(tau), axis=0) / np.where(finite, self.limit, 1.0), 0.0)
 
     def extend(self, theta: np.ndarray, dtheta: np.ndarray, ddtheta: np.ndarray,
-               peak: np.ndarray | None = None) -> int:
+               peak: np.ndarray | None = None, quaternion: np.ndarray | None = None) -> int:
         """Add the joints whose torque reaches the fraction at the samples (M, j); returns how many.
         ``peak``: :meth:`peak` of the samples when the caller has it already."""
         if not self.limited:
             return 0
-        peak = self.peak(theta, dtheta, ddtheta) if peak is None else peak
+        peak = self.peak(theta, dtheta, ddtheta, quaternion) if peak is None else peak
         near = np.isfinite(self.limit) & (peak >= self.fraction)
         added = near & ~self.active
         self.active |= near
@@ -522,13 +547,14 @@ def state_box(problem: ReorientationProblem, planes: Separation | None = None
 def variable_bounds(problem: ReorientationProblem, layout: Layout,
                     wrap_turns: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """``lbx, ubx`` (layout.size,): the bounds :func:`build_nlp` gives a decision vector of ``layout``
-    (start state, end shape at rest, every limit), for NLPs built elsewhere on the same layout."""
+    (start state, end shape (at rest), every limit), for NLPs built elsewhere on the same layout."""
     return _bounds(problem, layout, np.zeros(problem.n_joints) if wrap_turns is None else np.asarray(wrap_turns, float))
 
 
 def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Physical bounds on every state, stage and control, packed and scaled like ``w``: the start
-    state is fixed (``problem.start_joints`` and ``start_rates``), the end at rest in the start shape."""
+    state is fixed (``problem.start_joints`` and ``start_rates``), the end shape is ``problem.end_joints``,
+    at rest unless ``problem.end_at_rest`` is false (then the rates, and accelerations, are only limited)."""
     j, n, ns = problem.n_joints, layout.n_intervals, layout.n_stage
     jerk = problem.control == "jerk"
     lo, hi, ulim = state_box(problem, layout.separation)
@@ -537,8 +563,11 @@ def _bounds(problem: ReorientationProblem, layout: Layout, wrap_turns: np.ndarra
     start = np.concatenate([problem.initial_quaternion, problem.start_joints, problem.start_rates]
                            + ([np.zeros(j)] if jerk else []))
     s_lo[:, 0] = s_hi[:, 0] = start
-    end = problem.joint_start + 2 * math.pi * wrap_turns
-    s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    end = problem.end_joints + 2 * math.pi * wrap_turns
+    if problem.end_at_rest:
+        s_lo[4:, n] = s_hi[4:, n] = np.concatenate([end, np.zeros(j)] + ([np.zeros(j)] if jerk else []))
+    else:
+        s_lo[4:4 + j, n] = s_hi[4:4 + j, n] = end
     c_lo = np.tile(lo[:, None, None], (1, ns, n))
     c_hi = np.tile(hi[:, None, None], (1, ns, n))
     u_lo = np.tile(-ulim[:, None], (1, n))
