@@ -163,3 +163,20 @@ def test_two_link_chain_with_a_continuous_joint_reaches_whole_revolutions():
                                  Limits.from_robot(robot), wrap=[True])
     with pytest.raises(UnreachableError, match="whole joint revolutions"):
         check_reachable(other)
+
+
+def test_verification_replays_the_readings_asked_for():
+    """An intermediate plan replays its own reading and the controller's only; the final one all three;
+    an unknown reading is an InputError naming the field."""
+    from ocp.check.verify import VerifySettings, verify
+    from ocp.errors import InputError
+
+    problem = load_scenario("planar3-flip")
+    result = solve(problem, SolverSettings(nodes=40, controller_exact=False))
+    assert set(result.verification.extra["replay_error_deg"]) == {"linear", "cubic", "quintic"}
+    part = verify(result, problem, VerifySettings(interpolation="cubic", readings=("linear",)))
+    assert set(part.verification.extra["replay_error_deg"]) == {"cubic", "linear"}
+    assert part.verification.extra["replay_error_deg"]["linear"] == pytest.approx(
+        result.verification.extra["replay_error_deg"]["linear"], abs=1e-9)
+    with pytest.raises(InputError, match="readings"):
+        VerifySettings(readings=("spline",))

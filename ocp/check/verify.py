@@ -97,12 +97,18 @@ class VerifySettings:
         Largest relative limit excess counted as success.
     shape_tolerance : float
         Largest final shape error (rad) counted as success.
+    readings : tuple of str or None
+        The other interpolations replayed too, for ``extra['replay_error_deg']`` (None: all of
+        :data:`~ocp.check.simulate.INTERPOLATIONS`). A plan that is not final is judged with fewer:
+        the planner's intermediate plans replay only the final controller's reading, which its
+        summary compares against (one CVODES replay less per intermediate plan).
     """
 
     tolerance_deg: float = DEFAULT_TOLERANCE_DEG
     interpolation: str = "linear"
     limit_tolerance: float = LIMIT_TOLERANCE
     shape_tolerance: float = 1e-6
+    readings: tuple[str, ...] | None = None
 
     def __post_init__(self) -> None:
         if self.interpolation not in INTERPOLATIONS:
@@ -110,6 +116,10 @@ class VerifySettings:
                              field="interpolation")
         if not self.tolerance_deg > 0:
             raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
+        unknown = [name for name in (self.readings or ()) if name not in INTERPOLATIONS]
+        if unknown:
+            raise InputError(f"must name interpolations among {', '.join(INTERPOLATIONS)} (got {unknown[0]!r})",
+                             field="readings")
 
 
 def verify(result: Result, problem: ReorientationProblem | None = None,
@@ -187,13 +197,14 @@ def verify(result: Result, problem: ReorientationProblem | None = None,
     # What the other controllers would make of the same samples.
     errors, ends = {interpolation: err}, {interpolation: replayed_end}
     for other in INTERPOLATIONS:
-        if other != interpolation:
+        if other != interpolation and (settings.readings is None or other in settings.readings):
             other_motion, other_sim = replay(result, other)
             errors[other] = float(attitude_error_deg(other_sim.final_quaternion, result.target_quaternion))
             ends[other] = np.asarray(other_motion(result.t[-1])[0], float).ravel()
-    extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS}
-    extra["linear_rate_error_deg"] = errors["linear"]
-    extra["linear_rate_shape_error"] = shape_error(ends["linear"], start, wrap)
+    extra["replay_error_deg"] = {name: errors[name] for name in INTERPOLATIONS if name in errors}
+    if "linear" in errors:
+        extra["linear_rate_error_deg"] = errors["linear"]
+        extra["linear_rate_shape_error"] = shape_error(ends["linear"], start, wrap)
     report = min_clearance(result.robot, result.t, result.theta, result.dtheta)
     if report.pairs:
         extra.update(min_clearance_m=report.min_clearance_m, min_clearance_links=list(report.links),

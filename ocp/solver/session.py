@@ -36,6 +36,7 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from ocp.check.reachability import check_reachable, check_shapes_clear
+from ocp.check.simulate import INTERPOLATIONS
 from ocp.check.verify import verify
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.plan.result import Result
@@ -490,21 +491,30 @@ class Session:
                   "wrap_turns": turns,
                   "history": list(self.history), "ipopt_stats": sol.stats, "scenario": problem.name}
         params.update(extra or {})
+        # a plan judged under another reading than the controller's is not final (verified_as judges it
+        # again if it becomes so): besides its own replay, it needs the controller's only (the summary's
+        # "before it" of the controller-exact step)
+        readings = None if settings.interpolation == self.final.interpolation else (self.final.interpolation,)
         return verified_result(sol, settings, "ocp", params, self.totals.iterations, self.totals.build_s,
-                               self.totals.solve_s, problem)
+                               self.totals.solve_s, problem, readings)
 
     def verified_as(self, result: Result) -> Result:
-        """``result``, verified under the controller's interpolation when it was not already."""
-        if result.verification is not None and result.verification.extra.get("interpolation") == self.final.interpolation:
+        """``result``, verified under the controller's interpolation (and every other reading) when it was
+        not already."""
+        ver = result.verification
+        if (ver is not None and ver.extra.get("interpolation") == self.final.interpolation
+                and set(ver.extra.get("replay_error_deg", ())) == set(INTERPOLATIONS)):
             return result
         result.params["interpolation"] = self.final.interpolation
         return verify(result, self.problem, self.final.verify_settings)
 
 
 def verified_result(sol, settings: SolverSettings, method: str, params: dict, iterations: int,
-                    build_time_s: float, solve_time_s: float, problem: ReorientationProblem | None = None) -> Result:
+                    build_time_s: float, solve_time_s: float, problem: ReorientationProblem | None = None,
+                    readings: tuple[str, ...] | None = None) -> Result:
     """``sol`` sampled at ``settings.rate_hz``, packaged as a :class:`Result` and verified by re-simulation
-    against ``problem`` (default ``sol.problem``).
+    against ``problem`` (default ``sol.problem``), replaying also the interpolations ``readings``
+    (default all: :attr:`ocp.check.verify.VerifySettings.readings`).
 
     ``sol`` is any solved transcription with ``problem``, ``duration``, ``success``, ``status``,
     ``sample(times)`` and ``objective_terms()``: an :class:`NLPSolution` or a
@@ -524,7 +534,7 @@ def verified_result(sol, settings: SolverSettings, method: str, params: dict, it
                     converged=sol.success, status=sol.status, message=describe_status(sol.status),
                     limits=problem.limits, params=params, iterations=iterations, build_time_s=build_time_s,
                     solve_time_s=solve_time_s, objective=sol.objective_terms(), interpolant=interpolant)
-    return verify(result, problem, settings.verify_settings)
+    return verify(result, problem, replace(settings.verify_settings, readings=readings))
 
 
 def check_controller_exact(problem: ReorientationProblem, settings: SolverSettings) -> None:

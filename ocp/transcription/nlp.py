@@ -276,20 +276,36 @@ def interval_function(problem: ReorientationProblem, transcription: Transcriptio
     defects = transcription.defects(f, x0, xc, uj, h) / ca.DM(sx)
     x_end = transcription.end_state(x0, xc)
     pts = ca.horzcat(x0, xc)
-    wq = ca.DM(transcription.quadrature)
-    dth = pts[4 + j:4 + 2 * j, :]
-    energy = h * ca.sum2(ca.sum1(dth ** 2) * wq.T)
-    if problem.control == "jerk":
-        acc_sq = h * ca.sum2(ca.sum1(pts[4 + 2 * j:4 + 3 * j, :] ** 2) * wq.T)
-        jerk_sq = h * ca.sumsqr(uj)
-    else:
-        acc_sq = h * ca.sumsqr(uj)
-        jerk_sq = ca.SX(0)
+    energy, acc_sq, jerk_sq = _quadrature_terms(problem, transcription, pts, uj, h)
     rows = [_range_rows(problem, x0, x_end, h), _torque_rows(problem, pts, uj, torque_joints, torque_fractions, h)]
     if planes is not None:
         rows.append(planes.rows([pts[4:4 + j, p] for p in range(ns + 1)] + [x_end[4:4 + j]], u[nj:]))
     return ca.Function("interval", [x0, ca.vec(xc), u, h],
                        [ca.vec(defects), x_end, energy, acc_sq, jerk_sq, ca.vertcat(*rows)])
+
+
+def _quadrature_terms(problem: ReorientationProblem, transcription: Transcription, pts, uj, h) -> tuple:
+    """``(energy, acceleration, jerk)`` of one interval: the quadratures of the squared rates and
+    accelerations over its collocation points ``pts`` (nx, ns + 1), and of the squared jerk ``uj``."""
+    j = problem.n_joints
+    wq = ca.DM(transcription.quadrature)
+    energy = h * ca.sum2(ca.sum1(pts[4 + j:4 + 2 * j, :] ** 2) * wq.T)
+    if problem.control == "jerk":
+        return energy, h * ca.sum2(ca.sum1(pts[4 + 2 * j:4 + 3 * j, :] ** 2) * wq.T), h * ca.sumsqr(uj)
+    return energy, h * ca.sumsqr(uj), ca.SX(0)
+
+
+def quadrature_function(problem: ReorientationProblem, transcription: Transcription, nu: int) -> ca.Function:
+    """``(x0 (nx,), vec(xc) (nx ns,), u (nu,), h) -> (energy, acceleration, jerk)`` of one interval: the
+    objective's part of :func:`interval_function`, alone. The NLP's objective is built from it, so that
+    IPOPT's objective and gradient evaluations do not run the defects and rows too: measured on
+    planar3-flip's controller-exact NLP (125 intervals), 1.58 -> 0.40 ms per objective and 3.06 ->
+    0.47 ms per gradient."""
+    nx = 4 + (3 if problem.control == "jerk" else 2) * problem.n_joints
+    ns = transcription.n_stage
+    x0, xc, u, h = ca.SX.sym("x0", nx), ca.SX.sym("xc", nx, ns), ca.SX.sym("u", nu), ca.SX.sym("h")
+    terms = _quadrature_terms(problem, transcription, ca.horzcat(x0, xc), u[:problem.n_joints], h)
+    return ca.Function("quadrature", [x0, ca.vec(xc), u, h], list(terms))
 
 
 def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_intervals: int,
@@ -334,7 +350,7 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     stages = zc * ca.DM(np.tile(np.tile(sx, ns)[:, None], (1, n)))
     controls = zu * ca.DM(np.tile(su[:, None], (1, n)))
     step = duration / n
-    dfc, xend, e_k, a_k, j_k, ctrl_k = mapped(states[:, :n], stages, controls, step)
+    dfc, xend, _, _, _, ctrl_k = mapped(states[:, :n], stages, controls, step)
     continuity = (states[:, 1:] - xend) / ca.DM(np.tile(sx[:, None], (1, n)))
     terminal = terminal_attitude(states[0:4, n], problem.target_quaternion)
     g = ca.vertcat(ca.vec(dfc), ca.vec(continuity), terminal)
@@ -342,9 +358,13 @@ def build_nlp(problem: ReorientationProblem, transcription: Transcription, n_int
     lbg_range = np.zeros(ctrl_k.numel())  # range and torque rows: all >= 0
     if lbg_range.size:
         g = ca.vertcat(g, ca.vec(ctrl_k))
+    # the objective from the quadratures alone (quadrature_function), with its nonzero terms only
+    e_k, a_k, j_k = quadrature_function(problem, transcription, layout.nu).map(n, "serial")(
+        states[:, :n], stages, controls, step)
     terms = ca.vertcat(duration, ca.sum2(e_k), ca.sum2(a_k), ca.sum2(j_k))
     weights = problem.objective
-    cost = sum(weights.get(name, 0.0) * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk")))
+    cost = sum((weights[name] * terms[i] for i, name in enumerate(("time", "energy", "acceleration", "jerk"))
+                if weights.get(name, 0.0) != 0.0), ca.MX(0.0))
 
     lbx, ubx = _bounds(problem, layout, np.zeros(j) if wrap_turns is None else np.asarray(wrap_turns, float))
     built = NLP(problem=problem, transcription=transcription, layout=layout,

@@ -52,6 +52,25 @@ def _save(fig: Figure, path: str | Path) -> Path:
     return path
 
 
+# Margins (inches) of the time-series figures, laid out once instead of by a layout engine: the
+# constrained layout drew each figure twice (once to measure its texts); measured on the standard
+# set of planar3-flip, 3.17 s -> 2.12 s of CPU for its seven figures.
+_MARGINS_IN = {"left": 0.85, "right": 0.15, "bottom": 0.55, "top": 0.4, "gap": 0.3}
+
+
+def _series_figure(height: float, panels: int = 1, title_above: bool = False, width: float = 7.0):
+    """A ``width`` x ``height`` in figure of ``panels`` stacked axes sharing x, with fixed margins
+    (:data:`_MARGINS_IN`; a figure title, ``title_above``, takes 0.15 in more): ``(fig, axes (panels,))``."""
+    m = _MARGINS_IN
+    fig = Figure(figsize=(width, height))
+    axes = fig.subplots(panels, 1, sharex=True, squeeze=False)[:, 0]
+    top = m["top"] + (0.15 if title_above else 0.0)
+    inner = height - m["bottom"] - top
+    fig.subplots_adjust(left=m["left"] / width, right=1.0 - m["right"] / width, bottom=m["bottom"] / height,
+                        top=1.0 - top / height, hspace=m["gap"] * panels / max(inner - m["gap"] * (panels - 1), 0.1))
+    return fig, axes
+
+
 def _time(t) -> np.ndarray:
     t = np.asarray(t, float).ravel()
     if t.size < 2:
@@ -202,8 +221,7 @@ def plot_eta(series: EtaSeries, path: str | Path, title: str | None = None) -> P
     """
     if not series:
         raise InputError("plot_eta needs at least one (label, t, eta) series")
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.add_subplot()
+    fig, (ax,) = _series_figure(4.0)
     curves = []
     for label, t, eta in series:
         t = _time(t)
@@ -232,8 +250,7 @@ def plot_euler(t, euler_xyz, path: str | Path, title: str | None = None) -> Path
     """
     t = _time(t)
     angles = np.degrees(_series(t, euler_xyz, "euler_xyz", 3))
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.add_subplot()
+    fig, (ax,) = _series_figure(4.0)
     for k, name in enumerate((r"$\phi$ (about x)", r"$\rho$ (about y)", r"$\psi$ (about z)")):
         ax.plot(t, angles[:, k], label=name)
     _finish(ax, "time (s)", "angle (deg)")
@@ -263,8 +280,7 @@ def plot_joints(t, theta, path: str | Path, limits: Limits | np.ndarray | None =
     theta = _series(t, theta, "theta")
     j = theta.shape[1]
     pos = _position_limits(limits, j)
-    fig = Figure(figsize=(7, 4), layout="constrained")
-    ax = fig.add_subplot()
+    fig, (ax,) = _series_figure(4.0)
     for i, colour in enumerate(_colours(j)):
         ax.plot(t, np.degrees(theta[:, i]), color=colour, label=rf"$\theta_{{{i + 1}}}$")
     if pos is not None:
@@ -303,8 +319,7 @@ def plot_rates(t, dtheta, path: str | Path, limits: Limits | None = None, ddthet
         panels.append((_series(t, ddtheta, "ddtheta", j),
                        None if limits is None else _rate_limits(limits.acceleration, j, "acceleration"),
                        r"$\ddot\theta$", "joint acceleration (rad/s$^2$)"))
-    fig = Figure(figsize=(7, 3.2 * len(panels) + 0.6), layout="constrained")
-    axes = fig.subplots(len(panels), 1, sharex=True, squeeze=False)[:, 0]
+    fig, axes = _series_figure(3.2 * len(panels) + 0.6, len(panels), title_above=True)
     for ax, (values, bound, symbol, ylabel) in zip(axes, panels):
         for i, colour in enumerate(_colours(j)):
             ax.plot(t, values[:, i], color=colour, label=rf"{symbol}$_{{{i + 1}}}$")
@@ -336,8 +351,7 @@ def plot_attitude(t, quaternion, path: str | Path, title: str | None = None) -> 
     t = _time(t)
     q = _continuous_quaternion(_series(t, quaternion, "quaternion", 4))
     rotvec = np.degrees(_rotation_vector(q))
-    fig = Figure(figsize=(7, 6.6), layout="constrained")
-    ax_q, ax_v = fig.subplots(2, 1, sharex=True)
+    fig, (ax_q, ax_v) = _series_figure(6.6, 2, title_above=True)
     for k, name in enumerate("wxyz"):
         ax_q.plot(t, q[:, k], label=f"$q_{name}$")
     _finish(ax_q, "", "quaternion component (-)")
