@@ -106,6 +106,7 @@ def add_executor(parser: argparse.ArgumentParser, what: str, jobs: bool = True, 
 
 
 INTERPOLATION_CHOICES = ("linear", "cubic", "quintic")
+SOLVER_CHOICES = ("auto", "ipopt", "fatrop")   # ocp.solver.ipopt.NLP_SOLVERS, without importing the solver seam
 
 
 def add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> None:

@@ -12,7 +12,8 @@ import numpy as np
 
 from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_CHOICES, INTERPOLATION_HELP, ROBOT_HELP,
                             add_executor, check_out, curvature_map, floats, ipopt_options, objective_weights, percent,
-                            positive, print_summary, problem_from_args, progress, standard_figures, write_exports)
+                            positive, print_summary, problem_from_args, progress, SOLVER_CHOICES, standard_figures,
+                            write_exports)
 from ocp.errors import InputError, ReorientError
 
 
@@ -92,6 +93,9 @@ def add_parsers(sub) -> None:
                           "whole NLP (reference)")
     sol.add_argument("--linear-solver", default="auto", metavar="NAME",
                      help="IPOPT linear solver (default auto: ma57 when an HSL library is installed, else mumps)")
+    sol.add_argument("--solver", choices=SOLVER_CHOICES, default="auto",
+                     help="NLP solver of every mesh: ipopt, or fatrop (the NLP ordered stage by stage, a Riccati "
+                          "factorisation per stage); default auto: ipopt, the faster on every scenario measured")
     sol.add_argument("--seed", type=int, default=0, help="seed of the warm start search (default 0)")
     sol.add_argument("--starts", type=int, default=1, metavar="K",
                      help="multi-start: K seeded loop warm starts, keep the best verified plan (default 1)")
@@ -123,7 +127,7 @@ def _run_solve(args: argparse.Namespace) -> int:
                               controller_exact=args.controller_exact, time_margin=args.time_margin / 100.0,
                               max_iter=args.max_iter, ipopt=ipopt_options(args.ipopt), verbose=args.verbose,
                               seed=args.seed, compile=args.compile, derivatives=args.derivatives,
-                              linear_solver=args.linear_solver)
+                              linear_solver=args.linear_solver, nlp_solver=args.solver)
     check_controller_exact(problem, settings)
     out = args.out or Path("out") / problem.name
     check_out(out, [Path(warm)] if warm not in strategies else [])

@@ -1,6 +1,7 @@
-"""The one seam to IPOPT: options, the linear-solver choice, progress lines, status words, runs.
+"""The one seam to the NLP solvers (IPOPT, and FATROP): options, the linear-solver choice, progress
+lines, status words, runs.
 
-Every IPOPT solver of the package is built here (:class:`Ipopt`, the only ``casadi.nlpsol`` call):
+Every NLP solver of the package is built here (:func:`nlpsol` is the only ``casadi.nlpsol`` call):
 the rest-to-rest NLP of the planner (:func:`ocp.solver.solve.solve_nlp`), the multi-phase NLPs of the
 gait search and the gait transcription (:func:`phase_solver`), and the shrinking-horizon re-plans
 (:mod:`ocp.execute.replan`). The tools use it too, publicly. Its statistics come back in one shape
@@ -11,6 +12,13 @@ tolerance, verbosity, linear solver, extra ``ipopt.*`` options). MUMPS gets its 
 (quasi-dense row detection): the free duration is a dense column of the KKT matrix. Measured against
 MUMPS's automatic choice: planar3-flip at N = 800, 55 vs 127 iterations and 163 vs 291 ms per
 iteration; planar3-flip-limited, 31.9 vs 50.4 s of solve.
+
+:class:`Fatrop` runs FATROP, the structure-exploiting interior-point solver the CasADi wheel ships,
+on the rest-to-rest NLP ordered stage by stage (:mod:`ocp.transcription.stagewise`): it factors the
+KKT system by a Riccati recursion instead of as one sparse matrix. Its runs come back as
+:class:`IpoptRun` too, in the NLP's own order. :data:`NLP_SOLVERS` names the choices of
+``SolverSettings.nlp_solver``; ``auto`` is IPOPT, the faster of the two on every scenario measured
+(``results/solvers.md``, ``python -m ocp.tools.solvers``).
 """
 
 from __future__ import annotations
@@ -23,13 +31,16 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
-__all__ = ["Ipopt", "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
+__all__ = ["Ipopt", "Fatrop", "nlpsol", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS", "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
            "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
 
 Progress = Callable[[str], None]
 
-CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
-"""IPOPT return statuses that count as a converged run."""
+CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level", "Fatrop_Succeeded")
+"""Return statuses that count as a converged run (IPOPT's two, and FATROP's success)."""
+
+NLP_SOLVERS = ("ipopt", "fatrop", "auto")
+"""The NLP solvers of ``SolverSettings.nlp_solver``; ``auto`` is IPOPT (module docstring)."""
 
 _STATUS_WORDS = {
     "Solve_Succeeded": "IPOPT converged",
@@ -43,12 +54,29 @@ _STATUS_WORDS = {
     "Search_Direction_Becomes_Too_Small": "IPOPT stalled (search direction too small)",
     "Error_In_Step_Computation": "IPOPT's linear algebra failed (singular KKT system)",
     "Invalid_Number_Detected": "a NaN or Inf appeared in the model evaluation",
+    "Fatrop_Succeeded": "FATROP converged",
+    "Fatrop_Failed": "FATROP stopped before converging (its iteration limit, or a failed line search); try IPOPT "
+                     "(--solver ipopt) or another warm start",
 }
 
 
 def describe_status(status: str) -> str:
-    """One human line for an IPOPT return status."""
+    """One human line for a return status of IPOPT (or FATROP)."""
     return _STATUS_WORDS.get(status, f"IPOPT stopped with status {status}")
+
+
+def pick_nlp_solver(requested: str = "auto") -> str:
+    """The NLP solver for ``requested`` (:data:`NLP_SOLVERS`): ``auto`` is ``ipopt``."""
+    from ocp.errors import InputError
+
+    if requested not in NLP_SOLVERS:
+        raise InputError(f"must be one of {', '.join(NLP_SOLVERS)} (got {requested!r})", field="solver")
+    return "ipopt" if requested == "auto" else requested
+
+
+def nlpsol(name: str, plugin: str, problem: dict, options: Mapping[str, Any]) -> ca.Function:
+    """``casadi.nlpsol(name, plugin, problem, options)``: the package's only call of it."""
+    return ca.nlpsol(name, plugin, problem, dict(options))
 
 
 def converged(status: str) -> bool:
@@ -166,8 +194,9 @@ class IpoptRun:
     solve_time_s : float
         Wall time of the run.
     stats : dict
-        IPOPT's scalar statistics (``t_*``, ``n_*``, ``iter_count``, ``return_status``, ``success``)
-        and the seam's notes (``derivatives``, ``derivatives_source``, ``linear_solver``).
+        IPOPT's scalar statistics (``t_*``, ``n_*``, ``iter_count``, ``return_status``, ``success``;
+        FATROP's as ``fatrop_*``), the CPU time of the run (``solve_cpu_s``) and the seam's notes
+        (``derivatives``, ``derivatives_source``, ``linear_solver``, ``nlp_solver``).
     """
 
     x: np.ndarray
@@ -202,7 +231,7 @@ class Ipopt:
     def __init__(self, name: str, problem: dict, options: Mapping[str, Any],
                  notes: Mapping[str, str] | None = None) -> None:
         self.options = dict(options)
-        self.function = ca.nlpsol(name, "ipopt", problem, self.options)
+        self.function = nlpsol(name, "ipopt", problem, self.options)
         self.notes = {"linear_solver": str(self.options.get("ipopt.linear_solver", "mumps")), **(notes or {})}
 
     def get_function(self, name: str) -> ca.Function:
@@ -217,17 +246,86 @@ class Ipopt:
         for key, value in (("p", p), ("lam_x0", lam_x0), ("lam_g0", lam_g0)):
             if value is not None:
                 args[key] = value
-        started = time.perf_counter()
+        started, cpu = time.perf_counter(), time.process_time()
         sol = self.function(**args)
-        elapsed = time.perf_counter() - started
+        elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu
         stats = self.function.stats()
         keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))
                 and k.startswith(("t_", "n_", "iter", "return", "success"))}
-        keep.update(self.notes)
+        keep.update(self.notes, solve_cpu_s=cpu)
         return IpoptRun(x=np.asarray(sol["x"]).ravel(), lam_x=np.asarray(sol["lam_x"]).ravel(),
                         g=np.asarray(sol["g"]).ravel(), lam_g=np.asarray(sol["lam_g"]).ravel(), f=float(sol["f"]),
                         status=str(stats.get("return_status", "unknown")), iterations=int(stats.get("iter_count", 0)),
                         solve_time_s=elapsed, stats=keep)
+
+
+FATROP_OPTIONS = ("mu_init", "bound_push", "bound_frac", "kappa_eta", "acceptable_tol", "acceptable_iter",
+                  "warm_start_init_point", "warm_start_mult_bound_push")
+"""The ``ipopt`` extras :func:`fatrop_options` passes on to FATROP (the options both solvers know by one
+name); the others (``mumps_*``, ``linear_solver``, ``mu_strategy``, ...) are IPOPT's own."""
+
+
+def fatrop_options(max_iter: int = 3000, tol: float = 1e-8, verbose: bool = False,
+                   extra: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """nlpsol options for FATROP: quiet unless ``verbose``, and of ``extra`` (IPOPT option names) those
+    in :data:`FATROP_OPTIONS`. The structure (``N``, ``nx``, ``nu``, ``ng``) is added by :class:`Fatrop`."""
+    inner: dict[str, Any] = {"max_iter": int(max_iter), "tol": float(tol), "print_level": 5 if verbose else 0}
+    inner.update({k: v for k, v in (extra or {}).items() if k in FATROP_OPTIONS})
+    # the NLP is built from MX maps of SX interval functions, differentiated as they are (expand False):
+    # expanded to SX, planar3-flip's coarse NLP took 133 iterations (to T 1.3e-7 off IPOPT's) and 1.24 s
+    # of setup instead of 44 iterations (T within 1e-10) and 0.21 s
+    return {"print_time": False, "expand": False, "structure_detection": "manual", "fatrop": inner}
+
+
+class Fatrop:
+    """FATROP on a stagewise NLP (:class:`~ocp.transcription.stagewise.StagewiseNLP`), built once and run
+    from many starts given in the NLP's own order.
+
+    Parameters
+    ----------
+    name : str
+    staged : StagewiseNLP
+    options : mapping
+        nlpsol options (:func:`fatrop_options`); the structure is added here.
+    notes : mapping, optional
+        Strings added to every run's ``stats``.
+    """
+
+    def __init__(self, name: str, staged, options: Mapping[str, Any], notes: Mapping[str, str] | None = None) -> None:
+        self.staged = staged
+        self.options = {**dict(options), "N": staged.horizon, "nx": list(staged.nx), "nu": list(staged.nu),
+                        "ng": list(staged.ng)}
+        try:
+            self.function = nlpsol(name, "fatrop", staged.problem, self.options)
+        except RuntimeError as exc:   # CasADi's structure check: one line, not its C++ trace
+            from ocp.errors import InputError
+
+            reason = next((line.strip() for line in str(exc).splitlines() if "Fatrop" in line or "structure" in line),
+                          str(exc).splitlines()[0] if str(exc) else "unknown")
+            raise InputError(f"FATROP cannot take this NLP's stage structure ({reason}); use --solver ipopt",
+                             field="solver") from None
+        self.notes = {"nlp_solver": "fatrop", "linear_solver": "Riccati (FATROP)", **(notes or {})}
+
+    def __call__(self, x0: np.ndarray, lam_x0: np.ndarray | None = None, lam_g0: np.ndarray | None = None) -> IpoptRun:
+        """Run from ``x0`` (the NLP's order) within the NLP's bounds: an :class:`IpoptRun` in the NLP's order.
+        FATROP starts from the primal point only: the multipliers are not passed on."""
+        staged = self.staged
+        started, cpu = time.perf_counter(), time.process_time()
+        sol = self.function(x0=np.clip(staged.to_stages(x0), staged.lbx, staged.ubx), lbx=staged.lbx,
+                            ubx=staged.ubx, lbg=staged.lbg, ubg=staged.ubg)
+        elapsed, cpu = time.perf_counter() - started, time.process_time() - cpu
+        stats = self.function.stats()
+        keep = {k: v for k, v in stats.items() if isinstance(v, (int, float, str, bool))
+                and k.startswith(("t_", "n_", "iter", "return", "success"))}
+        keep.update({f"fatrop_{k}": v for k, v in stats.get("fatrop", {}).items() if isinstance(v, (int, float))})
+        keep.update(self.notes, solve_cpu_s=cpu)
+        status = "Fatrop_Succeeded" if stats.get("success") else "Fatrop_Failed"
+        keep["return_status"] = status
+        x = staged.from_stages(np.asarray(sol["x"]).ravel())
+        lam_x = staged.from_stages(np.asarray(sol["lam_x"]).ravel())
+        return IpoptRun(x=x, lam_x=lam_x, g=staged.rows_from_stages(np.asarray(sol["g"]).ravel()),
+                        lam_g=staged.rows_from_stages(np.asarray(sol["lam_g"]).ravel()), f=float(sol["f"]),
+                        status=status, iterations=int(stats.get("iter_count", 0)), solve_time_s=elapsed, stats=keep)
 
 
 class PhaseSolver:

@@ -13,7 +13,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ocp.problem import BIG_ROBOT_JOINTS, ReorientationProblem
-from ocp.solver.ipopt import Ipopt, ProgressCallback, Progress, ipopt_options
+from ocp.errors import InputError
+from ocp.solver.ipopt import Fatrop, Ipopt, ProgressCallback, Progress, fatrop_options, ipopt_options, pick_nlp_solver
 from ocp.solver.settings import SolverSettings
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
 from ocp.transcription.nlp import NLP, sample_mesh
@@ -58,8 +59,11 @@ class NLPSolution:
 
 def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Progress | None = None,
               label: str = "", multipliers: tuple[np.ndarray, np.ndarray] | None = None) -> NLPSolution:
-    """Run IPOPT (:mod:`ocp.solver.ipopt`) on ``nlp`` from ``w0`` (and from the multipliers
-    ``(lam_x, lam_g)`` when given: pair them with ``warm_start_init_point``, :data:`ocp.solver.resolve.WARM_IPOPT`)."""
+    """Run the NLP solver of ``settings`` (:mod:`ocp.solver.ipopt`: IPOPT, or FATROP on the NLP ordered
+    stage by stage) on ``nlp`` from ``w0`` (and, for IPOPT, from the multipliers ``(lam_x, lam_g)`` when
+    given: pair them with ``warm_start_init_point``, :data:`ocp.solver.resolve.WARM_IPOPT`)."""
+    if pick_nlp_solver(settings.nlp_solver) == "fatrop":
+        return _solve_fatrop(nlp, w0, settings)
     opts = ipopt_options(settings.max_iter, settings.tol, settings.verbose, settings.linear_solver)
     if progress is not None and not settings.verbose:
         n_eq = int(np.sum(nlp.lbg == nlp.ubg))
@@ -75,6 +79,25 @@ def solve_nlp(nlp: NLP, w0: np.ndarray, settings: SolverSettings, progress: Prog
     setup = time.perf_counter() - setup_started
     lam_x0, lam_g0 = (None, None) if multipliers is None else multipliers
     run = solver(w0, nlp.lbx, nlp.ubx, nlp.lbg, nlp.ubg, lam_x0=lam_x0, lam_g0=lam_g0)
+    return NLPSolution(nlp=nlp, w=run.x, success=run.success, status=run.status, iterations=run.iterations,
+                       solve_time_s=run.solve_time_s, stats=run.stats, setup_time_s=setup, lam_x=run.lam_x,
+                       lam_g=run.lam_g)
+
+
+def _solve_fatrop(nlp: NLP, w0: np.ndarray, settings: SolverSettings) -> NLPSolution:
+    """:func:`solve_nlp` with FATROP: the NLP ordered stage by stage (:mod:`ocp.transcription.stagewise`),
+    CasADi's derivatives of it (the assembled ones follow the NLP's own order), from ``w0`` alone."""
+    from ocp.transcription.stagewise import stagewise
+
+    if "p" in nlp.nlp:
+        raise InputError("FATROP takes the rest-to-rest NLP on equal intervals; this one has unequal interval "
+                         "lengths as its parameter: use --solver ipopt", field="solver")
+    setup_started = time.perf_counter()
+    solver = Fatrop("reorient", stagewise(nlp), fatrop_options(settings.max_iter, settings.tol, settings.verbose,
+                                                               settings.ipopt),
+                    {"derivatives": "CasADi AD of the stagewise NLP", "derivatives_source": "CasADi AD"})
+    setup = time.perf_counter() - setup_started
+    run = solver(w0)
     return NLPSolution(nlp=nlp, w=run.x, success=run.success, status=run.status, iterations=run.iterations,
                        solve_time_s=run.solve_time_s, stats=run.stats, setup_time_s=setup, lam_x=run.lam_x,
                        lam_g=run.lam_g)

@@ -9,6 +9,7 @@ from typing import Any, Mapping
 from ocp.check.simulate import INTERPOLATIONS
 from ocp.check.verify import DEFAULT_TOLERANCE_DEG, VerifySettings
 from ocp.errors import InputError
+from ocp.solver.ipopt import NLP_SOLVERS
 from ocp.transcription import make_transcription
 
 __all__ = ["SolverSettings", "POLISH_MAX_NODES"]
@@ -82,6 +83,12 @@ class SolverSettings:
         controller-exact): the start is nearly optimal, and the default 0.1 would push it back
         into the interior first. Measured: 38 -> 22 iterations on planar3-flip, 84 -> 42 on
         spatial4-flip, same durations to 0.03 %. None: IPOPT's default.
+    nlp_solver : {"ipopt", "fatrop", "auto"}
+        The NLP solver of every mesh (:data:`ocp.solver.ipopt.NLP_SOLVERS`): IPOPT (MUMPS on the whole
+        sparse KKT system, the assembled derivatives), or FATROP on the NLP ordered stage by stage
+        (:mod:`ocp.transcription.stagewise`: a Riccati factorisation per stage, CasADi's derivatives,
+        no multipliers carried between solves). ``auto`` is IPOPT: it was the faster on every scenario
+        measured (``results/solvers.md``).
     polish : {"auto", "always", "never"}
         When the warm start is a solved gait transcription (:mod:`ocp.warmstart.gaitplan`): re-solve it as
         the rest-to-rest NLP on the fitted mesh, and keep the better verified plan. ``auto``: when
@@ -109,6 +116,7 @@ class SolverSettings:
     compile: str = "auto"
     linear_solver: str = "auto"
     refine_mu_init: float | None = 1e-3
+    nlp_solver: str = "ipopt"
     polish: str = "auto"
 
     @property
@@ -128,6 +136,8 @@ class SolverSettings:
             raise InputError(f"must be > 0 Hz (got {self.rate_hz})", field="rate")
         if not self.tolerance_deg > 0:
             raise InputError(f"must be > 0 deg (got {self.tolerance_deg})", field="tolerance")
+        if self.nlp_solver not in NLP_SOLVERS:
+            raise InputError(f"must be one of {', '.join(NLP_SOLVERS)} (got {self.nlp_solver!r})", field="solver")
         if self.polish not in ("auto", "always", "never"):
             raise InputError(f"must be auto, always or never (got {self.polish!r})", field="polish")
         if not (math.isfinite(self.time_margin) and 0.0 <= self.time_margin < 1.0):

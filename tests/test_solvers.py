@@ -1,0 +1,79 @@
+"""The NLP solvers behind the seam: IPOPT and FATROP on the stagewise ordering of the same NLP.
+
+Tolerances: the two interior-point solvers stop at ``tol`` 1e-8 on their own KKT errors, so the
+durations they reach at one optimum of one fixed mesh agree to about 1e-7 (IPOPT re-solving from its
+own solution moves spatial4-flip's T by 1.3e-7); the test asks for 1e-6, relative. The ordering test is exact (the same expressions
+evaluated in another order).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import casadi as ca
+import numpy as np
+import pytest
+
+from ocp.errors import InputError
+from ocp.problem.scenario import load_scenario
+from ocp.solver.ipopt import NLP_SOLVERS, pick_nlp_solver
+from ocp.solver.nlpsolve import solve_nlp
+from ocp.solver.settings import SolverSettings
+from ocp.tools.solvers import compare_solvers
+from ocp.transcription import make_transcription
+from ocp.transcription.nlp import build_nlp
+from ocp.transcription.stagewise import stagewise
+
+
+@pytest.fixture(scope="module")
+def planar3_nlp():
+    problem = load_scenario("planar3-flip")
+    return build_nlp(problem, make_transcription("radau", 3), 12)
+
+
+def test_stagewise_order_is_the_same_nlp(planar3_nlp):
+    """The stagewise vector maps back to the NLP's, and its objective and rows are the NLP's at the same
+    point (the T_{k+1} = T_k rows vanish there); its structure adds up to its sizes."""
+    nlp = planar3_nlp
+    staged = stagewise(nlp)
+    rng = np.random.default_rng(3)
+    w = rng.uniform(0.5, 1.5, nlp.layout.size)
+    v = staged.to_stages(w)
+    np.testing.assert_array_equal(staged.from_stages(v), w)
+    f_nlp, g_nlp = (ca.Function("nlp", [nlp.nlp["x"]], [nlp.nlp["f"], nlp.nlp["g"]])(w))
+    f_st, g_st = (ca.Function("st", [staged.problem["x"]], [staged.problem["f"], staged.problem["g"]])(v))
+    assert float(f_st) == pytest.approx(float(f_nlp), rel=1e-14)
+    g_st = np.asarray(g_st).ravel()
+    np.testing.assert_allclose(staged.rows_from_stages(g_st), np.asarray(g_nlp).ravel(), rtol=1e-13, atol=1e-13)
+    np.testing.assert_allclose(g_st[staged.rows < 0], 0.0, atol=1e-15)
+    assert sum(staged.nx) + sum(staged.nu) == v.size
+    assert sum(staged.nx[1:]) + sum(staged.ng) == g_st.size
+    np.testing.assert_array_equal(staged.lbx, nlp.lbx[staged.index])
+
+
+@pytest.fixture(scope="module", params=["planar3-flip", "spatial4-flip"])
+def compared(request):
+    return request.param, {row["solver"]: row for row in compare_solvers(request.param, ("ipopt", "fatrop"))}
+
+
+def test_fatrop_and_ipopt_reach_the_same_optimum(compared):
+    """The planner's first NLP (its coarse mesh from the first warm start). On planar3-flip both solvers
+    converge from that start to the same duration (1.2e-12 apart, measured); on spatial4-flip their paths
+    end at different local optima (T = 4.444 s and 4.635 s), and FATROP started from IPOPT's solution
+    stays at it (1.3e-7). Both within 1e-6 relative."""
+    scenario, rows = compared
+    assert rows["ipopt"]["status"] == "Solve_Succeeded"
+    assert rows["fatrop"]["status"] == "Fatrop_Succeeded"
+    same = rows["fatrop"] if scenario == "planar3-flip" else rows["fatrop, from IPOPT's solution"]
+    assert same["status"] == "Fatrop_Succeeded"
+    assert same["duration_s"] == pytest.approx(rows["ipopt"]["duration_s"], rel=1e-6)
+
+
+def test_solver_choice_is_checked_and_auto_is_ipopt(planar3_nlp):
+    assert pick_nlp_solver("auto") == "ipopt" and set(NLP_SOLVERS) == {"ipopt", "fatrop", "auto"}
+    with pytest.raises(InputError, match="solver"):
+        SolverSettings(nlp_solver="snopt")
+    # an NLP with a parameter (unequal interval lengths, as the re-plans have) is refused in one line
+    parametrised = dataclasses.replace(planar3_nlp, nlp={**planar3_nlp.nlp, "p": ca.MX.sym("p")})
+    with pytest.raises(InputError, match="--solver ipopt"):
+        solve_nlp(parametrised, np.zeros(planar3_nlp.layout.size), SolverSettings(nlp_solver="fatrop"))
