@@ -116,8 +116,10 @@ def _connection(robot: Robot, u: np.ndarray) -> tuple[ca.SX, ca.SX, ca.Function]
     return theta, conn, ca.Function("connection", [theta], [conn])
 
 
-def curvature_function(robot: Robot, axis_body) -> ca.Function:
-    """``F(theta) -> (u . F, grad(u . F) (2,))`` for a two-joint robot (module docstring), rad/rad^2."""
+def curvature_function(robot: Robot, axis_body, gradient: bool = True) -> ca.Function:
+    """``F(theta) -> (u . F, grad(u . F) (2,))`` for a two-joint robot (module docstring), rad/rad^2;
+    without ``gradient``, ``F(theta) -> u . F`` alone (a third of the instructions: the curvature maps of
+    the figures evaluate it on 10^4 points)."""
     if robot.n_joints != 2:
         raise InputError(f"the curvature map needs exactly 2 joints ({robot.name} has {robot.n_joints})",
                          field="robot")
@@ -126,6 +128,8 @@ def curvature_function(robot: Robot, axis_body) -> ca.Function:
     a1, a2 = conn[:, 0], conn[:, 1]
     curv = ca.jacobian(a2, theta)[:, 0] - ca.jacobian(a1, theta)[:, 1] + ca.cross(a1, a2)
     f = ca.dot(ca.DM(u), curv)
+    if not gradient:
+        return ca.Function("curvature", [theta], [f])
     grad = ca.jacobian(f, theta).T
     return ca.Function("curvature", [theta], [f, grad])
 
@@ -143,11 +147,11 @@ def joint_box(problem: ReorientationProblem) -> tuple[np.ndarray, np.ndarray]:
 def curvature_grid(robot: Robot, axis_body, box: np.ndarray, points: int = 121) -> tuple[np.ndarray, ...]:
     """``F`` on a ``points x points`` lattice of ``box`` (2, 2): returns ``theta1 (P,), theta2 (P,), F (P, P)``
     with ``F[i, k]`` at ``(theta1[i], theta2[k])``."""
-    fun = curvature_function(robot, axis_body)
+    fun = curvature_function(robot, axis_body, gradient=False)
     t1 = np.linspace(box[0, 0], box[0, 1], points)
     t2 = np.linspace(box[1, 0], box[1, 1], points)
     g1, g2 = np.meshgrid(t1, t2, indexing="ij")
-    values = np.asarray(fun.map(g1.size)(np.vstack([g1.ravel(), g2.ravel()]))[0]).reshape(points, points)
+    values = np.asarray(fun.map(g1.size)(np.vstack([g1.ravel(), g2.ravel()]))).reshape(points, points)
     return t1, t2, values
 
 
