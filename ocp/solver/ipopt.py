@@ -31,6 +31,8 @@ from typing import Any, Callable, Mapping
 import casadi as ca
 import numpy as np
 
+from ocp.errors import InputError
+
 __all__ = ["Ipopt", "Fatrop", "nlpsol", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS", "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
            "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
 
@@ -67,8 +69,6 @@ def describe_status(status: str) -> str:
 
 def pick_nlp_solver(requested: str = "auto") -> str:
     """The NLP solver for ``requested`` (:data:`NLP_SOLVERS`): ``auto`` is ``ipopt``."""
-    from ocp.errors import InputError
-
     if requested not in NLP_SOLVERS:
         raise InputError(f"must be one of {', '.join(NLP_SOLVERS)} (got {requested!r})", field="solver")
     return "ipopt" if requested == "auto" else requested
@@ -298,8 +298,6 @@ class Fatrop:
         try:
             self.function = nlpsol(name, "fatrop", staged.problem, self.options)
         except RuntimeError as exc:   # CasADi's structure check: one line, not its C++ trace
-            from ocp.errors import InputError
-
             reason = next((line.strip() for line in str(exc).splitlines() if "Fatrop" in line or "structure" in line),
                           str(exc).splitlines()[0] if str(exc) else "unknown")
             raise InputError(f"FATROP cannot take this NLP's stage structure ({reason}); use --solver ipopt",

@@ -61,7 +61,7 @@ def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"
                      "setup_s": statistics.median(s.setup_time_s for s in sols), "solve_wall_s": wall,
                      "cpu_s": cpu, "ms_per_iteration": 1000.0 * wall / max(first.iterations, 1),
                      "cpu_ms_per_iteration": 1000.0 * cpu / max(first.iterations, 1),
-                     "duration_s": first.duration, "repeats": repeats})
+                     "duration_s": first.duration, "repeats": repeats, **_split(first)})
     if "ipopt" in runs and "fatrop" in runs:
         # from IPOPT's solution, with a small barrier parameter as the planner's re-solves from a solution
         # start: does FATROP stay at the optimum IPOPT found (when its own path ends at another)?
@@ -71,22 +71,37 @@ def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"
                      "iterations": sol.iterations, "setup_s": sol.setup_time_s, "solve_wall_s": sol.solve_time_s,
                      "cpu_s": sol.stats["solve_cpu_s"], "ms_per_iteration": 1000.0 * sol.solve_time_s / max(sol.iterations, 1),
                      "cpu_ms_per_iteration": 1000.0 * sol.stats["solve_cpu_s"] / max(sol.iterations, 1),
-                     "duration_s": sol.duration, "repeats": 1})
+                     "duration_s": sol.duration, "repeats": 1, **_split(sol)})
     reference = next((r["duration_s"] for r in rows if r["solver"] == "ipopt"), None)
     for row in rows:
         row["relative_to_ipopt"] = None if reference is None else row["duration_s"] / reference - 1.0
     return rows
 
 
+def _split(sol) -> dict:
+    """Where a run's wall time went: function evaluations, and the solver's own work (IPOPT: the rest of its
+    run, MUMPS mostly; FATROP: its search-direction computation, the Riccati recursion)."""
+    stats = sol.stats
+    if stats.get("nlp_solver") == "fatrop":
+        evaluations = sum(v for k, v in stats.items() if k.startswith("fatrop_eval_") and k.endswith("_time"))
+        return {"evaluations_s": evaluations, "internal_s": stats.get("fatrop_compute_sd_time", float("nan"))}
+    from ocp.solver.ipopt import evaluation_time
+
+    evaluations = evaluation_time(stats)
+    return {"evaluations_s": evaluations, "internal_s": sol.solve_time_s - evaluations}
+
+
 def _table(rows: list[dict]) -> str:
     head = ("| scenario | solver | intervals | variables / rows | status | iterations | setup (s) | solve wall (s) "
-            "| solve CPU (s) | CPU ms / iteration | T (s) | T vs IPOPT |\n|---|---|---|---|---|---|---|---|---|---|---|---|")
+            "| solve CPU (s) | CPU ms / iteration | evaluations / solver's own (wall s) | T (s) | T vs IPOPT |\n"
+            "|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     lines = [head]
     for r in rows:
         rel = "-" if r["relative_to_ipopt"] is None else f"{r['relative_to_ipopt']:+.1e}"
         lines.append(f"| {r['scenario']} | {r['solver']} | {r['intervals']} | {r['variables']} / {r['rows']} | "
                      f"{r['status']} | {r['iterations']} | {r['setup_s']:.2f} | {r['solve_wall_s']:.2f} | "
-                     f"{r['cpu_s']:.2f} | {r['cpu_ms_per_iteration']:.1f} | {r['duration_s']:.7f} | {rel} |")
+                     f"{r['cpu_s']:.2f} | {r['cpu_ms_per_iteration']:.1f} | {r['evaluations_s']:.2f} / {r['internal_s']:.2f} | "
+                     f"{r['duration_s']:.7f} | {rel} |")
     return "\n".join(lines)
 
 

@@ -110,10 +110,14 @@ def stagewise(nlp: NLP) -> StagewiseNLP:
     state_size, control_size = nx + first, nx * ns + nu
     period = state_size + control_size
     v = ca.MX.sym("v", index.size)
-    at = lambda k, a, b: v[k * period + a:k * period + b]  # noqa: E731  (stage k's slice [a, b))
-    zs = ca.horzcat(*[at(k, 0, nx) for k in range(n + 1)])
-    zc = ca.horzcat(*[at(k, state_size, state_size + nx * ns) for k in range(n)])
-    zu = ca.horzcat(*[at(k, state_size + nx * ns, period) for k in range(n)])
+
+    def part(k: int, a: int, b: int) -> ca.MX:
+        """Entries ``[a, b)`` of stage ``k``."""
+        return v[k * period + a:k * period + b]
+
+    zs = ca.horzcat(*[part(k, 0, nx) for k in range(n + 1)])
+    zc = ca.horzcat(*[part(k, state_size, state_size + nx * ns) for k in range(n)])
+    zu = ca.horzcat(*[part(k, state_size + nx * ns, period) for k in range(n)])
     if free:
         durations = ca.horzcat(*[v[k * period + nx] for k in range(n + 1)])
         steps = durations[:, :n] / n
