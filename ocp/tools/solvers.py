@@ -29,9 +29,10 @@ iterations, 1.3e-7 from it, as close as IPOPT's own re-solve from its solution l
 
 
 def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"), repeats: int = 1,
-                    scale: int = 1) -> list[dict]:
+                    scale: int = 1, max_iter: int | None = None) -> list[dict]:
     """One row (a dict) per solver of ``solvers`` on ``scenario``'s first NLP, its mesh ``scale`` times
-    the coarse one (module docstring)."""
+    the coarse one (module docstring); ``max_iter`` caps every run (the per-iteration costs of a big
+    robot without its whole solve)."""
     from ocp.problem.scenario import load_scenario
     from ocp.solver.mesh import coarse_nodes
     from ocp.solver.nlpsolve import solve_nlp
@@ -45,6 +46,8 @@ def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"
     job = session.job(n, start, None, "bench")
     nlp, sets = session.build(job)
     w0, _, settings = session.start_point(job, nlp, sets)
+    if max_iter is not None:
+        settings = replace(settings, max_iter=max_iter)
     runs: dict[str, list] = {name: [] for name in solvers}
     for _ in range(repeats):
         for name in solvers:
@@ -62,7 +65,7 @@ def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"
                      "cpu_s": cpu, "ms_per_iteration": 1000.0 * wall / max(first.iterations, 1),
                      "cpu_ms_per_iteration": 1000.0 * cpu / max(first.iterations, 1),
                      "duration_s": first.duration, "repeats": repeats, **_split(first)})
-    if "ipopt" in runs and "fatrop" in runs:
+    if "ipopt" in runs and "fatrop" in runs and runs["ipopt"][0][0].success:
         # from IPOPT's solution, with a small barrier parameter as the planner's re-solves from a solution
         # start: does FATROP stay at the optimum IPOPT found (when its own path ends at another)?
         sol = solve_nlp(nlp, runs["ipopt"][0][0].w, replace(settings, nlp_solver="fatrop",
@@ -111,11 +114,12 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--solvers", nargs="+", default=["ipopt", "fatrop"], choices=("ipopt", "fatrop"))
     parser.add_argument("--repeats", type=int, default=3, help="runs per solver, alternately (default 3)")
     parser.add_argument("--scale", type=int, default=1, help="mesh intervals: this many times the coarse mesh's")
+    parser.add_argument("--max-iter", type=int, help="cap every run at this many iterations")
     parser.add_argument("--json", type=Path, help="also write the rows here")
     args = parser.parse_args(argv)
     rows = []
     for scenario in args.scenarios:
-        rows += compare_solvers(scenario, tuple(args.solvers), args.repeats, args.scale)
+        rows += compare_solvers(scenario, tuple(args.solvers), args.repeats, args.scale, args.max_iter)
         print(_table([r for r in rows if r["scenario"] == scenario]).split("\n", 2)[-1], file=sys.stderr, flush=True)
     print(_table(rows))
     if args.json is not None:
