@@ -31,10 +31,27 @@ def planar3_nlp():
     return build_nlp(problem, make_transcription("radau", 3), 12)
 
 
-def test_stagewise_order_is_the_same_nlp(planar3_nlp):
+def _variant(name: str):
+    """The NLPs the planner builds, small: free and fixed duration, torque rows at export samples,
+    jerk control, the other transcriptions."""
+    problem = load_scenario("planar3-flip")
+    if name == "radau":
+        return build_nlp(problem, make_transcription("radau", 3), 12)
+    if name == "fixed, torque rows at fractions":
+        limited = problem.replace(duration=3.0, objective={"acceleration": 1e-6},
+                                  limits=dataclasses.replace(problem.limits, torque=np.array([0.2, 0.2])))
+        return build_nlp(limited, make_transcription("radau", 3), 12, torque_fractions=(1 / 3, 2 / 3))
+    if name == "jerk":
+        return build_nlp(problem.replace(control="jerk", jerk_limit=np.array([1e4, 1e4])),
+                         make_transcription("radau", 3), 12)
+    return build_nlp(problem, make_transcription(name, 3), 12)
+
+
+@pytest.mark.parametrize("variant", ["radau", "fixed, torque rows at fractions", "jerk", "legendre", "trapezoidal"])
+def test_stagewise_order_is_the_same_nlp(variant):
     """The stagewise vector maps back to the NLP's, and its objective and rows are the NLP's at the same
     point (the T_{k+1} = T_k rows vanish there); its structure adds up to its sizes."""
-    nlp = planar3_nlp
+    nlp = _variant(variant)
     staged = stagewise(nlp)
     rng = np.random.default_rng(3)
     w = rng.uniform(0.5, 1.5, nlp.layout.size)
