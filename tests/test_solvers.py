@@ -2,8 +2,8 @@
 
 Tolerances: the two interior-point solvers stop at ``tol`` 1e-8 on their own KKT errors, so the
 durations they reach at one optimum of one fixed mesh agree to about 1e-7 (IPOPT re-solving from its
-own solution moves spatial4-flip's T by 1.3e-7); the test asks for 1e-6, relative. The ordering test is exact (the same expressions
-evaluated in another order).
+own solution moves spatial4-flip's T by 1.3e-7); the test asks for 1e-6, relative. The ordering test
+is exact up to rounding (the same expressions evaluated in another order).
 """
 
 from __future__ import annotations

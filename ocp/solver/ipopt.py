@@ -33,8 +33,9 @@ import numpy as np
 
 from ocp.errors import InputError
 
-__all__ = ["Ipopt", "Fatrop", "nlpsol", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS", "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver", "describe_status",
-           "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
+__all__ = ["Ipopt", "Fatrop", "nlpsol", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS", "IpoptRun",
+           "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver",
+           "describe_status", "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
 
 Progress = Callable[[str], None]
 

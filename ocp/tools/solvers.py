@@ -72,7 +72,8 @@ def compare_solvers(scenario: str, solvers: tuple[str, ...] = ("ipopt", "fatrop"
                                                             ipopt={**settings.ipopt, "mu_init": FROM_SOLUTION_MU}))
         rows.append({**rows[-1], "solver": "fatrop, from IPOPT's solution", "status": sol.status,
                      "iterations": sol.iterations, "setup_s": sol.setup_time_s, "solve_wall_s": sol.solve_time_s,
-                     "cpu_s": sol.stats["solve_cpu_s"], "ms_per_iteration": 1000.0 * sol.solve_time_s / max(sol.iterations, 1),
+                     "cpu_s": sol.stats["solve_cpu_s"],
+                     "ms_per_iteration": 1000.0 * sol.solve_time_s / max(sol.iterations, 1),
                      "cpu_ms_per_iteration": 1000.0 * sol.stats["solve_cpu_s"] / max(sol.iterations, 1),
                      "duration_s": sol.duration, "repeats": 1, **_split(sol)})
     reference = next((r["duration_s"] for r in rows if r["solver"] == "ipopt"), None)
@@ -103,7 +104,8 @@ def _table(rows: list[dict]) -> str:
         rel = "-" if r["relative_to_ipopt"] is None else f"{r['relative_to_ipopt']:+.1e}"
         lines.append(f"| {r['scenario']} | {r['solver']} | {r['intervals']} | {r['variables']} / {r['rows']} | "
                      f"{r['status']} | {r['iterations']} | {r['setup_s']:.2f} | {r['solve_wall_s']:.2f} | "
-                     f"{r['cpu_s']:.2f} | {r['cpu_ms_per_iteration']:.1f} | {r['evaluations_s']:.2f} / {r['internal_s']:.2f} | "
+                     f"{r['cpu_s']:.2f} | {r['cpu_ms_per_iteration']:.1f} | "
+                     f"{r['evaluations_s']:.2f} / {r['internal_s']:.2f} | "
                      f"{r['duration_s']:.7f} | {rel} |")
     return "\n".join(lines)
 

@@ -133,7 +133,8 @@ def stagewise(nlp: NLP) -> StagewiseNLP:
     gaps = [zs[:, 1:] - x_end / ca.DM(np.tile(sx[:, None], (1, n)))]
     if free:
         gaps.append(durations[:, 1:] - durations[:, :n])
-    g = ca.vertcat(ca.vec(ca.vertcat(*gaps, defects, rows)), terminal_attitude(states[0:4, n], problem.target_quaternion))
+    terminal = terminal_attitude(states[0:4, n], problem.target_quaternion)
+    g = ca.vertcat(ca.vec(ca.vertcat(*gaps, defects, rows)), terminal)
     duration = durations[0, 0] if free else problem.duration
     terms = ca.vertcat(duration, ca.sum2(energy), ca.sum2(acc), ca.sum2(jerk))
     weights = problem.objective
