@@ -562,7 +562,6 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
         dt = float(params.get("dt", 0.005))
         t = np.array([0.0, dt])
         beta, theta, eta = np.vstack([beta[:1]] * 2), np.vstack([theta[:1]] * 2), np.repeat(eta[:1], 2)
-        rate = np.zeros((1, j))
     q0 = np.asarray(initial_quaternion, float)
     linear, steps = stepped_angles(t, theta)
     rows = export_rows(problem.robot, linear, float(t[-1]), rate_hz, q0, reference=steps)

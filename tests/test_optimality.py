@@ -17,7 +17,6 @@ from ocp.solver.bound import certified_bound, curvature_function, gait_estimate,
 from ocp.cli import main
 from ocp.warmstart.gait import GaitSettings, fastest_gait
 from ocp.model.chains import random_chain
-from ocp.problem import ReorientationProblem
 from ocp.problem.limits import Limits
 from ocp.problem.scenario import load_scenario
 from ocp.check.simulate import JointMotion, simulate

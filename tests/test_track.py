@@ -8,7 +8,6 @@ rows' linear-rate algebra.
 from __future__ import annotations
 
 import json
-import math
 
 import casadi as ca
 import numpy as np
@@ -18,7 +17,7 @@ import ocp
 from ocp.cli import main
 from ocp.model.perturb import link_size, perturbed_robot
 from ocp.model.rotations import attitude_error_deg
-from ocp.execute.replan import PlanRows, ReplanSettings, ShrinkingHorizon, _ClassSolver, horizon_mesh
+from ocp.execute.replan import ReplanSettings, _ClassSolver, horizon_mesh
 from ocp.problem.scenario import load_scenario
 from ocp.check.simulate import JointMotion, simulate
 from ocp.solver.solve import SolverSettings, solve

@@ -45,7 +45,6 @@ the change of frame from i to i - 1, and the thesis's joint angles as meaning wh
 
 from __future__ import annotations
 
-import math
 import tomllib
 from importlib import resources
 from pathlib import Path

@@ -35,7 +35,7 @@ from typing import Callable, Mapping, Sequence
 
 import numpy as np
 
-from ocp.errors import InputError, RobotFileError
+from ocp.errors import InputError
 
 __all__ = ["Capsule", "Link", "Joint", "JointPlacement", "Robot", "BodySpec", "JointSpec", "assemble_tree",
            "lock_joints", "robot_specs", "replace_joint", "rotation_about", "check_inertia",
