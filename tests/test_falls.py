@@ -10,6 +10,7 @@ bits differ at 1e-8); deadlines are met to the sample.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 import math
 
 import numpy as np
@@ -25,6 +26,16 @@ from ocp.plan.io import read_trajectory
 from ocp.problem.scenario import parse_scenario
 
 SPIN = 0.002   # N m s about z: planar3's straight shape then turns at 0.29 rad/s (A_zz = 6.9e-3 kg m^2)
+
+
+def _solved(tmp_path: Path, text: str, code: int = 0) -> tuple[dict, Path]:
+    """``reorient solve`` of the scenario ``text`` (written to a file), asserting its exit code; the
+    summary and the plan directory."""
+    path = tmp_path / "scenario.toml"
+    path.write_text(text, encoding="utf-8")
+    out = tmp_path / "plan"
+    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == code
+    return json.loads((out / "summary.json").read_text()), out
 
 
 def _locked_inertia(robot, theta) -> np.ndarray:
@@ -153,8 +164,6 @@ def test_mujoco_replay_of_a_drifting_plan_keeps_the_momentum(spin):
 
 
 def test_zero_momentum_reproduces_the_committed_flip(tmp_path):
-    from pathlib import Path
-
     out = tmp_path / "flip"
     assert main(["solve", "planar3-flip", "--no-plots", "--out", str(out)]) == 0
     mine = read_trajectory(out / "trajectory.csv", n_joints=2)
@@ -294,11 +303,7 @@ def test_ballistic_deadlines():
 
 
 def test_a_deadline_is_met(tmp_path):
-    path = tmp_path / "drop.toml"
-    path.write_text(FLIP + "drop_height = 47.0\n", encoding="utf-8")
-    out = tmp_path / "plan"
-    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
+    summary, out = _solved(tmp_path, FLIP + "drop_height = 47.0\n")
     deadline = math.sqrt(2 * 47.0 / 9.81)
     assert summary["deadline_s"] == pytest.approx(deadline, rel=1e-15) and summary["drop_height_m"] == 47.0
     assert summary["deadline_met"] is True and "min_deadline_s" not in summary
@@ -312,11 +317,7 @@ def test_a_deadline_is_met(tmp_path):
 def test_a_deadline_caps_another_objective(tmp_path):
     # energy falls as T grows, so the minimum-energy flip runs into the deadline: the plan ends on it
     # (4.000 s, measured), verified, after the time-optimal plan (3.000 s) showed it can be met
-    path = tmp_path / "energy.toml"
-    path.write_text(FLIP + "objective = \"energy\"\ndeadline = 4.0\n", encoding="utf-8")
-    out = tmp_path / "plan"
-    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
+    summary, _ = _solved(tmp_path, FLIP + "objective = \"energy\"\ndeadline = 4.0\n")
     assert summary["deadline_s"] == 4.0 and summary["deadline_met"] is True and summary["success"] is True
     assert 4.0 - 1 / 125 <= summary["duration"] <= 4.0 * (1 + 1e-12)
     assert summary["params"]["deadline"]["plain"]["duration_s"] == pytest.approx(3.0, rel=0.02)
@@ -326,11 +327,7 @@ def test_a_deadline_caps_another_objective(tmp_path):
 def test_a_drifting_plan_that_ends_early_reports_its_attitude_at_touchdown(tmp_path):
     # planar3-spin flips in 2.176 s; with 2.5 s to touchdown it turns on at about its final rate, 0.2885 rad/s
     # about z, for 0.324 s: ~5.4 deg past the target, which the summary reports next to the plan's 0 deg
-    path = tmp_path / "spin-drop.toml"
-    path.write_text(SPIN_SCENARIO + "deadline = 2.5\n", encoding="utf-8")
-    out = tmp_path / "plan"
-    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 0
-    summary = json.loads((out / "summary.json").read_text())
+    summary, out = _solved(tmp_path, SPIN_SCENARIO + "deadline = 2.5\n")
     assert summary["deadline_met"] is True and summary["attitude_error_deg"] <= 0.01
     span = 2.5 - summary["duration"]
     expected = math.degrees(np.linalg.norm(summary["final_body_rate_rad_s"]) * span)
@@ -342,13 +339,7 @@ def test_a_drifting_plan_that_ends_early_reports_its_attitude_at_touchdown(tmp_p
 
 
 def test_an_unreachable_deadline_gives_a_verified_best_effort(tmp_path):
-    from pathlib import Path
-
-    path = tmp_path / "late.toml"
-    path.write_text(FLIP + "deadline = 2.5\n", encoding="utf-8")
-    out = tmp_path / "plan"
-    assert main(["solve", str(path), "--no-plots", "--out", str(out)]) == 1
-    summary = json.loads((out / "summary.json").read_text())
+    summary, out = _solved(tmp_path, FLIP + "deadline = 2.5\n", code=1)
     assert summary["deadline_s"] == 2.5 and summary["deadline_met"] is False and summary["best_effort"] is True
     # what would make it: the plain time-optimal flip (the committed plan: 3.000 s), and its fall
     plain = json.loads((Path(__file__).parent.parent / "results/planar3-flip/ocp/summary.json").read_text())["duration"]
