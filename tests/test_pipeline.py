@@ -108,6 +108,41 @@ def test_a_clearance_short_between_mesh_points_is_refined_a_limit_is_not():
     assert session.mesh_shortfall(verification(0.02, 0.004, success=True)) is None
 
 
+def test_a_clearance_short_of_the_margin_solves_the_same_mesh_again_with_more_margin():
+    """A plan within the attitude tolerance that dips 0.83 mm below a 5 mm margin between the mesh's
+    points is solved again on the same mesh, from itself, with the NLP keeping 1.5 x 0.83 mm more at
+    its points; the verified margin stays the problem's."""
+    from types import SimpleNamespace
+
+    problem = load_scenario("planar3-flip")
+    session = Session(problem, SolverSettings())
+    t = np.linspace(0.0, 3.0, 41)
+    start = ocp.warmstart.guess.guess_from_arrays(t, np.tile([1.0, 0, 0, 0], (41, 1)), np.zeros((41, 2)),
+                                                   np.zeros((41, 2)), np.zeros((41, 2)), "test")
+    extra = {"min_clearance_m": 0.00417, "clearance_margin_m": 0.005, "min_clearance_links": ["a", "b"]}
+    short = SimpleNamespace(verification=SimpleNamespace(attitude_error_deg=0.0008, success=False, extra=extra))
+    done = SimpleNamespace(verification=SimpleNamespace(attitude_error_deg=0.0008, success=True, extra={}))
+    sol = SimpleNamespace(nlp=SimpleNamespace(n_intervals=40), duration=3.0, success=True)
+    job = session.job(40, start, 3.0, "mesh 40")
+    session.solutions.append((job, None, sol))
+    solved = []
+
+    import ocp.solver.session as session_module
+    original = session_module.guess_from_solution
+    session_module.guess_from_solution = lambda s: start
+    try:
+        session.solve_mesh = lambda j: solved.append(j) or sol
+        session.finish = lambda s, settings, extra=None: done
+        never = lambda s, r: pytest.fail("a clearance dip is not refined on a finer mesh")  # noqa: E731
+        _, result = session.refine(sol, short, never, session.final)
+    finally:
+        session_module.guess_from_solution = original
+    assert result is done and len(solved) == 1
+    assert solved[0].n == 40 and solved[0].warm == (sol, None) and solved[0].label == "mesh 40 (margin +1.2 mm)"
+    assert session.margin_extra == pytest.approx(1.5 * 0.00083, rel=1e-9)
+    assert session.problem.collision_margin == problem.collision_margin    # verified against the problem's
+
+
 def test_an_aligned_mesh_is_refined_on_the_same_export_samples():
     """The refinement of a controller-exact mesh keeps its export samples and puts fewer of them in
     each interval (a divisor of the sample count), down to one; the refinement loop stops at one."""
@@ -117,7 +152,7 @@ def test_an_aligned_mesh_is_refined_on_the_same_export_samples():
     t = np.linspace(0.0, 3.0, 376)
     start = ocp.warmstart.guess.guess_from_arrays(t, np.tile([1.0, 0, 0, 0], (376, 1)), np.zeros((376, 2)),
                                                    np.zeros((376, 2)), np.zeros((376, 2)), "test")
-    failed = SimpleNamespace(verification=SimpleNamespace(attitude_error_deg=0.0106, success=False))
+    failed = SimpleNamespace(verification=SimpleNamespace(attitude_error_deg=0.0106, success=False, extra={}))
 
     def solution(n):
         return SimpleNamespace(nlp=SimpleNamespace(n_intervals=n), duration=3.0, success=True)

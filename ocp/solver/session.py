@@ -65,7 +65,7 @@ from ocp.warmstart import make_guesses
 from ocp.warmstart.guess import Guess, guess_to_w, wrap_turns_of
 
 __all__ = ["Session", "MeshJob", "RESUME_MAX_ITER", "verified_result", "check_controller_exact",
-           "WARM_MIN_ITER"]
+           "WARM_MIN_ITER", "CLEARANCE_DIP_FACTOR"]
 
 SOLUTIONS_KEPT = 8
 """IPOPT runs :attr:`Session.solutions` keeps (with their NLPs)."""
@@ -73,6 +73,12 @@ SOLUTIONS_KEPT = 8
 RESUME_MAX_ITER = 200
 """Iterations the first solve of :meth:`Session.resume` may take: a start that needs more is not near
 (planar3-flip from 5-7 deg away: 10-25; the whole pipeline takes 70-100 there, solo12-righting 275-296)."""
+
+CLEARANCE_DIP_FACTOR = 1.5
+"""A verified clearance short of the margin by ``d`` between the mesh's points raises the margin the
+NLP keeps at them by this many times ``d`` (:meth:`Session.refine`): the dip is about the same for a
+slightly larger margin, and a finer mesh shrinks it slowly (corpus tree5, 180 deg: 4.39 mm on 52
+intervals, 4.88 mm on 104, of a 5 mm margin)."""
 
 WARM_MIN_ITER = 100
 """Iterations a re-solve from a solution and its multipliers (:mod:`ocp.solver.resolve`) may take at
@@ -169,6 +175,9 @@ class Session:
         self.before_exact: NLPSolution | None = None   # the solution the controller-exact step re-meshed
         self.exact_multipliers: tuple[int, WarmStart] | None = None   # for the first controller-exact solve
         self.after_exact: NLPSolution | None = None    # the controller-exact solution, when it converged
+        # clearance (m) the NLP keeps beyond the problem's margin, raised when a verified plan dips below
+        # the margin between the mesh's points (:meth:`refine`)
+        self.margin_extra = 0.0
 
     @property
     def best_effort(self) -> bool:
@@ -283,18 +292,31 @@ class Session:
 
     def refine(self, sol, result: Result, remesh: Callable[[Any, Result], MeshJob | None],
                settings: SolverSettings, extra: Callable[[MeshJob], dict] | None = None):
-        """Refine while verification fails on what a finer mesh cures (:meth:`mesh_shortfall`).
+        """Refine while verification fails on what the mesh explains (:meth:`mesh_shortfall`): the
+        attitude error on a finer mesh; a clearance short of the margin (the attitude within
+        tolerance) on the same mesh with a larger margin at its points (:data:`CLEARANCE_DIP_FACTOR`).
 
         ``remesh(sol, result)`` gives the finer mesh's job (None: no finer mesh); ``extra(job)`` the
         params its result records. Returns the last ``(solution, result)``."""
         done = 0
         while sol.success and done < self.settings.max_refinements:
             why = self.mesh_shortfall(result)
-            job = None if why is None else remesh(sol, result)
-            if job is None:
+            if why is None:
                 break
+            short = self.clearance_short(result)
+            if short > 0.0 and self.collocation_error(result) <= self.settings.tolerance_deg:
+                # the dip between the mesh's points is about the same whatever the margin at them: keep
+                # that much more at them, on the same mesh, from this solution and its multipliers
+                self.margin_extra += CLEARANCE_DIP_FACTOR * short
+                job = self.same_mesh(sol)
+                self.say(f"verification: {why}: solving again keeping {1000 * self.margin_extra:.2g} mm more "
+                         "at the mesh's points")
+            else:
+                job = remesh(sol, result)
+                if job is None:
+                    break
+                self.say(f"verification: {why}: refining the mesh to {job.n} intervals")
             done += 1
-            self.say(f"verification: {why}: refining the mesh to {job.n} intervals")
             sol = self.solve_mesh(job)
             result = self.finish(sol, settings, None if extra is None else extra(job))
         return sol, result
@@ -303,10 +325,10 @@ class Session:
         """Why ``result``'s verification fails on what the collocation error explains, else None.
 
         Two failures are the mesh's: the attitude error (the dynamics integrated between collocation
-        points; :meth:`collocation_error`), and a clearance short of the margin while the NLP kept its planes (they hold at the
-        mesh's points only: corpus tree0, 180 deg, came within 4.17 mm of a 5 mm margin between
-        them; the finer mesh's solve also adds any pair its plan brings near). Any other reason (a
-        limit exceeded, an unconverged solve) is not the mesh's."""
+        points; :meth:`collocation_error`), and a clearance short of the margin while the NLP kept
+        its planes (they hold at the mesh's points only: corpus tree0, 180 deg, came within 4.17 mm
+        of a 5 mm margin between them; the next solve also adds any pair its plan brings near). Any
+        other reason (a limit exceeded, an unconverged solve) is not the mesh's."""
         ver = result.verification
         if ver.success:
             return None
@@ -320,6 +342,22 @@ class Session:
             return (f"links {links[0]} and {links[1]} come within {1000 * clearance:.3g} mm between the mesh's "
                     f"points (margin {1000 * margin:g} mm)")
         return None
+
+    def clearance_short(self, result: Result) -> float:
+        """How far (m) ``result``'s verified clearance falls short of the problem's margin (0: it does
+        not, or there are no capsules)."""
+        extra = result.verification.extra
+        clearance, margin = extra.get("min_clearance_m"), extra.get("clearance_margin_m")
+        return 0.0 if clearance is None or margin is None else max(0.0, float(margin) - float(clearance))
+
+    def same_mesh(self, sol: NLPSolution) -> MeshJob:
+        """The job that solves ``sol``'s mesh again (the last solve's job: aligned or free, its pairs)
+        with the NLP's margin as it is now, from ``sol`` and its multipliers."""
+        job, sets, last = self.solutions[-1]
+        warm = (last, sets) if last is sol else None
+        label = f"{job.label.split(' (margin +')[0]} (margin +{1000 * self.margin_extra:.2g} mm)"
+        return replace(job, start=guess_from_solution(sol), duration=sol.duration, label=label, warm=warm,
+                       point=None, multipliers=None)
 
     def finer_mesh(self, sol: NLPSolution, result: Result) -> MeshJob | None:
         """The refinement of a free mesh: intervals multiplied by a factor from the error and the degree."""
@@ -366,6 +404,8 @@ class Session:
         problem = self.problem
         if job.fixed is not None:
             problem = problem.replace(duration=job.fixed, objective=fixed_time_objective(problem))
+        if self.margin_extra > 0.0:
+            problem = problem.replace(collision_margin=problem.collision_margin + self.margin_extra)
         carry = self.working.active.copy() if job.carried is None else job.carried & self.working.active
         sets = WorkingSets(carry, self.torques.joints.copy())
         nlp = build_nlp(problem, self.transcription, job.n, job.turns, pairs=self.working.checked.select(carry),
