@@ -30,6 +30,8 @@ not depend on which process, task or earlier run wrote an entry either.
 
 from __future__ import annotations
 
+import gc
+
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass
 from typing import Any, Callable, Sequence, TypeVar
@@ -161,15 +163,22 @@ def _run_dask(fn: Callable, tasks: list, address: str, timeout_s: float, report:
     except ImportError:
         raise InputError(f"running on a Dask scheduler needs the optional 'dask' extra: {DASK_HINT}",
                          field="scheduler") from None
+    failure = None
     try:
         client = Client(address, timeout=timeout_s, set_as_default=False)
     except ValueError as exc:
-        raise InputError(f"{address!r} is not a Dask scheduler address ({exc}); use e.g. tcp://HOST:8786",
-                         field="scheduler") from None
+        failure = InputError(f"{address!r} is not a Dask scheduler address ({exc}); use e.g. tcp://HOST:8786",
+                             field="scheduler")
     except OSError:  # includes TimeoutError
-        raise InputError(f"cannot reach a Dask scheduler at {address} within {timeout_s:g} s; start one with "
-                         f"'dask scheduler' and 'dask worker {address}', or fix the address",
-                         field="scheduler") from None
+        failure = InputError(f"cannot reach a Dask scheduler at {address} within {timeout_s:g} s; start one with "
+                             f"'dask scheduler' and 'dask worker {address}', or fix the address", field="scheduler")
+    if failure is not None:
+        # The Client that failed to start is garbage in a reference cycle; its __del__ closes its loop
+        # runner under distributed's class-wide, non-reentrant LoopRunner lock. Collected later, inside
+        # the next Client's start (which holds that lock), it deadlocked the test suite
+        # (test_bad_executor_arguments). Collect it now, holding no lock.
+        gc.collect()
+        raise failure
     try:
         try:
             client.wait_for_workers(1, timeout=timeout_s)
