@@ -40,12 +40,7 @@ def add_parsers(sub) -> None:
     sin.add_argument("--axis", choices=sorted(AXES), default="z", help="world axis of the turn (default z)")
     sin.add_argument("--starts", type=int, default=4, help="random SLSQP starts per ratio (default 4)")
     sin.add_argument("--seed", type=int, default=0, help="random seed of the search (default 0)")
-    sin.add_argument("--rate", type=positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
-    sin.add_argument("--tolerance", type=positive, default=0.01, metavar="DEG",
-                     help="final attitude error counted as success (default 0.01)")
-    sin.add_argument("--export", action="append", choices=("ros", "npz"), default=[], help=EXPORT_HELP)
-    sin.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-    sin.add_argument("--out", required=True, type=Path, help="output directory")
+    _add_run_outputs(sin)
     sin.set_defaults(handler=_run_sinusoid)
 
     for name, text in (("gradient", "offline gradient projection on the potential eta (thesis 2.1.2)"),
@@ -63,18 +58,22 @@ def add_parsers(sub) -> None:
         if name == "adaptive":
             grad.add_argument("--t-lim", type=positive, default=10.0, metavar="S",
                               help="longest random-target phase (default 10 s)")
-        grad.add_argument("--rate", type=positive, default=125.0, metavar="HZ",
-                          help="export sample rate (default 125)")
-        grad.add_argument("--tolerance", type=positive, default=0.01, metavar="DEG",
-                          help="final attitude error counted as success (default 0.01)")
-        grad.add_argument("--export", action="append", choices=("ros", "npz"), default=[], help=EXPORT_HELP)
-        grad.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
-        grad.add_argument("--out", required=True, type=Path, help="output directory")
+        _add_run_outputs(grad)
         grad.set_defaults(handler=_run_gradient)
 
 
 _THESIS_TABLES = {"planar3-flip": "thesis Table 2.1", "planar3-flip-limited": "thesis Table 2.2",
                   "spatial4-flip": "thesis Table 2.3"}
+
+
+def _add_run_outputs(parser: argparse.ArgumentParser) -> None:
+    """The options every baseline run shares: export rate, success tolerance, exports, figures, output."""
+    parser.add_argument("--rate", type=positive, default=125.0, metavar="HZ", help="export sample rate (default 125)")
+    parser.add_argument("--tolerance", type=positive, default=0.01, metavar="DEG",
+                        help="final attitude error counted as success (default 0.01)")
+    parser.add_argument("--export", action="append", choices=("ros", "npz"), default=[], help=EXPORT_HELP)
+    parser.add_argument("--no-plots", action="store_true", help="skip the PNG figures")
+    parser.add_argument("--out", required=True, type=Path, help="output directory")
 
 
 def _run_sinusoid(args: argparse.Namespace) -> int:

@@ -336,11 +336,10 @@ class Session:
         if error > self.settings.tolerance_deg:
             what = "the replay ends off the plan's own attitude by" if self.best_effort else "attitude error"
             return f"{what} {error:.3g} deg > {self.settings.tolerance_deg:g}"
-        clearance, margin = ver.extra.get("min_clearance_m"), ver.extra.get("clearance_margin_m")
-        if clearance is not None and margin is not None and clearance < margin:
+        if self.clearance_short(result) > 0.0:
             links = ver.extra.get("min_clearance_links") or ("?", "?")
-            return (f"links {links[0]} and {links[1]} come within {1000 * clearance:.3g} mm between the mesh's "
-                    f"points (margin {1000 * margin:g} mm)")
+            return (f"links {links[0]} and {links[1]} come within {1000 * ver.extra['min_clearance_m']:.3g} mm "
+                    f"between the mesh's points (margin {1000 * ver.extra['clearance_margin_m']:g} mm)")
         return None
 
     def clearance_short(self, result: Result) -> float:
