@@ -47,7 +47,12 @@ def _rows_of(run) -> tuple[np.ndarray, ...]:
 
 def test_nominal_plant_without_delay_reproduces_the_open_loop_result(flip_dir):
     problem, rows, per = read_plan(flip_dir)
-    run = track(problem, rows, TrackSettings(plant="nominal"), samples_per_interval=per)
+    # the nominal model throughout: the predictions are then the independent simulator's, exactly what the
+    # nominal plant does (the online fit predicts with its own fourth-order integrator, 1e-6 deg off)
+    run = track(problem, rows, TrackSettings(plant="nominal", estimate=False), samples_per_interval=per)
+    fitted = track(problem, rows, TrackSettings(plant="nominal"), samples_per_interval=per)
+    assert abs(fitted.final_error_deg - run.final_error_deg) < 1e-5 and fitted.final_shape_error < 1e-6
+    assert np.max(np.abs(fitted.estimated_factors - 1.0)) < 1e-3   # nothing to learn on the model itself
     # every re-plan lands the (exact) model on the target, or the plan is kept: the one near the end
     # (4 intervals) that stops at its iteration cap gives a best-effort plan predicted to end 8e-5 deg
     # off, where the plan followed ends 1e-6 deg off
@@ -118,8 +123,9 @@ def test_perturbed_plant_closes_the_loop_better_than_open_loop(turn_dir):
 
 def test_corrections_after_the_end_bring_the_error_under_the_tolerance(turn_dir):
     problem, rows, per = read_plan(turn_dir)
+    # the nominal model throughout (with the online fit this turn ends 0.0024 deg off: nothing to correct)
     settings = TrackSettings(plant="perturbed", perturb=0.05, cm_error=0.0, seed=0, corrections=2,
-                             correct_above_deg=0.02)
+                             correct_above_deg=0.02, estimate=False)
     run = track(problem, rows, settings, samples_per_interval=per)
     assert len(run.corrections) == 1 and run.corrections[0]["success"]
     assert run.corrections[0]["error_before_deg"] == pytest.approx(run.end_error_deg, abs=1e-9)
@@ -208,15 +214,23 @@ def test_track_cli_writes_the_run(turn_dir, tmp_path, capsys):
     code = main(["track", str(turn_dir), "--plant", "perturbed", "--perturb", "5%", "--cm-error", "0", "--delay",
                  "0.008", "--replan-hz", "10", "--out", str(out)])
     summary = json.loads((out / "summary.json").read_text())
-    assert code == 1 and summary["success"] is False       # 0.39 deg at the plan's end
+    assert code == 0 and summary["success"] is True       # 0.0024 deg at the plan's end, with the online fit
     info = summary["track"]
+    assert info["estimate"] is True and len(info["estimated_factors"]["mass_factor"]) == 3
     assert info["plant"] == "perturbed" and info["replans"]["count"] == 12
     assert info["final_attitude_error_deg"] < 0.25 * info["open_loop_attitude_error_deg"]
     assert info["model_errors"]["mass_factor"] and (out / "tracking.png").stat().st_size > 10_000
     header = (out / "replans.csv").read_text().splitlines()[0]
-    assert header.startswith("tick,switch_tick,time_s,drift_deg") and header.endswith("plan_end_deg,replan_end_deg,kept_plan")
+    assert header.startswith("tick,switch_tick,time_s,drift_deg,residual_deg") and \
+        header.endswith("plan_end_deg,replan_end_deg,kept_plan")
     text = capsys.readouterr().out
-    assert "re-plans: 12 at 10 Hz" in text and "open loop" in text
+    assert "re-plans: 12 at 10 Hz" in text and "open loop" in text and "model fit: mass factors" in text
+    # the nominal model throughout misses: 0.39 deg
+    code = main(["track", str(turn_dir), "--plant", "perturbed", "--delay", "0.008", "--no-estimate", "--no-plots",
+                 "--out", str(tmp_path / "nominal")])
+    summary = json.loads((tmp_path / "nominal" / "summary.json").read_text())
+    assert code == 1 and summary["success"] is False and summary["track"]["estimate"] is False
+    assert summary["track"]["final_attitude_error_deg"] > 0.1
 
 
 @pytest.mark.parametrize("args, needle", [

@@ -132,6 +132,12 @@ def add_plant_options(parser: argparse.ArgumentParser, plants: bool = True) -> N
     parser.add_argument("--corrections", type=int, default=0, metavar="K",
                         help="after the plan's end, up to K correction manoeuvres from the measured attitude while it "
                              "is off by more than --tolerance (default 0: the plan's end time is kept)")
+    parser.add_argument("--no-estimate", dest="estimate", action="store_false",
+                        help="re-plan with the nominal model throughout (default: fit the links' mass and inertia "
+                             "factors to the measured turns between re-plans, and aim the re-plans with the fit)")
+    parser.add_argument("--model-uncertainty", type=percent, default=5.0, metavar="PCT",
+                        help="the fit's prior: mass and inertia factors believed within 1 +- PCT (default 5%%; the "
+                             "plant's own errors are not used)")
     parser.add_argument("--bandwidth", type=positive, default=20.0, metavar="HZ",
                         help="the mujoco plant's PD servo bandwidth (default 20 Hz)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the model errors and the noise (default 0)")
@@ -385,7 +391,8 @@ def track_settings(args: argparse.Namespace, plant: str):
         return TrackSettings(plant=plant, perturb=args.perturb / 100.0, cm_error=args.cm_error / 100.0, delay_s=args.delay,
                              noise_deg=args.noise, replan_hz=args.replan_hz, seed=args.seed,
                              bandwidth_hz=args.bandwidth, corrections=args.corrections,
-                             correct_above_deg=args.tolerance)
+                             correct_above_deg=args.tolerance, estimate=args.estimate,
+                             model_uncertainty=args.model_uncertainty / 100.0)
     except InputError as exc:   # name the option, not the dataclass field
         raise InputError(exc.detail, field=f"--{(exc.field or 'track').replace('_', '-')}") from None
 

@@ -127,7 +127,13 @@ def _run_track(args: argparse.Namespace) -> int:
                      f"{1000 * stats['median_s']:.0f} ms, max {1000 * stats['max_s']:.0f} ms; iterations median "
                      f"{stats['median_iterations']:g}, max {stats['max_iterations']}; solvers built in "
                      f"{run.prepare_s:.2f} s before the run")
-    lines.append(f"  final attitude error: closed loop {run.end_error_deg:.4g} deg at the plan's end, open loop "
+    if run.estimated_factors is not None:
+        f = run.estimated_factors
+        lines.append(f"  model fit: mass factors {' '.join(f'{v:.3f}' for v in f[:, 0])}, inertia factors "
+                     f"{' '.join(f'{v:.3f}' for v in f[:, 1])} (prior +-{100 * settings.model_uncertainty:g} %; "
+                     f"--no-estimate re-plans with the nominal model)")
+    where = "the plan's end" if problem.deadline is None else f"the deadline ({problem.deadline.seconds:.4g} s)"
+    lines.append(f"  final attitude error: closed loop {run.end_error_deg:.4g} deg at {where}, open loop "
                  f"{run.open_loop_error_deg:.4g} deg; final shape error {run.final_shape_error:.2g} rad")
     if run.corrections:
         lines.append(f"  corrections: {len(run.corrections)} in {run.overrun_s:.3f} s after the end (planned in "

@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from pathlib import Path
@@ -32,6 +33,13 @@ def add_parsers(sub) -> None:
                     help="with --corrections: correct while the attitude is off by more (default 0.01)")
     rb.add_argument("--time-margin", type=percent, default=0.0, metavar="PCT",
                     help="the nominal plan's time margin, as reorient solve --time-margin (default 0)")
+    rb.add_argument("--deadline", type=deadline_value, default=None, metavar="S|Fx",
+                    help="the motion must end by S seconds, or by F times the scenario's minimum time (e.g. 1.1x): "
+                         "the plan is solved with that deadline and the closed loop's re-plans end there; the errors "
+                         "are taken at the deadline (default: the scenario's own, if any)")
+    rb.add_argument("--also-nominal-model", action="store_true",
+                    help="with --closed-loop: also run every sample's closed loop without the model fit (as "
+                         "--no-estimate), side by side")
     add_plant_options(rb, plants=False)
     rb.add_argument("--out", type=Path, default=DEFAULT_OUT / "studies", help="output directory (default out/studies)")
     add_executor(rb, "the samples")
@@ -52,9 +60,13 @@ def _run_robustness(args: argparse.Namespace) -> int:
     settings = track_settings(args, "perturbed")   # checks the plant options, names them on failure
     if args.corrections and not args.closed_loop:
         raise InputError("--corrections goes with --closed-loop")
+    if args.also_nominal_model and not (args.closed_loop and args.estimate):
+        raise InputError("--also-nominal-model goes with --closed-loop, without --no-estimate")
     check_out(args.out, [])
     problem = load_scenario(args.scenario)
     print(f"reorient study robustness: {problem.name} on {problem.robot.name}, {args.samples} samples", file=sys.stderr)
+    if args.deadline is not None:
+        problem = _with_deadline(problem, args.deadline)
     plan = solve(problem, SolverSettings(time_margin=args.time_margin / 100.0), progress=progress)
     if not plan.success:
         raise ReorientError(f"the nominal plan did not verify ({plan.message})")
@@ -62,7 +74,9 @@ def _run_robustness(args: argparse.Namespace) -> int:
                                      closed_loop=args.closed_loop, delay_s=settings.delay_s,
                                      noise_deg=settings.noise_deg, replan_hz=settings.replan_hz,
                                      corrections=settings.corrections, correct_above_deg=settings.correct_above_deg,
-                                     progress=progress, jobs=args.jobs, scheduler=args.scheduler)
+                                     progress=progress, jobs=args.jobs, scheduler=args.scheduler,
+                                     estimate=settings.estimate, model_uncertainty=settings.model_uncertainty,
+                                     also_nominal=args.also_nominal_model)
     files = studies.write_robustness(study, args.out)
     table = [[loop, f"{study.percentile(loop, 50):.4g}", f"{study.percentile(loop, 90):.4g}",
               f"{float(np.max(study.errors[loop])):.4g}"] for loop in study.errors]
@@ -70,7 +84,8 @@ def _run_robustness(args: argparse.Namespace) -> int:
                           f"{problem.name}: +-{args.perturb:g} % mass/inertia, CM {100 * settings.cm_error:g} %, "
                           f"{args.samples} samples", {"ocp": plan}, figure=files[2],
                           table=(("loop", "median deg", "90th percentile deg", "max deg"), table)),)
-    lines = [f"  nominal plan: {plan.duration:.4f} s, verified {plan.verification.attitude_error_deg:.2g} deg"]
+    lines = [f"  nominal plan: {plan.duration:.4f} s, verified {plan.verification.attitude_error_deg:.2g} deg"
+             + ("" if problem.deadline is None else f"; deadline {problem.deadline.seconds:.4g} s, errors taken there")]
     for loop in study.errors:
         lines.append(f"  {loop}: final attitude error median {study.percentile(loop, 50):.4g} deg, 90th percentile "
                      f"{study.percentile(loop, 90):.4g} deg, max {float(np.max(study.errors[loop])):.4g} deg")
@@ -84,6 +99,34 @@ def _run_robustness(args: argparse.Namespace) -> int:
     lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({time.perf_counter() - started:.1f} s)")
     print("\n".join(lines))
     return EXIT_OK
+
+
+def deadline_value(text: str) -> tuple[float, bool]:
+    """``S`` (seconds) or ``Fx`` (a multiple of the minimum time): ``(value, relative)``."""
+    relative = text.strip().lower().endswith("x")
+    try:
+        value = float(text.strip()[:-1] if relative else text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected seconds (3.3) or a multiple of the minimum time (1.1x), "
+                                         f"got {text!r}") from None
+    if not (math.isfinite(value) and value > 0) or (relative and value < 1.0):
+        raise argparse.ArgumentTypeError(f"must be > 0 s, or a multiple >= 1 of the minimum time (got {text!r})")
+    return value, relative
+
+
+def _with_deadline(problem, deadline: tuple[float, bool]):
+    """``problem`` with the deadline ``--deadline`` asks: seconds, or a multiple of its time-optimal duration."""
+    from ocp.problem import Deadline
+    from ocp.solver.solve import SolverSettings, solve
+
+    value, relative = deadline
+    if relative:
+        fastest = solve(problem.replace(deadline=None), SolverSettings(), progress=progress)
+        if not fastest.success:
+            raise ReorientError(f"the minimum time of {problem.name} did not verify ({fastest.message})")
+        value *= fastest.duration
+        print(f"  deadline: {deadline[0]:g} x the minimum time {fastest.duration:.4f} s = {value:.4f} s", file=sys.stderr)
+    return problem.replace(deadline=Deadline(value))
 
 
 def study_page(path: Path, title: str, plans: dict, sweep=None, figure: Path | None = None,

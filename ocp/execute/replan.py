@@ -34,6 +34,7 @@ Symbols: ``j`` joints, ``N`` intervals, ``M`` ticks of ``1 / rate_hz`` s.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass
@@ -162,6 +163,10 @@ class PlanRows(TrajectoryView):
         """Index of the row at ``tick`` (clipped to the rows)."""
         return int(np.clip(tick - self.start, 0, len(self.theta) - 1))
 
+    def rates_at_ticks(self, ticks: np.ndarray) -> np.ndarray:
+        """The rows' rates (M, j) at the ticks ``ticks`` (M,) (clipped to the rows)."""
+        return self.dtheta[np.clip(np.asarray(ticks, int) - self.start, 0, len(self.theta) - 1)]
+
     def joints_at(self, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Angles and rates (M, j) at ``times`` (M,), exact under linear rate interpolation."""
         times = np.atleast_1d(np.asarray(times, float))
@@ -205,6 +210,25 @@ class PlanRows(TrajectoryView):
     def with_torque(self, torque: np.ndarray | None) -> "PlanRows":
         """The same rows with feed-forward torques ``torque`` (K, j)."""
         return PlanRows(self.start, self.rate_hz, self.trajectory.with_torque(torque))
+
+    def rotated(self, c: np.ndarray) -> "PlanRows":
+        """The same rows with every attitude turned by ``c`` (4,) on the left (a change of world frame:
+        at zero momentum a motion from ``c q0`` turns as the one from ``q0``, turned by ``c``)."""
+        q = normalize_quat(quat_multiply(np.broadcast_to(np.asarray(c, float), self.quaternion.shape),
+                                         self.quaternion))
+        return PlanRows(self.start, self.rate_hz, dataclasses.replace(self.trajectory, quaternion=q))
+
+    def held_to(self, tick: int) -> "PlanRows":
+        """These rows, then their last shape held at rest up to ``tick`` (the same rows when they reach it):
+        a plan that ends before its deadline waits there."""
+        extra = int(tick) - self.end
+        if extra <= 0:
+            return self
+        hold = Trajectory((self.end + 1 + np.arange(extra)) / self.rate_hz, np.repeat(self.quaternion[-1:], extra, 0),
+                          np.repeat(self.theta[-1:], extra, 0), np.zeros((extra, self.theta.shape[1])),
+                          np.zeros((extra, self.theta.shape[1])),
+                          None if self.torque is None else np.zeros((extra, self.theta.shape[1])))
+        return PlanRows(self.start, self.rate_hz, self.trajectory.spliced(self.trajectory.n_samples, hold))
 
 
 @dataclass(frozen=True)
@@ -257,6 +281,9 @@ def horizon_mesh(tick: int, end_tick: int, settings: ReplanSettings) -> np.ndarr
     return np.diff(np.concatenate([[tick], inner, [end_tick]])).astype(int)
 
 
+FRESH_MAX_ITER = 300
+"""IPOPT iterations of a re-plan from a start that is not near its optimum (``fresh``)."""
+
 FEASIBLE = 1e-7
 """Largest constraint violation (scaled rows and bounds) of a best-effort plan that is still used."""
 
@@ -294,9 +321,12 @@ class _ClassSolver:
     terminal attitude rows are kept but left free, and their squares weighted by
     :attr:`ReplanSettings.soft_weight` join the objective. The rows are linear in the final
     quaternion, so that penalty's Hessian is a constant block, added to the assembled one.
+    ``fresh``: the exact variant for a start that is not near the optimum (a plan stretched to its
+    deadline): IPOPT's default barrier start and :data:`FRESH_MAX_ITER` iterations.
     """
 
-    def __init__(self, problem: ReorientationProblem, n: int, settings: ReplanSettings, soft: bool = False) -> None:
+    def __init__(self, problem: ReorientationProblem, n: int, settings: ReplanSettings, soft: bool = False,
+                 fresh: bool = False) -> None:
         started = time.perf_counter()
         self.transcription = make_transcription("radau", settings.degree)
         f = dynamics_function(problem)
@@ -324,14 +354,15 @@ class _ClassSolver:
         if soft:
             cost = cost + settings.soft_weight * ca.sumsqr(terminal)
             self.lbg[n_eq:n_eq + 3], self.ubg[n_eq:n_eq + 3] = -np.inf, np.inf
-        extra: dict[str, Any] = {"mu_init": 1e-2 if soft else settings.mu_init}
-        if settings.warm_duals and not soft:
+        extra: dict[str, Any] = {"mu_init": 1e-2 if soft else 1e-1 if fresh else settings.mu_init}
+        if settings.warm_duals and not (soft or fresh):
             extra.update({key: 1e-9 for key in (
                 "warm_start_bound_push", "warm_start_bound_frac", "warm_start_slack_bound_push",
                 "warm_start_slack_bound_frac", "warm_start_mult_bound_push")})
             extra["warm_start_init_point"] = "yes"
         # MUMPS with its default ordering: the horizon's durations are fixed, no dense column
-        opts = ipopt_options(settings.soft_max_iter if soft else settings.max_iter, settings.tol, False, "mumps",
+        iterations = settings.soft_max_iter if soft else FRESH_MAX_ITER if fresh else settings.max_iter
+        opts = ipopt_options(iterations, settings.tol, False, "mumps",
                              {"mumps_pivot_order": 7, **extra})
         nlp = {"x": w, "p": h, "f": cost, "g": g}
         if settings.derivatives == "assembled":
@@ -349,7 +380,8 @@ class _ClassSolver:
         else:
             opts["expand"] = True
             self.derivatives = "CasADi AD of the expanded NLP"
-        self.solver = Ipopt(f"replan{n}{'soft' if soft else ''}", nlp, opts, {"derivatives": self.derivatives})
+        self.solver = Ipopt(f"replan{n}{'soft' if soft else 'fresh' if fresh else ''}", nlp, opts,
+                            {"derivatives": self.derivatives})
         self.n_rows = (dfc.numel() // n, continuity.numel() // n, rows.numel() // n)
         self.dynamics = f
         self.build_time_s = time.perf_counter() - started
@@ -392,16 +424,17 @@ class ShrinkingHorizon:
         self.problem = problem
         self.end_tick = int(end_tick)
         self.settings = settings or ReplanSettings()
-        self._solvers: dict[tuple[int, bool], _ClassSolver] = {}
+        self._solvers: dict[tuple[int, str], _ClassSolver] = {}
         self._last: tuple | None = None   # (interval centres (N,), w, lam_g, lam_x, class solver) of the last re-plan
 
-    def solver(self, n: int, soft: bool = False) -> tuple[_ClassSolver, float]:
-        """The solver of ``n`` intervals (``soft``: its best-effort variant) and the time spent building it
-        now (0 when it was built before)."""
-        if (n, soft) in self._solvers:
-            return self._solvers[n, soft], 0.0
-        built = _ClassSolver(self.problem, n, self.settings, soft)
-        self._solvers[n, soft] = built
+    def solver(self, n: int, soft: bool = False, fresh: bool = False) -> tuple[_ClassSolver, float]:
+        """The solver of ``n`` intervals (``soft``: its best-effort variant; ``fresh``: its variant for a
+        start far from the optimum) and the time spent building it now (0 when it was built before)."""
+        key = (n, "soft" if soft else "fresh" if fresh else "warm")
+        if key in self._solvers:
+            return self._solvers[key], 0.0
+        built = _ClassSolver(self.problem, n, self.settings, soft, fresh)
+        self._solvers[key] = built
         return built, built.build_time_s
 
     def prepare(self, ticks: list[int]) -> float:
@@ -413,7 +446,7 @@ class ShrinkingHorizon:
         return spent
 
     def solve(self, tick: int, quaternion: np.ndarray, theta: np.ndarray, dtheta: np.ndarray,
-              current: PlanRows, exact: bool = True) -> Replan:
+              current: PlanRows, exact: bool = True, fresh: bool = False) -> Replan:
         """Re-plan from the state ``(quaternion, theta, dtheta)`` at ``tick`` to the end tick.
 
         Parameters
@@ -429,12 +462,15 @@ class ShrinkingHorizon:
         exact : bool
             Try to land on the target first (default); False goes to the best-effort re-plan
             directly (once the target has been out of reach, it stays so as the horizon shrinks).
+        fresh : bool
+            ``current`` is not near this re-plan's optimum (a plan stretched to its deadline): solve
+            from it with IPOPT's default barrier start, without the last multipliers.
         """
         started = time.perf_counter()
         ticks = self.end_tick - int(tick)
         per = horizon_mesh(int(tick), self.end_tick, self.settings)
         n = len(per)
-        cls, build = self.solver(n)
+        cls, build = self.solver(n, fresh=fresh)
         rate = self.settings.rate_hz
         h = per / rate
         lim = self.problem.limits
@@ -446,7 +482,7 @@ class ShrinkingHorizon:
         w0 = np.clip(self._warm_start(cls, tick, h, q0, theta, dtheta, current), lbx, ubx)
         centres = tick / rate + np.concatenate([[0.0], np.cumsum(h)[:-1]]) + 0.5 * h
         args = dict(x0=w0, p=h, lbx=lbx, ubx=ubx, lbg=cls.lbg, ubg=cls.ubg)
-        if self.settings.warm_duals and self._last is not None:
+        if self.settings.warm_duals and self._last is not None and not fresh:
             args["lam_g0"], args["lam_x0"] = self._duals(cls, centres)
         solve_started = time.perf_counter()
         status, iterations, ok = "not tried", 0, False

@@ -70,6 +70,7 @@ their error is the model error times their small net turn.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -82,8 +83,9 @@ from ocp.errors import InputError, ReorientError
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
-from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_from_rotvec, quat_multiply
+from ocp.model.rotations import attitude_error_deg, normalize_quat, quat_conjugate, quat_from_rotvec, quat_multiply
 from ocp.problem import ReorientationProblem
+from ocp.execute.estimate import InertiaEstimate
 from ocp.execute.replan import PlanRows, Replan, ReplanSettings, ShrinkingHorizon, min_horizon_ticks
 from ocp.plan.trajectory import Trajectory
 from ocp.check.simulate import JointMotion, simulate
@@ -128,6 +130,16 @@ class TrackSettings:
         Correction manoeuvres allowed after the plan's end (default 0: the plan's end time is kept).
     correct_above_deg : float
         A correction is made while the measured error is above this (deg).
+    sticky : bool
+        Once a re-plan could not land on the target, later (shorter) ones go for the closest plan
+        directly.
+    estimate : bool
+        Fit the links' mass and inertia factors to the measured turns between re-plans
+        (:class:`ocp.execute.estimate.InertiaEstimate`), predict with the fitted robot and aim the
+        re-plans so that it lands on the target (default); False: the nominal model throughout.
+    model_uncertainty : float
+        The estimate's prior: the factors are believed within ``1 +- model_uncertainty`` (default
+        0.05, as the ``perturbed`` plant's default errors; the plant's own draw is not used).
     """
 
     plant: str = "nominal"
@@ -145,13 +157,16 @@ class TrackSettings:
     corrections: int = 0
     correct_above_deg: float = 0.01
     sticky: bool = True
+    estimate: bool = True
+    model_uncertainty: float = 0.05
 
     def __post_init__(self) -> None:
         if self.plant not in PLANTS:
             raise InputError(f"must be one of {', '.join(PLANTS)} (got {self.plant!r})", field="plant")
         checks = (("perturb", self.perturb, 0.0, 1.0), ("cm_error", self.cm_error, 0.0, 1.0), ("delay", self.delay_s, 0.0, math.inf),
                   ("noise", self.noise_deg, 0.0, math.inf), ("replan_hz", self.replan_hz, 0.0, math.inf),
-                  ("min_horizon_s", self.min_horizon_s, 0.0, math.inf), ("settle_s", self.settle_s, 0.0, math.inf))
+                  ("min_horizon_s", self.min_horizon_s, 0.0, math.inf), ("settle_s", self.settle_s, 0.0, math.inf),
+                  ("model_uncertainty", self.model_uncertainty, 0.0, 1.0))
         for name, value, lo, hi in checks:
             if not (math.isfinite(value) and lo <= value < hi):
                 raise InputError(f"must be a finite number >= {lo:g}" + (f" and < {hi:g}" if math.isfinite(hi) else "")
@@ -193,7 +208,9 @@ class TrackResult:
         The rows the controller ended up following (the original, spliced with every re-plan).
     replans : list of dict
         Per re-plan: ``tick``, ``switch_tick``, ``time_s``, ``intervals``, ``iterations``,
-        ``solve_s``, ``replan_s`` (the whole re-plan), ``status``, ``success``, ``landed`` (False
+        ``solve_s``, ``estimate_s`` (the model fit, the switch state's prediction and the aim),
+        ``replan_s`` (the whole re-plan, the fit included), ``residual_deg`` (what the fit did not
+        predict of the last segment's turn, before taking it; nan without a fit), ``status``, ``success``, ``landed`` (False
         for a best-effort plan that does not reach the target), ``drift_deg`` (how far the measured
         attitude is from the plan being followed: what the re-plan corrects), ``plan_end_deg`` and
         ``replan_end_deg`` (the predicted end errors of continuing the plan and of the re-plan, nan
@@ -211,6 +228,9 @@ class TrackResult:
     corrections : list of dict
         The correction manoeuvres after the plan's end (:attr:`TrackSettings.corrections`): each one's
         start and duration (s), planning time, error before and after (deg).
+    estimated_factors : ndarray, shape (n, 2), or None
+        The online fit's mass and inertia factors per link at the last re-plan
+        (:attr:`TrackSettings.estimate`; None without it).
     """
 
     settings: TrackSettings
@@ -229,6 +249,7 @@ class TrackResult:
     prepare_s: float = 0.0
     elapsed_s: float = 0.0
     corrections: list = field(default_factory=list)
+    estimated_factors: np.ndarray | None = None
 
     @property
     def t(self) -> np.ndarray:
@@ -339,7 +360,7 @@ class _KinematicPlant:
         if b <= a:
             return
         ticks = np.arange(a, b + 1)
-        rates = rows.dtheta[[rows.row(k) for k in ticks]]
+        rates = rows.rates_at_ticks(ticks)
         t = ticks / self.rate
         sim = simulate(self.robot, JointMotion.from_linear_rates(t, rates, self.theta), self.q, t_eval=t)
         for i, k in enumerate(ticks[1:], start=1):
@@ -435,47 +456,52 @@ def _make_plant(kind: str, robot: Robot, q0: np.ndarray, theta0: np.ndarray, rat
 # The loop
 # --------------------------------------------------------------------------------------------
 
+def _integrated(model: Robot, t: np.ndarray, rates: np.ndarray, theta: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """The attitude (4,) at ``t[-1]`` from ``q`` when the joints take the rates ``rates`` (M, j) at ``t`` (M,)
+    from ``theta``, by the independent simulator on ``model``."""
+    return simulate(model, JointMotion.from_linear_rates(t, rates, theta), q, t_eval=t[[0, -1]]).quaternion[-1]
+
+
 def _predict(model: Robot, rows: PlanRows, measured: int, switch: int, q: np.ndarray, theta: np.ndarray,
-             dtheta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+             dtheta: np.ndarray, integrate=_integrated) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The state at ``switch`` predicted from the one measured at ``measured``: the joints moved on by
-    the rows' commands (from the measured offset), the attitude integrated along that with ``model``."""
+    the rows' commands (from the measured offset), the attitude integrated along that with ``model``
+    (by ``integrate(model, t, rates, theta, q)``: the simulator, or the estimate's own predictor)."""
     if switch <= measured:
         return q, theta, dtheta
     ticks = np.arange(measured, switch + 1)
     idx = [rows.row(k) for k in ticks]
     rates = rows.dtheta[idx] + (dtheta - rows.dtheta[idx[0]])
     t = ticks / rows.rate_hz
-    motion = JointMotion.from_linear_rates(t, rates, theta)
-    sim = simulate(model, motion, q, t_eval=t[[0, -1]])
-    return sim.quaternion[-1], sim.theta[-1], sim.dtheta[-1]
+    th, dth = JointMotion.from_linear_rates(t, rates, theta)(t[-1:])
+    return integrate(model, t, rates, theta, q), np.asarray(th, float).ravel(), np.asarray(dth, float).ravel()
 
 
-def _end_attitude(model: Robot, rows: PlanRows, tick: int, q: np.ndarray, theta: np.ndarray) -> np.ndarray:
+def _end_attitude(model: Robot, rows: PlanRows, tick: int, q: np.ndarray, theta: np.ndarray,
+                  integrate=_integrated) -> np.ndarray:
     """The attitude (4,) at the rows' last tick when the joints follow their rates from ``tick`` on, starting
-    from attitude ``q`` and angles ``theta`` there, integrated with ``model``."""
+    from attitude ``q`` and angles ``theta`` there, integrated with ``model`` (by ``integrate``)."""
     end = rows.end
     if end <= tick:
         return np.asarray(q, float)
     ticks = np.arange(tick, end + 1)
-    t = ticks / rows.rate_hz
-    motion = JointMotion.from_linear_rates(t, rows.dtheta[[rows.row(k) for k in ticks]], theta)
-    return simulate(model, motion, q, t_eval=t[[0, -1]]).quaternion[-1]
+    return integrate(model, ticks / rows.rate_hz, rows.rates_at_ticks(ticks), theta, q)
 
 
 def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch: int, q: np.ndarray,
-           theta: np.ndarray) -> tuple[str, float, float]:
+           theta: np.ndarray, model: Robot, integrate=_integrated) -> tuple[str, float, float]:
     """Whether the controller keeps following ``current`` instead of the re-plan ``rep`` (module docstring).
 
     Both are predicted from the state ``(q, theta)`` expected at ``switch``, under the controller's
-    model, to the end. Returns the reason the plan is kept (empty: the re-plan is taken), and the
+    model ``model`` (the nominal robot, or its online estimate), to the end. Returns the reason the plan is kept (empty: the re-plan is taken), and the
     predicted end errors to the target (deg) of continuing the plan and of the re-plan (nan when it
     failed).
     """
     target = problem.target_quaternion
-    plan_end = float(attitude_error_deg(_end_attitude(problem.robot, current, switch, q, theta), target))
+    plan_end = float(attitude_error_deg(_end_attitude(model, current, switch, q, theta, integrate), target))
     if not rep.success:
         return "the re-plan failed", plan_end, math.nan
-    replan_end = float(attitude_error_deg(_end_attitude(problem.robot, rep.rows, switch, q, theta), target))
+    replan_end = float(attitude_error_deg(_end_attitude(model, rep.rows, switch, q, theta, integrate), target))
     if replan_end > plan_end:
         return (f"the re-plan would end {replan_end:.3g} deg from the target, the plan {plan_end:.3g} deg",
                 plan_end, replan_end)
@@ -505,6 +531,18 @@ def _with_torque(rows: PlanRows, robot: Robot) -> PlanRows:
     return rows.with_torque(joint_torques(robot, rows.theta, rows.dtheta, rows.ddtheta))
 
 
+def _stretched(problem: ReorientationProblem, plan: PlanRows, horizon: ShrinkingHorizon, say: Progress) -> PlanRows:
+    """The plan re-solved at tick 0, before the motion, to end at the deadline (the horizon's end tick) with
+    the re-plans' objective: the plan the re-plans then refine (else ``plan``, which waits at rest)."""
+    rep = horizon.solve(0, problem.initial_quaternion, plan.theta[0], plan.dtheta[0], plan, fresh=True)
+    if not rep.landed:
+        say(f"track: the plan could not be stretched to its deadline ({rep.status}); it waits at rest there")
+        return plan
+    say(f"track: the plan stretched to its deadline, {rep.ticks / plan.rate_hz:.3f} s: {rep.iterations} iterations, "
+        f"{1000 * rep.wall_time_s:.0f} ms")
+    return rep.rows
+
+
 def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings | None = None,
           samples_per_interval: int = 4, horizon: ShrinkingHorizon | None = None,
           plant_robot: Robot | None = None, progress: Progress | None = None) -> TrackResult:
@@ -532,15 +570,23 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     TrackResult
     """
     started = time.perf_counter()
-    settings = settings or TrackSettings()
     # its plants, predictions and re-plans start from rest at zero momentum (a plant reset with a
     # momentum exists, ocp.model.mjcf.MujocoPlant.reset; the closed loop around it does not yet)
     problem.check_zero_momentum_rest_to_rest("tracking (reorient track)", "its plants and re-plans start from rest "
-                                             "at zero momentum")
+                                             "at zero momentum", allow=("deadline",))
+    settings = settings or TrackSettings()
     say = progress or (lambda line: None)
-    rate, end = plan.rate_hz, plan.end
     if plan.start != 0:
         raise InputError("the plan's rows must start at tick 0", field="plan")
+    rate = plan.rate_hz
+    given_end = plan.end
+    if problem.deadline is not None:
+        if settings.corrections:
+            raise InputError("a plan with a deadline has no time for correction manoeuvres after it (touchdown); "
+                             "drop --corrections: its re-plans end at the deadline", field="corrections")
+        # the re-plans may use the time the plan leaves before its deadline: the end tick is the deadline's
+        plan = plan.held_to(int(math.floor(problem.deadline.seconds * rate + 1e-9)))
+    end = plan.end
     rng = np.random.default_rng(settings.seed)
     factors = None
     robot = problem.robot
@@ -576,25 +622,47 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
 
     plant = open_plant if not schedule else _make_plant(settings.plant, robot, q0, theta0, rate, settings)
     current, tick, replans = plan, 0, []
+    if schedule and end > given_end:
+        current = _stretched(problem, plan, horizon, say)
     reachable = True    # once a re-plan could not land, later (shorter) ones go for the closest plan directly
+    estimate = InertiaEstimate(problem.robot, settings.model_uncertainty, settings.noise_deg) \
+        if schedule and settings.estimate else None
+    last = (0, q0, theta0)   # the last measurement: tick, attitude, joint angles
     for i, (measured, switch) in enumerate(schedule):
         plant.run(current, tick, measured)
         q_meas = normalize_quat(quat_multiply(plant.q, quat_from_rotvec(noise[i])))
         drift = float(attitude_error_deg(q_meas, current.attitude_at(np.array([measured / rate]))[0]))
-        q_pred, th_pred, dth_pred = _predict(problem.robot, current, measured, switch, q_meas, plant.theta,
-                                             plant.dtheta)
+        model, aim, residual = problem.robot, np.array([1.0, 0.0, 0.0, 0.0]), math.nan
+        fitting = time.perf_counter()
+        if estimate is not None:
+            ticks = np.arange(last[0], measured + 1)
+            residual = estimate.update(ticks / rate, current.rates_at_ticks(ticks), last[2], last[1],
+                                       q_meas)
+            model = estimate.robot()
+        last = (measured, q_meas, plant.theta.copy())
+        integrate = _integrated if estimate is None else estimate.end
+        q_pred, th_pred, dth_pred = _predict(model, current, measured, switch, q_meas, plant.theta, plant.dtheta,
+                                             integrate)
         plant.run(current, measured, switch)
         tick = switch
-        rep = horizon.solve(switch, q_pred, th_pred, dth_pred, current, exact=reachable or not settings.sticky)
+        if estimate is not None:
+            ticks = np.arange(switch, end + 1)
+            aim = estimate.aim(ticks / rate, current.rates_at_ticks(ticks), th_pred, q_pred,
+                               problem.target_quaternion)
+        fitting = time.perf_counter() - fitting   # the fit, the switch state's prediction and the aim
+        rep = horizon.solve(switch, normalize_quat(quat_multiply(aim, q_pred)), th_pred, dth_pred, current,
+                            exact=reachable or not settings.sticky)
+        if rep.rows is not None:
+            rep = dataclasses.replace(rep, rows=rep.rows.rotated(quat_conjugate(aim)))
         reachable = reachable and rep.landed
-        kept, plan_end, replan_end = _judge(problem, current, rep, switch, q_pred, th_pred)
+        kept, plan_end, replan_end = _judge(problem, current, rep, switch, q_pred, th_pred, model, integrate)
         if not kept:
             current = current.joined(_with_torque(rep.rows, problem.robot) if settings.plant == "mujoco" else rep.rows)
         replans.append({"tick": measured, "switch_tick": switch, "time_s": measured / rate,
                         "intervals": rep.intervals, "iterations": rep.iterations, "solve_s": rep.solve_time_s,
-                        "replan_s": rep.wall_time_s, "status": rep.status, "success": rep.success,
+                        "replan_s": rep.wall_time_s + fitting, "estimate_s": fitting, "status": rep.status, "success": rep.success,
                         "landed": rep.landed, "drift_deg": drift, "kept_plan": kept, "plan_end_deg": plan_end,
-                        "replan_end_deg": replan_end})
+                        "replan_end_deg": replan_end, "residual_deg": residual})
         say(f"track: re-plan {i + 1}/{len(schedule)} at t = {measured / rate:.3f} s: {rep.status}, "
             f"{rep.iterations} iterations, {1000 * rep.wall_time_s:.0f} ms ({rep.intervals} intervals)"
             + (f"; kept the plan ({kept})" if kept else ""))
@@ -613,7 +681,8 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
                        final_error_deg=float(attitude_error_deg(plant.q, problem.target_quaternion)),
                        open_loop_error_deg=open_error, end_error_deg=end_error, final_shape_error=shape,
                        target_quaternion=problem.target_quaternion, prepare_s=prepare_s,
-                       elapsed_s=time.perf_counter() - started, corrections=corrections)
+                       elapsed_s=time.perf_counter() - started, corrections=corrections,
+                       estimated_factors=None if estimate is None else estimate.factors)
 
 
 def _failed_correction(start_s: float, error_before_deg: float, message: str, compute_s: float) -> dict:
@@ -718,7 +787,8 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     stats = run.replan_stats()
     settings = run.settings
     success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= math.radians(tolerance_deg))
-    message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target (open loop {run.open_loop_error_deg:.4g} "
+    at = "" if problem.deadline is None else f" at the deadline ({problem.deadline.seconds:.4g} s)"
+    message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target{at} (open loop {run.open_loop_error_deg:.4g} "
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")
                + (f"; {stats['kept_plan']} re-plans kept the plan ({stats['failed']} failed, {stats['worse']} would "
@@ -737,6 +807,10 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
         "end_attitude_error_deg": run.end_error_deg, "final_shape_error_rad": run.final_shape_error,
         "replans": stats, "prepare_s": run.prepare_s, "elapsed_s": run.elapsed_s,
         "corrections": run.corrections, "overrun_s": run.overrun_s,
+        "deadline_s": None if problem.deadline is None else problem.deadline.seconds,
+        "estimate": settings.estimate and bool(run.replans), "model_uncertainty": settings.model_uncertainty,
+        "estimated_factors": None if run.estimated_factors is None else {
+            "mass_factor": run.estimated_factors[:, 0], "inertia_factor": run.estimated_factors[:, 1]},
         "model_errors": None if run.factors is None else {
             "mass_factor": run.factors[:, 0], "inertia_factor": run.factors[:, 1], "cm_offset_m": run.factors[:, 2:]},
         "tolerance_deg": tolerance_deg}
@@ -747,8 +821,8 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     files = [out / "trajectory.csv", out / "summary.json"] + ([out / "robot.toml"] if summary.get("robot_file") else [])
     replans_path = out / "replans.csv"
     with replans_path.open("w", newline="", encoding="utf-8") as fh:
-        keys = ["tick", "switch_tick", "time_s", "drift_deg", "intervals", "iterations", "solve_s", "replan_s", "status",
-                "success", "landed", "plan_end_deg", "replan_end_deg", "kept_plan"]
+        keys = ["tick", "switch_tick", "time_s", "drift_deg", "residual_deg", "intervals", "iterations", "solve_s",
+                "estimate_s", "replan_s", "status", "success", "landed", "plan_end_deg", "replan_end_deg", "kept_plan"]
         writer = csv.DictWriter(fh, fieldnames=keys)
         writer.writeheader()
         for row in run.replans:

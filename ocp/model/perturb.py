@@ -14,7 +14,7 @@ import numpy as np
 from ocp.errors import InputError
 from ocp.model.tree import Capsule, Robot
 
-__all__ = ["perturbed_robot", "link_size"]
+__all__ = ["perturbed_robot", "scaled_robot", "link_size"]
 
 
 def link_size(robot: Robot, link: int) -> float:
@@ -22,6 +22,17 @@ def link_size(robot: Robot, link: int) -> float:
     reach = [float(np.linalg.norm(jt.at_parent)) for jt in robot.joints if jt.parent == link]
     reach += [float(np.linalg.norm(jt.at_child)) for jt in robot.joints if jt.child == link]
     return max(reach, default=0.0)
+
+
+def scaled_robot(robot: Robot, factors: np.ndarray, suffix: str = "-estimated") -> Robot:
+    """``robot`` with link ``i``'s mass scaled by ``factors[i, 0]`` and its inertia tensor by
+    ``factors[i, 1]`` (``factors`` (n, 2), positive), named with ``suffix``."""
+    factors = np.asarray(factors, float)
+    if factors.shape != (robot.n_links, 2) or not np.all(factors > 0):
+        raise InputError(f"must be positive, shape ({robot.n_links}, 2) (got {factors.shape})", field="factors")
+    links = tuple(dataclasses.replace(link, mass=link.mass * float(f[0]), inertia=link.inertia * float(f[1]))
+                  for link, f in zip(robot.links, factors))
+    return Robot(robot.name + suffix, links, robot.joints, robot.description, robot.source, robot.allowed_collisions)
 
 
 def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: float,

@@ -166,13 +166,15 @@ class ReorientationProblem:
                                                 ("end_at_rest", not self.end_at_rest),
                                                 ("deadline", self.deadline is not None)) if departs)
 
-    def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve") -> None:
+    def check_zero_momentum_rest_to_rest(self, what: str, instead: str = "plan it with reorient solve",
+                                         allow: tuple[str, ...] = ()) -> None:
         """Raise :class:`InputError` naming the first of :meth:`fall_fields` for a method or tool (``what``,
         e.g. ``"the sinusoid method"``) that only handles zero-momentum motions back to rest in the start
-        shape, with what to do ``instead``."""
-        departures = self.fall_fields()
+        shape, with what to do ``instead``. ``allow``: fall fields the tool handles (``("deadline",)``)."""
+        departures = tuple(name for name in self.fall_fields() if name not in allow)
         if departures:
-            raise InputError(f"{what} is for zero-momentum motions back to rest in the start shape, with no deadline; "
+            extra = "" if "deadline" in allow else ", with no deadline"
+            raise InputError(f"{what} is for zero-momentum motions back to rest in the start shape{extra}; "
                              f"this problem sets {', '.join(departures)} ({instead})", field=departures[0])
 
     @property

@@ -470,20 +470,24 @@ class Robustness:
 def _robust_task(args: tuple) -> dict:
     from ocp.execute.track import track
 
-    problem, rows, per, robot, settings = args
+    problem, rows, per, robot, settings, nominal = args
     run = track(problem, rows, settings, samples_per_interval=per, plant_robot=robot)
     times = [r["replan_s"] for r in run.replans]
-    return {"open": run.open_loop_error_deg, "closed": run.end_error_deg, "corrected": run.final_error_deg,
-            "overrun": run.overrun_s, "times": times,
-            "failed": sum(not r["success"] for r in run.replans),
-            "best_effort": sum(r["success"] and not r["landed"] for r in run.replans)}
+    out = {"open": run.open_loop_error_deg, "closed": run.end_error_deg, "corrected": run.final_error_deg,
+           "overrun": run.overrun_s, "times": times,
+           "failed": sum(not r["success"] for r in run.replans),
+           "best_effort": sum(r["success"] and not r["landed"] for r in run.replans)}
+    if nominal is not None:
+        out["closed_nominal"] = track(problem, rows, nominal, samples_per_interval=per, plant_robot=robot).end_error_deg
+    return out
 
 
 def robustness_study(problem: ReorientationProblem, plan: Result, relative_error: float = 0.05,
                      cm_error: float = 0.0, samples: int = 50, seed: int = 0, closed_loop: bool = True,
                      delay_s: float = 0.0, noise_deg: float = 0.0, replan_hz: float = 10.0, corrections: int = 0,
                      correct_above_deg: float = 0.01, progress: Progress | None = None, jobs: int = 1,
-                     scheduler: str | None = None) -> Robustness:
+                     scheduler: str | None = None, estimate: bool = True, model_uncertainty: float = 0.05,
+                     also_nominal: bool = False) -> Robustness:
     """Monte-Carlo: the plan on robots with wrong masses and inertias (and CMs), open and closed loop.
 
     Sample ``k`` draws one perturbed robot (:func:`ocp.model.perturb.perturbed_robot`, factors in
@@ -512,6 +516,11 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
     corrections, correct_above_deg
         Correction manoeuvres after the plan's end (:class:`ocp.execute.track.TrackSettings`); with any,
         ``errors`` also has ``"closed loop + corrections"``.
+    estimate, model_uncertainty
+        The closed loop's online fit of the model error (:class:`ocp.execute.track.TrackSettings`).
+    also_nominal : bool
+        With ``estimate``, also run each sample's closed loop on the nominal model: ``errors`` then
+        has ``"closed loop, nominal model"`` beside ``"closed loop"`` (the estimate's lever, measured).
     progress : callable, optional
         One line per sample.
     jobs, scheduler
@@ -533,13 +542,18 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
         robots.append(robot)
     settings = [TrackSettings(plant="perturbed", perturb=relative_error, cm_error=cm_error, delay_s=delay_s,
                               noise_deg=noise_deg, replan_hz=replan_hz if closed_loop else 0.0, seed=seed + k,
-                              corrections=corrections if closed_loop else 0, correct_above_deg=correct_above_deg)
+                              corrections=corrections if closed_loop else 0, correct_above_deg=correct_above_deg,
+                              estimate=estimate, model_uncertainty=model_uncertainty)
                 for k in range(samples)]
-    tasks = [(problem, rows, per, robot, s) for robot, s in zip(robots, settings)]
+    nominal = closed_loop and estimate and also_nominal
+    tasks = [(problem, rows, per, robot, s, dataclasses.replace(s, estimate=False, corrections=0) if nominal else None)
+             for robot, s in zip(robots, settings)]
     values = run_sweep(_robust_task, tasks, jobs, scheduler,
                     lambda done: (f"study robustness: {done.done}/{done.total}: open loop {done.value['open']:.3g} deg"
                                   + (f", closed loop {done.value['closed']:.3g} deg" if closed_loop else "")), say)
     errors = {"open loop": np.array([v["open"] for v in values], float)}
+    if nominal:
+        errors["closed loop, nominal model"] = np.array([v["closed_nominal"] for v in values], float)
     if closed_loop:
         errors["closed loop"] = np.array([v["closed"] for v in values], float)
     if closed_loop and corrections:
@@ -555,7 +569,9 @@ def robustness_study(problem: ReorientationProblem, plan: Result, relative_error
                       overrun_s=np.array([v["overrun"] for v in values], float),
                       settings={"relative_error": relative_error, "cm_error": cm_error, "delay_s": delay_s,
                                 "noise_deg": noise_deg, "replan_hz": replan_hz if closed_loop else 0.0,
-                                "corrections": corrections if closed_loop else 0, "seed": seed, "samples": samples},
+                                "corrections": corrections if closed_loop else 0, "seed": seed, "samples": samples,
+                                "estimate": bool(closed_loop and estimate),
+                                "deadline_s": None if problem.deadline is None else problem.deadline.seconds},
                       plan={"duration_s": plan.duration,
                             "attitude_error_deg": None if ver is None else ver.attitude_error_deg,
                             "controller_exact": plan.params.get("controller_exact")},
@@ -612,9 +628,15 @@ def write_monte_carlo(mc: MonteCarlo, out: str | Path, stem: str = "parameters")
     return csv_path, summary_path, png_path
 
 
+NOMINAL_LOOPS = ("open loop", "closed loop, nominal model")
+"""The loops of a robustness study that do not fit the model error."""
+
+
 def robustness_stem(study: Robustness) -> str:
-    """``robustness_SCENARIO``, with ``_corrections`` when the closed loop corrected after the end."""
-    return f"robustness_{study.scenario}" + ("_corrections" if study.settings.get("corrections") else "")
+    """``robustness_SCENARIO``, with ``_deadline`` when the plan had one and ``_corrections`` when the closed
+    loop corrected after the end."""
+    return (f"robustness_{study.scenario}" + ("_deadline" if study.settings.get("deadline_s") else "")
+            + ("_corrections" if study.settings.get("corrections") else ""))
 
 
 def write_robustness(study: Robustness, out: str | Path, stem: str | None = None) -> tuple[Path, Path, Path]:
@@ -629,7 +651,7 @@ def write_robustness(study: Robustness, out: str | Path, stem: str | None = None
     loops = list(study.errors)
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
-        writer.writerow(["sample", *(f"{loop.replace(' + ', '_').replace(' ', '_')}_error_deg" for loop in loops),
+        writer.writerow(["sample", *(f"{loop.replace(' + ', '_').replace(', ', '_').replace(' ', '_')}_error_deg" for loop in loops),
                          "replans", "failed", "best_effort", "replan_median_s", "replan_max_s", "overrun_s"])
         for k in range(len(study.factors)):
             writer.writerow([k, *(_fmt(study.errors[loop][k]) for loop in loops), study.replans[k], study.failed[k],
@@ -639,7 +661,8 @@ def write_robustness(study: Robustness, out: str | Path, stem: str | None = None
     with summary_path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(["loop", "median_error_deg", "p90_error_deg", "max_error_deg", "samples", "relative_error",
-                         "cm_error", "delay_s", "noise_deg", "replan_hz", "replan_median_s", "replan_max_s", "seed"])
+                         "cm_error", "delay_s", "noise_deg", "replan_hz", "replan_median_s", "replan_max_s", "seed",
+                         "estimate", "deadline_s", "plan_duration_s"])
         for loop in loops:
             closed = loop != "open loop" and times.size
             writer.writerow([loop, _fmt(study.percentile(loop, 50)), _fmt(study.percentile(loop, 90)),
@@ -648,6 +671,9 @@ def write_robustness(study: Robustness, out: str | Path, stem: str | None = None
                              _fmt(study.settings["delay_s"]), _fmt(study.settings["noise_deg"]),
                              _fmt(study.settings["replan_hz"] if loop != "open loop" else 0.0),
                              _fmt(float(np.median(times))) if closed else "", _fmt(float(np.max(times))) if closed else "",
-                             study.settings["seed"]])
+                             study.settings["seed"],
+                             str(bool(study.settings.get("estimate")) and loop not in NOMINAL_LOOPS).lower(),
+                             "" if study.settings.get("deadline_s") is None else _fmt(study.settings["deadline_s"]),
+                             _fmt(study.plan["duration_s"])])
     plot_robustness(study, png_path)
     return csv_path, summary_path, png_path
