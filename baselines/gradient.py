@@ -557,7 +557,6 @@ def descent_result(problem: ReorientationProblem, t: np.ndarray, beta: np.ndarra
     rate_hz : float
         Export rate.
     """
-    j = theta.shape[1]
     if len(t) < 2:  # a run stopped at once: keep one resting step so the grid is a grid
         dt = float(params.get("dt", 0.005))
         t = np.array([0.0, dt])

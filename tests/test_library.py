@@ -245,3 +245,83 @@ def test_family_on_the_command_line(tmp_path, capsys):
     assert list(index["directory"]) == ["attitude-000"] and index["success"].all()
     assert abs(index["duration"][0] - 3.0) < 1e-9 and not (out / "family.png").exists()
     assert "1 of 1 plans verified" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------
+# families over initial momenta too: a falling robot's reflex table
+# --------------------------------------------------------------------------------------------
+
+SPIN = np.array([0.0, 0.0, 0.002])   # planar3-spin's momentum: the straight robot drifts at 0.29 rad/s
+
+
+@pytest.fixture(scope="module")
+def spin_library(problem, tmp_path_factory):
+    out = tmp_path_factory.mktemp("spins") / "lib"
+    build_family(problem, SolverSettings(), parse_attitudes("grid:2", problem, SPAN_DEG), out, jobs=1,
+                 momenta=np.array([[0.0, 0.0, 0.0], SPIN]), plots=True)
+    return out
+
+
+def test_family_over_attitudes_and_momenta(spin_library):
+    lib = Library(spin_library)
+    index = lib.index
+    assert len(lib) == 4 and index.momentum.shape == (4, 3)
+    np.testing.assert_array_equal(index.momentum, [[0, 0, 0], [0, 0, 0], SPIN, SPIN])   # momentum-major
+    np.testing.assert_allclose(index.quaternion[:2], index.quaternion[2:])
+    assert index.success.all()
+    for k, name in enumerate(index.directory):
+        summary = json.loads((spin_library / str(name) / "summary.json").read_text())
+        # each plan was solved and verified with its own momentum, conserved along its replay
+        assert np.allclose(summary["initial_momentum"], index.momentum[k])
+        assert summary["verification"]["momentum_drift"] < 1e-9
+        parent = int(index.parent[k])
+        assert parent < 0 or np.array_equal(index.momentum[parent], index.momentum[k])
+    # the drift about the turn's axis helps the flip: the spinning robot is faster from both attitudes
+    assert np.all(index.duration[2:] < index.duration[:2] - 0.3)
+    assert (spin_library / "family.png").stat().st_size > 10_000
+    table = (spin_library / "family.md").read_text().splitlines()
+    rows = [line for line in table if line.startswith("| attitude-")]
+    assert len(rows) == 4 and rows[3].split(" | ")[2] == "0, 0, 0.002" and all("verified" in r for r in rows)
+
+
+def test_library_answers_a_momentum_between_its_own(spin_library):
+    lib = Library(spin_library)
+    result = lib.plan(_z(-3.0), momentum=0.9 * SPIN)
+    assert result.success and result.verification.attitude_error_deg < 0.01
+    assert np.allclose(result.initial_momentum, 0.9 * SPIN)
+    assert result.params["library"]["member_momentum"] == pytest.approx(SPIN.tolist())
+    # with no momentum asked, the scenario's own (zero) decides
+    assert np.array_equal(lib.index.momentum[lib.nearest(_z(-3.0))], np.zeros(3))
+
+
+def test_solve_with_an_initial_momentum_from_a_library(spin_library, tmp_path, capsys):
+    out = tmp_path / "spun"
+    assert main(["solve", "planar3-flip", "--initial-attitude", "0,0,4", "--initial-momentum", "0,0,0.0021",
+                 "--library", str(spin_library), "--no-plots", "--out", str(out)]) == 0
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["success"] and np.allclose(summary["initial_momentum"], [0, 0, 0.0021])
+    assert summary["params"]["library"]["member"] == "attitude-003"   # +10 deg, spinning
+    capsys.readouterr()
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--initial-momenta", "0,0"], "--initial-momenta: '0,0' is not three finite numbers"),
+    (["--initial-momenta", "0,0,1;0,0,1"], "momenta 1 and 2 are the same"),
+    (["--initial-momenta", "missing.csv"], "no such momentum file"),
+])
+def test_family_momenta_bad_input_is_one_line(tmp_path, capsys, argv, match):
+    assert main(["family", "planar3-flip", "--initial-attitudes", "grid:1", *argv, "--out", str(tmp_path / "l")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and match in err[0], err
+
+
+def test_momenta_from_a_csv_file(problem, tmp_path):
+    from ocp.tools.library import parse_momenta
+
+    path = tmp_path / "spins.csv"
+    path.write_text("Lx,Ly,Lz\n0,0,0\n0,0,0.002\n", encoding="utf-8")
+    np.testing.assert_array_equal(parse_momenta(str(path), problem), [[0, 0, 0], SPIN])
+    np.testing.assert_array_equal(parse_momenta(None, problem), [problem.initial_momentum])
+    path.write_text("0,0,0\n0,0\n", encoding="utf-8")
+    with pytest.raises(InputError, match="line 2"):
+        parse_momenta(str(path), problem)

@@ -25,6 +25,10 @@ def add_parsers(sub) -> None:
                           "joint axis for robots whose joint axes are all parallel (planar3), else an N x N grid of "
                           "offsets about world x and y; random:N, N offsets drawn from the same range (--seed); "
                           "FILE.csv, one attitude a line, phi,rho,psi (Euler XYZ, deg) or qw,qx,qy,qz")
+    fam.add_argument("--initial-momenta", metavar="LX,LY,LZ;...|FILE.csv",
+                     help="also over initial angular momenta (N m s about the CM, world frame): a list "
+                          "Lx,Ly,Lz;Lx,Ly,Lz;... or FILE.csv, one Lx,Ly,Lz a line; every attitude is solved at "
+                          "every momentum (default: the scenario's own momentum)")
     fam.add_argument("--span", type=positive, default=30.0, metavar="DEG",
                      help="largest offset from the scenario's initial attitude of grid:N and random:N (default 30)")
     fam.add_argument("--seed", type=int, default=0, help="seed of random:N (default 0)")
@@ -50,11 +54,12 @@ def add_parsers(sub) -> None:
 
 def _run_family(args: argparse.Namespace) -> int:
     from ocp.solver.settings import SolverSettings
-    from ocp.tools.library import FIGURE_FILE, build_family, check_out, choose_anchors, parse_attitudes
+    from ocp.tools.library import FIGURE_FILE, TABLE_FILE, build_family, check_out, choose_anchors, parse_attitudes, parse_momenta
 
     started = time.perf_counter()
     problem = problem_from_args(args)
     attitudes = parse_attitudes(args.initial_attitudes, problem, args.span, args.seed)
+    momenta = parse_momenta(args.initial_momenta, problem)
     interpolation = args.interpolation or ("quintic" if problem.control == "jerk" else "linear")
     settings = SolverSettings(tolerance_deg=args.tolerance, rate_hz=args.rate, interpolation=interpolation,
                               max_iter=args.max_iter, ipopt=ipopt_options(args.ipopt))
@@ -62,10 +67,11 @@ def _run_family(args: argparse.Namespace) -> int:
     check_out(args.out)
     where = (f"{args.jobs} process{'es' if args.jobs > 1 else ''}" if args.scheduler is None
              else f"the Dask cluster at {args.scheduler}")
+    spins = "" if args.initial_momenta is None else f" x {len(momenta)} initial momenta"
     print(f"reorient family: {problem.name} on {problem.robot.name}, {len(attitudes)} initial attitudes "
-          f"({args.initial_attitudes}) on {where}", file=sys.stderr)
+          f"({args.initial_attitudes}){spins} on {where}", file=sys.stderr)
     index = build_family(problem, settings, attitudes, args.out, jobs=args.jobs, scheduler=args.scheduler,
-                         anchors=args.anchors, progress=progress, plots=not args.no_plots)
+                         anchors=args.anchors, progress=progress, plots=not args.no_plots, momenta=momenta)
     ok = index.success
     wall = time.perf_counter() - started
     lines = [f"  {int(ok.sum())} of {len(ok)} plans verified in {wall:.1f} s"]
@@ -76,7 +82,7 @@ def _run_family(args: argparse.Namespace) -> int:
     failed = [str(name) for name, good in zip(index.directory, ok, strict=True) if not good]
     if failed:
         lines.append("  FAILED: " + ", ".join(failed) + " (each directory's summary.json says why)")
-    names = ["index.npz", "library.json"] + ([] if args.no_plots else [FIGURE_FILE])
+    names = ["index.npz", "library.json", TABLE_FILE] + ([] if args.no_plots else [FIGURE_FILE])
     lines.append(f"  wrote {args.out}/: " + ", ".join(names) + f", {len(ok)} plan directories")
     print("\n".join(lines))
     return EXIT_OK if ok.all() else EXIT_FAILED
@@ -90,6 +96,17 @@ def initial_attitude(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"expected phi,rho,psi in degrees, got {text!r}") from None
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
         raise argparse.ArgumentTypeError(f"expected three finite numbers phi,rho,psi (deg), got {text!r}")
+    return values
+
+
+def momentum_vector(text: str) -> list[float]:
+    """``--initial-momentum Lx,Ly,Lz``: N m s."""
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected Lx,Ly,Lz in N m s, got {text!r}") from None
+    if len(values) != 3 or not all(math.isfinite(v) for v in values):
+        raise argparse.ArgumentTypeError(f"expected three finite numbers Lx,Ly,Lz (N m s), got {text!r}")
     return values
 
 

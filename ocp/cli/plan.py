@@ -14,7 +14,7 @@ from ocp.cli.common import (EXIT_FAILED, EXIT_OK, EXPORT_HELP, INTERPOLATION_CHO
                             add_executor, check_out, curvature_map, floats, ipopt_options, objective_weights, percent,
                             positive, print_summary, problem_from_args, progress, SOLVER_CHOICES, standard_figures,
                             write_exports)
-from ocp.cli.library import check_library_option, initial_attitude
+from ocp.cli.library import check_library_option, initial_attitude, momentum_vector
 from ocp.errors import InputError, ReorientError
 
 
@@ -56,6 +56,9 @@ def add_parsers(sub) -> None:
     sol.add_argument("--robot", help=f"use this robot instead of the scenario's ({ROBOT_HELP})")
     sol.add_argument("--initial-attitude", type=initial_attitude, metavar="PHI,RHO,PSI",
                      help="start from this attitude instead of the scenario's (Euler XYZ, deg)")
+    sol.add_argument("--initial-momentum", type=momentum_vector, metavar="LX,LY,LZ",
+                     help="initial angular momentum about the CM, N m s, world frame, instead of the scenario's "
+                          "(with --library: the nearest momentum's plans start it)")
     sol.add_argument("--library", type=Path, metavar="DIR",
                      help="start from the nearest plan of this library (reorient family) and its multipliers: "
                           "its mesh re-solved, then the controller-exact step")
@@ -125,6 +128,8 @@ def _run_solve(args: argparse.Namespace) -> int:
     if args.initial_attitude is not None:
         from ocp.model.rotations import quat_from_euler_xyz
         problem = problem.replace(initial_quaternion=quat_from_euler_xyz(np.radians(args.initial_attitude)))
+    if args.initial_momentum is not None:
+        problem = problem.replace(initial_momentum=np.asarray(args.initial_momentum, float))
     check_library_option(args)
     library = None
     if args.library is not None:

@@ -1,16 +1,23 @@
-"""Plan libraries: one scenario solved from many initial attitudes, and new plans started from them.
+"""Plan libraries: one scenario solved from many initial attitudes (and momenta), and new plans started
+from them.
 
 A *family* is the scenario's problem solved once per initial attitude, the target and everything
-else kept (:func:`build_family`, ``reorient family``); a *library* is the directory it writes:
+else kept (:func:`build_family`, ``reorient family``); with ``--initial-momenta`` once per initial
+attitude and initial angular momentum, the product of both lists (a falling robot's reflex table,
+over attitude and spin). A *library* is the directory it writes:
 
     DIR/library.json        schema_version, the scenario's problem block (ocp.plan.io.problem_dict),
                             the solver settings, how the attitudes were chosen
     DIR/index.npz           one row per attitude (below)
     DIR/attitude-000/ ...   one plan directory per attitude, as ``reorient solve --out`` writes it
                             (trajectory.csv, summary.json, robot.toml), plus warmstart.npz
+    DIR/family.md           one row per member: offset, momentum, duration, error, where it started
     DIR/family.png          coverage, durations, failures (unless plots are skipped)
 
-``index.npz`` holds, for M attitudes: ``quaternion`` (M, 4) the initial attitudes (scalar first),
+``index.npz`` holds, for M members: ``quaternion`` (M, 4) the initial attitudes (scalar first),
+``momentum`` (M, 3) the initial angular momenta (N m s, world frame; the scenario's own when the
+family has no momenta axis; members are momentum-major: attitude ``a`` of momentum ``p`` is member
+``p A + a``),
 ``offset`` (M, 3) their rotation vectors from the scenario's own initial attitude (world frame, rad),
 ``duration`` (M,) T (s, NaN where no plan was made), ``success`` (M,) bool (converged and
 verified), ``attitude_error_deg`` (M,) (NaN where no plan), ``directory`` (M,) the plan directories'
@@ -40,7 +47,7 @@ turned by a rotation vector ``r`` in the world frame, ``q = exp(r) (x) q0``, wit
 **Warm starts between neighbours** (:func:`build_family`). The first wave solves *anchors* with
 the whole pipeline (:meth:`ocp.solver.session.Session.run`): about one attitude in
 :data:`ANCHOR_EVERY`, chosen by farthest-point sampling from the attitude nearest the scenario's
-own. The second wave solves every other attitude from its nearest verified anchor
+own, for each momentum (a member starts from an anchor of its own momentum). The second wave solves every other attitude from its nearest verified anchor
 (:meth:`ocp.solver.session.Session.resume`: that plan's last free-duration mesh from its solution and
 multipliers, its attitude path moved to the new start, then the controller-exact step from that
 plan's controller-exact multipliers), among the anchors whose plans, continued there, still turn the
@@ -48,8 +55,9 @@ short way round (:func:`nearest_member`); with none, with the whole pipeline. Ea
 depends on its inputs alone, so a family gives the same plans on one process, local processes or a
 Dask cluster (:func:`ocp.solver.executor.run_tasks`); the wave order is fixed by the attitudes only.
 
-:class:`Library` reads a library back; :meth:`Library.plan` answers a new initial attitude from the
-nearest member the same way.
+:class:`Library` reads a library back; :meth:`Library.plan` answers a new initial attitude (and
+momentum) from the nearest member the same way: among the members of the nearest momentum, the
+nearest attitude.
 """
 
 from __future__ import annotations
@@ -73,15 +81,17 @@ from ocp.solver.resolve import PlanStart, WarmStart, moved_attitudes
 from ocp.solver.settings import SolverSettings
 
 __all__ = ["Attitudes", "Member", "Library", "LibraryIndex", "build_family", "family_axes", "parse_attitudes",
+           "parse_momenta", "read_momenta_csv",
            "read_attitudes_csv", "choose_anchors", "check_out", "path_rotation", "continued_turn", "nearest_member",
            "LONG_WAY_TOLERANCE_DEG", "solve_from", "plan_start", "SCHEMA_VERSION", "DEFAULT_SPAN_DEG", "ANCHOR_EVERY",
-           "INDEX_FILE", "MANIFEST_FILE", "WARM_FILE", "FIGURE_FILE", "StoredSolution"]
+           "INDEX_FILE", "MANIFEST_FILE", "WARM_FILE", "FIGURE_FILE", "TABLE_FILE", "StoredSolution", "write_table"]
 
 SCHEMA_VERSION = 1
 INDEX_FILE = "index.npz"
 MANIFEST_FILE = "library.json"
 WARM_FILE = "warmstart.npz"
 FIGURE_FILE = "family.png"
+TABLE_FILE = "family.md"
 DEFAULT_SPAN_DEG = 30.0
 ANCHOR_EVERY = 3
 """About one attitude in this many is an anchor, solved with the whole pipeline; on a 1-D grid every
@@ -227,6 +237,64 @@ def read_attitudes_csv(path: str | Path, problem: ReorientationProblem) -> Attit
     return Attitudes(quaternions, _offsets(problem.initial_quaternion, quaternions), path.name)
 
 
+def parse_momenta(spec: str | None, problem: ReorientationProblem) -> np.ndarray:
+    """The initial angular momenta (P, 3) of a family (N m s, world frame, about the CM): ``None`` gives the
+    scenario's own (one row); ``"Lx,Ly,Lz;Lx,Ly,Lz;..."`` a list; ``FILE.csv`` one ``Lx,Ly,Lz`` a line (a
+    first line that is not numbers is a header).
+
+    Raises
+    ------
+    InputError
+        One line naming ``--initial-momenta`` (or the file and line) and the fix.
+    """
+    if spec is None:
+        return np.asarray(problem.initial_momentum, float)[None, :]
+    if spec.strip().lower().endswith(".csv"):
+        return read_momenta_csv(spec)
+    rows = []
+    for part in spec.split(";"):
+        numbers = _numbers(part.split(","))
+        if numbers is None or len(numbers) != 3:
+            raise InputError(f"{part.strip()!r} is not three finite numbers Lx,Ly,Lz (N m s); give "
+                             "Lx,Ly,Lz;Lx,Ly,Lz;... or a FILE.csv", field="--initial-momenta")
+        rows.append(numbers)
+    return _distinct(np.asarray(rows, float), "--initial-momenta")
+
+
+def read_momenta_csv(path: str | Path) -> np.ndarray:
+    """Initial angular momenta (P, 3) from a CSV file, ``Lx,Ly,Lz`` (N m s) a line."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError("no such momentum file; give Lx,Ly,Lz;... or an existing FILE.csv", source=str(path))
+    try:
+        with path.open(encoding="utf-8", newline="") as fh:
+            rows = [(n, row) for n, row in enumerate(csv.reader(fh), start=1) if any(c.strip() for c in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"cannot be read as CSV ({' '.join(str(exc).split())})", source=str(path)) from None
+    if rows and not _numbers(rows[0][1]):
+        rows = rows[1:]
+    if not rows:
+        raise InputError("has no momenta; write one per line: Lx,Ly,Lz (N m s)", source=str(path))
+    values = []
+    for number, row in rows:
+        numbers = _numbers(row)
+        if numbers is None or len(numbers) != 3:
+            raise InputError(f"line {number}: {','.join(row)!r} is not three finite numbers Lx,Ly,Lz; fix or "
+                             "delete it", source=str(path))
+        values.append(numbers)
+    return _distinct(np.asarray(values, float), path.name)
+
+
+def _distinct(momenta: np.ndarray, where: str) -> np.ndarray:
+    """``momenta`` when no two rows are equal; else one line naming them."""
+    for i in range(len(momenta)):
+        for k in range(i):
+            if np.array_equal(momenta[i], momenta[k]):
+                raise InputError(f"momenta {k + 1} and {i + 1} are the same ({', '.join(f'{v:g}' for v in momenta[i])}); "
+                                 "give each once", field=where)
+    return momenta
+
+
 def _numbers(row: Sequence[str]) -> list[float] | None:
     try:
         numbers = [float(c) for c in row]
@@ -283,13 +351,17 @@ def continued_turn(rotation: np.ndarray, q_member: np.ndarray, q_new: np.ndarray
 
 
 def nearest_member(quaternions: np.ndarray, rotations: np.ndarray, candidates: Sequence[int],
-                   q_new: np.ndarray) -> int:
+                   q_new: np.ndarray, any_way: bool = False) -> int:
     """The candidate member nearest ``q_new`` whose plan, continued to start there, turns the short way
-    (at most 180 deg + :data:`LONG_WAY_TOLERANCE_DEG`), or -1 when none does.
+    (at most 180 deg + :data:`LONG_WAY_TOLERANCE_DEG`), or -1 when none does; with ``any_way``, the
+    nearest whichever way it turns.
 
     Continuation keeps the way round: the plan of an anchor at exactly 180 deg, continued past it, turns
-    the long way (planar3-flip at -6.5 deg from one at 0: T = 3.096 s, against 2.928 s the short way)."""
-    limit = math.pi + math.radians(LONG_WAY_TOLERANCE_DEG)
+    the long way (planar3-flip at -6.5 deg from one at 0: T = 3.096 s, against 2.928 s the short way).
+    That holds at zero momentum, where both ways round take as long; a drifting robot's plans turn the
+    way its drift helps, the long way included (planar3-spin from -10 deg: 190 deg), so for them
+    (``any_way``) the way round is not a reason to refuse a neighbour."""
+    limit = math.inf if any_way else math.pi + math.radians(LONG_WAY_TOLERANCE_DEG)
     best, best_angle = -1, math.inf
     for k in candidates:
         angle = float(attitude_error_deg(quaternions[k], q_new))
@@ -460,17 +532,21 @@ class LibraryIndex:
     parent: np.ndarray
     wall_time_s: np.ndarray
     rotation: np.ndarray
+    momentum: np.ndarray | None = None
 
     def write(self, path: Path) -> None:
-        np.savez(path, schema_version=SCHEMA_VERSION, **{k: np.asarray(v) for k, v in asdict(self).items()})
+        np.savez(path, schema_version=SCHEMA_VERSION, **{k: np.asarray(v) for k, v in asdict(self).items()
+                                                         if v is not None})
 
     @classmethod
     def read(cls, path: Path) -> "LibraryIndex":
+        """The index; ``momentum`` is None in a library written before families had momenta."""
         if not path.is_file():
             raise InputError("no index.npz here; give a directory written by reorient family", source=str(path.parent))
         try:
             with np.load(path, allow_pickle=False) as data:
-                return cls(**{name: np.asarray(data[name]) for name in cls.__dataclass_fields__})
+                return cls(**{name: np.asarray(data[name]) for name in cls.__dataclass_fields__
+                              if name in data.files or name != "momentum"})
         except (OSError, KeyError, ValueError) as exc:
             raise InputError(f"not a library index ({' '.join(str(exc).split())}); write it again with reorient "
                              "family", source=str(path)) from None
@@ -486,8 +562,10 @@ def check_out(out: Path) -> None:
 
 def build_family(problem: ReorientationProblem, settings: SolverSettings, attitudes: Attitudes, out: str | Path,
                  jobs: int = 1, scheduler: str | None = None, anchors: int | None = None,
-                 progress: Progress | None = None, plots: bool = True) -> LibraryIndex:
-    """Solve ``problem`` from every initial attitude of ``attitudes`` and write the library ``out``.
+                 progress: Progress | None = None, plots: bool = True,
+                 momenta: np.ndarray | None = None) -> LibraryIndex:
+    """Solve ``problem`` from every initial attitude of ``attitudes`` (and momentum of ``momenta``) and
+    write the library ``out``.
 
     Parameters
     ----------
@@ -500,11 +578,14 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
     jobs, scheduler
         Where the tasks run (:func:`ocp.solver.executor.run_tasks`).
     anchors : int, optional
-        Attitudes solved with the whole pipeline (default :func:`choose_anchors`').
+        Attitudes solved with the whole pipeline, per momentum (default :func:`choose_anchors`').
     progress : callable, optional
-        One line per finished attitude (``family: 3/7 ...``).
+        One line per finished member (``family: 3/7 ...``).
     plots : bool
         Write ``family.png``.
+    momenta : ndarray, shape (P, 3), optional
+        Initial angular momenta (N m s, world frame; :func:`parse_momenta`): the family is every
+        attitude at every momentum, momentum-major. Default: the scenario's own.
 
     Returns
     -------
@@ -515,10 +596,15 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
 
     out = Path(out)
     check_out(out)
-    m = len(attitudes)
-    chosen = choose_anchors(attitudes.quaternion, problem.initial_quaternion, anchors)
+    momenta = parse_momenta(None, problem) if momenta is None else np.atleast_2d(np.asarray(momenta, float))
+    a_count, p_count = len(attitudes), len(momenta)
+    m = a_count * p_count
+    quaternions = np.tile(attitudes.quaternion, (p_count, 1))                 # (M, 4), momentum-major
+    momentum = np.repeat(momenta, a_count, axis=0)                            # (M, 3)
+    per_momentum = choose_anchors(attitudes.quaternion, problem.initial_quaternion, anchors)
+    chosen = [p * a_count + k for p in range(p_count) for k in per_momentum]
     members: list[Member | ReorientError | None] = [None] * m
-    problems = [problem.replace(initial_quaternion=q) for q in attitudes.quaternion]
+    problems = [problem.replace(initial_quaternion=q, initial_momentum=L) for q, L in zip(quaternions, momentum)]
     _remove_old_members(out)
     out.mkdir(parents=True, exist_ok=True)
     done = [0]
@@ -527,8 +613,9 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
         done[0] += 1
         if progress is None:
             return
-        deg = np.degrees(attitudes.offset[slot])
-        where = f"{_name(slot)} (offset " + ", ".join(f"{v:+.3g}" for v in deg) + " deg)"
+        deg = np.degrees(attitudes.offset[slot % a_count])
+        where = f"{_name(slot)} (offset " + ", ".join(f"{v:+.3g}" for v in deg) + " deg" + (
+            "" if p_count == 1 else ", momentum " + ", ".join(f"{v:g}" for v in momentum[slot]) + " N m s") + ")"
         if isinstance(value, ReorientError):
             progress(f"family: {done[0]}/{m} {where}: failed: {value}")
         else:
@@ -548,22 +635,46 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
     rest = [k for k in range(m) if k not in chosen]
     tasks = []
     for k in rest:
-        parent = nearest_member(attitudes.quaternion, rotations, good, attitudes.quaternion[k])
+        own = [g for g in good if g // a_count == k // a_count]   # a start of the same momentum
+        parent = nearest_member(quaternions, rotations, own, quaternions[k], any_way=bool(np.any(momentum[k] != 0)))
         start = _start_in_memory(members[parent], problems[k]) if parent >= 0 else None
         tasks.append(_Task(k, problems[k], settings, start, parent))
     for k, value in zip(rest, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
                                         progress=lambda d: report(rest[d.index], d.value)), strict=True):
         members[k] = value
-    index = _write_members(out, members, attitudes, problem)
+    index = _write_members(out, members, attitudes, problem, momentum)
     manifest = {"schema_version": SCHEMA_VERSION, "scenario": problem.name, "attitudes": attitudes.spec,
-                "anchors": [_name(k) for k in chosen], "axes": family_axes(problem),
+                "momenta": momenta, "anchors": [_name(k) for k in chosen], "axes": family_axes(problem),
                 "settings": _settings_dict(settings), "problem": problem_dict(problem)}
     from ocp.plan.io import _clean
     (out / MANIFEST_FILE).write_text(json.dumps(_clean(manifest), indent=2) + "\n", encoding="utf-8")
+    write_table(out / TABLE_FILE, index, family_axes(problem), f"Family of {problem.name}: {attitudes.spec}"
+                + ("" if p_count == 1 else f" x {p_count} initial momenta"))
     if plots:
         from ocp.viz.family import plot_family
         plot_family(index, family_axes(problem), out / FIGURE_FILE, title=f"Family of {problem.name}: {attitudes.spec}")
     return index
+
+
+def write_table(path: Path, index: LibraryIndex, axes: np.ndarray, title: str) -> Path:
+    """``family.md``: one row per member, its offset (deg, about the family's axes), initial momentum
+    (N m s), duration, attitude error, verification and the member it started from."""
+    offsets = np.degrees(np.asarray(index.offset, float) @ np.asarray(axes, float).T)
+    names = ["about the joint axis"] if len(axes) == 1 else ["about x", "about y"]
+    momentum = index.momentum if index.momentum is not None else np.zeros((len(offsets), 3))
+    lines = [f"# {title}", "", f"{int(np.sum(index.success))} of {len(index.success)} plans verified.", "",
+             "| plan | " + " | ".join(f"offset {n} (deg)" for n in names)
+             + " | initial momentum (N m s) | T (s) | attitude error (deg) | verification | started from |",
+             "|---|" + "---:|" * len(names) + "---|---:|---:|---|---|"]
+    for k, name in enumerate(index.directory):
+        parent = int(index.parent[k])
+        lines.append(f"| {name} | " + " | ".join(f"{v:+.2f}" for v in offsets[k])
+                     + " | " + ", ".join(f"{v:g}" for v in momentum[k])
+                     + f" | {index.duration[k]:.4f} | {index.attitude_error_deg[k]:.2g} | "
+                     + ("verified" if index.success[k] else "FAILED") + " | "
+                     + ("whole pipeline" if parent < 0 else str(index.directory[parent])) + " |")
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+    return path
 
 
 def _remove_old_members(out: Path) -> None:
@@ -581,11 +692,15 @@ def _remove_old_members(out: Path) -> None:
             shutil.rmtree(out / name)
 
 
-def _write_members(out: Path, members: list, attitudes: Attitudes, problem: ReorientationProblem) -> LibraryIndex:
-    """Each member's plan directory (a refusal's summary for a failed task) and ``index.npz``."""
+def _write_members(out: Path, members: list, attitudes: Attitudes, problem: ReorientationProblem,
+                   momentum: np.ndarray) -> LibraryIndex:
+    """Each member's plan directory (a refusal's summary for a failed task) and ``index.npz``; ``momentum``
+    (M, 3) is each member's initial momentum."""
     from ocp.plan.io import write_refusal, write_result
 
     m = len(members)
+    repeats = m // len(attitudes)
+    quaternions, offsets = np.tile(attitudes.quaternion, (repeats, 1)), np.tile(attitudes.offset, (repeats, 1))
     duration, error, wall = np.full(m, np.nan), np.full(m, np.nan), np.full(m, np.nan)
     success, parent, rotation = np.zeros(m, bool), np.full(m, -1), np.full((m, 3), np.nan)
     for k, member in enumerate(members):
@@ -601,9 +716,10 @@ def _write_members(out: Path, members: list, attitudes: Attitudes, problem: Reor
             rotation[k] = path_rotation(res.trajectory.quaternion)
             error[k] = np.nan if res.verification is None else res.verification.attitude_error_deg
         else:
-            write_refusal(directory, problem.replace(initial_quaternion=attitudes.quaternion[k]), member)
-    index = LibraryIndex(attitudes.quaternion, attitudes.offset, duration, success, error,
-                         np.array([_name(k) for k in range(m)]), parent, wall, rotation)
+            write_refusal(directory, problem.replace(initial_quaternion=quaternions[k], initial_momentum=momentum[k]),
+                          member)
+    index = LibraryIndex(quaternions, offsets, duration, success, error,
+                         np.array([_name(k) for k in range(m)]), parent, wall, rotation, momentum)
     index.write(out / INDEX_FILE)
     return index
 
@@ -642,6 +758,9 @@ class Library:
         except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
             raise InputError(f"not valid JSON ({' '.join(str(exc).split())})", source=str(manifest)) from None
         self.index = LibraryIndex.read(self.directory / INDEX_FILE)
+        if self.index.momentum is None:   # written before families had momenta: the scenario's, every member
+            own = np.asarray(self.manifest.get("problem", {}).get("initial_momentum") or np.zeros(3), float)
+            self.index = replace(self.index, momentum=np.tile(own, (len(self.index.quaternion), 1)))
         try:
             self.settings = SolverSettings(**self.manifest["settings"])
         except (KeyError, TypeError) as exc:
@@ -654,16 +773,20 @@ class Library:
 
     @property
     def problem(self) -> ReorientationProblem:
-        """The scenario's problem (its own initial attitude), from the first member's plan directory."""
+        """The scenario's problem (its own initial attitude and momentum), from the first member's plan
+        directory."""
         if self._problem is None:
             from ocp.plan.plan import Plan
             first = Plan.read(self.directory / str(self.index.directory[0])).problem()
-            q0 = np.asarray(self.manifest["problem"]["initial_quaternion"], float)
-            self._problem = first.replace(initial_quaternion=q0)
+            own = self.manifest["problem"]
+            q0 = np.asarray(own["initial_quaternion"], float)
+            L0 = np.asarray(own.get("initial_momentum") or np.zeros(3), float)
+            self._problem = first.replace(initial_quaternion=q0, initial_momentum=L0)
         return self._problem
 
-    def nearest(self, quaternion: np.ndarray) -> int:
-        """The verified member nearest ``quaternion`` (4,) by the angle between attitudes, among those whose
+    def nearest(self, quaternion: np.ndarray, momentum: np.ndarray | None = None) -> int:
+        """The verified member nearest ``quaternion`` (4,) by the angle between attitudes, among those of the
+        verified momentum nearest ``momentum`` (3,), N m s (default: the scenario's), and among those whose
         plans, continued there, turn the short way round (:func:`nearest_member`); -1 when none does.
 
         Raises
@@ -673,7 +796,11 @@ class Library:
         good = np.flatnonzero(self.index.success)
         if not good.size:
             raise ReorientError(f"the library {self.directory} holds no verified plan to start from")
-        return nearest_member(self.index.quaternion, self.index.rotation, good, np.asarray(quaternion, float))
+        asked = self.problem.initial_momentum if momentum is None else np.asarray(momentum, float)
+        gap = np.linalg.norm(self.index.momentum[good] - asked[None, :], axis=1)
+        good = good[gap <= gap.min() * (1 + 1e-12) + 1e-15]
+        return nearest_member(self.index.quaternion, self.index.rotation, good, np.asarray(quaternion, float),
+                              any_way=bool(np.any(asked != 0)))
 
     def check(self, problem: ReorientationProblem) -> None:
         """Raise :class:`InputError` when ``problem`` is not the library's but for its initial attitude."""
@@ -690,10 +817,11 @@ class Library:
                                  "library of this problem, or drop --library", field="--library")
 
     def plan(self, initial: np.ndarray | ReorientationProblem, settings: SolverSettings | None = None,
-             progress: Progress | None = None) -> Result:
+             progress: Progress | None = None, momentum: np.ndarray | None = None) -> Result:
         """A verified plan from initial attitude ``initial`` (a quaternion (4,), scalar first, or a
-        problem that is the library's but for its initial attitude), started from the nearest member
-        (:meth:`ocp.solver.session.Session.resume`; the whole pipeline if that does not converge).
+        problem that is the library's but for its initial attitude and momentum), started from the
+        nearest member (:meth:`nearest`, :meth:`ocp.solver.session.Session.resume`; the whole pipeline
+        if that does not converge).
 
         Parameters
         ----------
@@ -701,6 +829,9 @@ class Library:
         settings : SolverSettings, optional
             Default: the library's.
         progress : callable, optional
+        momentum : ndarray, shape (3,), optional
+            The initial angular momentum (N m s, world frame) with a quaternion ``initial`` (default:
+            the scenario's); a problem brings its own.
 
         Returns
         -------
@@ -712,7 +843,9 @@ class Library:
             problem = initial
         else:
             problem = self.problem.replace(initial_quaternion=normalize_quat(np.asarray(initial, float)))
-        k = self.nearest(problem.initial_quaternion)
+            if momentum is not None:
+                problem = problem.replace(initial_momentum=np.asarray(momentum, float))
+        k = self.nearest(problem.initial_quaternion, problem.initial_momentum)
         if k < 0 and progress is not None:
             progress("library: every plan, continued to this attitude, would turn the long way round; "
                      "solving with the whole pipeline")
@@ -721,5 +854,6 @@ class Library:
         result.params["library"] = {"directory": str(self.directory),
                                     "member": None if k < 0 else str(self.index.directory[k]),
                                     "member_offset_deg": None if k < 0 else float(attitude_error_deg(
-                                        self.index.quaternion[k], problem.initial_quaternion))}
+                                        self.index.quaternion[k], problem.initial_quaternion)),
+                                    "member_momentum": None if k < 0 else self.index.momentum[k].tolist()}
         return result

@@ -13,55 +13,109 @@ __all__ = ["plot_family", "family_figure", "write_family_page"]
 DPI = 110
 
 
+MAX_PANELS = 6
+"""A two-axis family over more momenta than this shows the first ones (the title says so)."""
+
+
+def _momenta(index) -> tuple[np.ndarray, np.ndarray]:
+    """The family's distinct momenta (P, 3), in member order, and each member's (M,) among them."""
+    momentum = getattr(index, "momentum", None)
+    if momentum is None:
+        return np.zeros((1, 3)), np.zeros(len(index.duration), int)
+    distinct, which = np.unique(np.asarray(momentum, float), axis=0, return_inverse=True)
+    first = [int(np.flatnonzero(which == k)[0]) for k in range(len(distinct))]
+    order = np.argsort(first)
+    rank = np.empty(len(order), int)
+    rank[order] = np.arange(len(order))
+    return distinct[order], rank[np.asarray(which).ravel()]
+
+
+def _label(momentum: np.ndarray) -> str:
+    return "L = (" + ", ".join(f"{v:g}" for v in momentum) + ") N m s"
+
+
 def family_figure(index, axes: np.ndarray, title: str | None = None) -> Figure:
     """Coverage, durations and failures of a library.
 
     Parameters
     ----------
     index : LibraryIndex
-        ``offset`` (M, 3) rad, ``duration`` (M,) s, ``success`` (M,), ``parent`` (M,).
+        ``offset`` (M, 3) rad, ``duration`` (M,) s, ``success`` (M,), ``parent`` (M,), ``momentum``
+        (M, 3) or None.
     axes : ndarray, shape (d, 3)
         The family's axes (:func:`ocp.tools.library.family_axes`): one gives T against the offset
-        angle; two, a map of the offsets coloured by T.
+        angle (a curve per initial momentum); two, a map of the offsets coloured by T (a panel per
+        initial momentum).
     title : str, optional
     """
     offsets = np.degrees(np.asarray(index.offset, float) @ np.asarray(axes, float).T)   # (M, d)
     duration = np.asarray(index.duration, float)
     ok = np.asarray(index.success, bool)
     anchor = np.asarray(index.parent) < 0
-    fig = Figure(figsize=(7.5, 4.8), layout="constrained")
-    ax = fig.add_subplot()
+    momenta, which = _momenta(index)
+    spins = len(momenta) > 1
     if offsets.shape[1] == 1:
+        fig = Figure(figsize=(7.5, 4.8), layout="constrained")
+        ax = fig.add_subplot()
         x = offsets[:, 0]
-        order = np.argsort(x)
-        ax.plot(x[order][ok[order]], duration[order][ok[order]], "-", color="0.6", lw=1)
-        ax.plot(x[ok & anchor], duration[ok & anchor], "o", color="tab:blue", label="verified, whole pipeline")
-        ax.plot(x[ok & ~anchor], duration[ok & ~anchor], "s", color="tab:green", label="verified, from a neighbour")
         low = np.nanmin(duration[ok]) if ok.any() else 0.0
+        for p, momentum in enumerate(momenta):
+            own = which == p
+            order = np.argsort(np.where(own, x, np.inf))[:int(own.sum())]
+            good = order[ok[order]]
+            ax.plot(x[good], duration[good], "-", color=f"C{p}" if spins else "0.6", lw=1,
+                    label=_label(momentum) if spins else None)
+            sel = own & ok
+            ax.plot(x[sel & anchor], duration[sel & anchor], "o", color=f"C{p}" if spins else "tab:blue",
+                    label=None if p else "verified, whole pipeline")
+            ax.plot(x[sel & ~anchor], duration[sel & ~anchor], "s", mfc="none" if spins else "tab:green",
+                    color=f"C{p}" if spins else "tab:green", label=None if p else "verified, from a neighbour")
         if (~ok).any():
             ax.plot(x[~ok], np.where(np.isfinite(duration[~ok]), duration[~ok], low), "x", color="tab:red", ms=9,
                     mew=2, label="failed")
         ax.set_xlabel("initial attitude offset about the joint axis (deg)")
         ax.set_ylabel("duration T (s)")
         ax.grid(alpha=0.3)
+        panels = [ax]
     else:
-        x, y = offsets[:, 0], offsets[:, 1]
-        shown = ax.scatter(x[ok], y[ok], c=duration[ok], cmap="viridis", s=80,
-                           marker="o", edgecolors=np.where(anchor[ok], "k", "none"))
-        if (~ok).any():
-            ax.scatter(x[~ok], y[~ok], marker="x", color="tab:red", s=80, label="failed")
-        for xk, yk, tk in zip(x[ok], y[ok], duration[ok], strict=True):
-            ax.annotate(f"{tk:.3f}", (xk, yk), textcoords="offset points", xytext=(6, 6), fontsize=7)
-        if ok.any():
-            fig.colorbar(shown, ax=ax, label="duration T (s); black edge: whole pipeline")
-        ax.set_xlabel("offset about world x (deg)")
-        ax.set_ylabel("offset about world y (deg)")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.grid(alpha=0.3)
-    if ax.get_legend_handles_labels()[0]:
-        ax.legend(loc="best", fontsize=8)
+        shown_count = min(len(momenta), MAX_PANELS)
+        fig = Figure(figsize=(7.5 if shown_count == 1 else 4.2 * shown_count, 4.8), layout="constrained")
+        panels = list(np.atleast_1d(fig.subplots(1, shown_count, squeeze=False)[0]))
+        finite = duration[ok]
+        norm = None
+        if finite.size:
+            from matplotlib.colors import Normalize
+            norm = Normalize(float(finite.min()), float(max(finite.max(), finite.min() + 1e-9)))
+        shown = None
+        for p, ax in enumerate(panels):
+            own = which == p
+            x, y = offsets[own, 0], offsets[own, 1]
+            good, fresh = ok[own], anchor[own]
+            shown = ax.scatter(x[good], y[good], c=duration[own][good], cmap="viridis", norm=norm, s=80,
+                               marker="o", edgecolors=np.where(fresh[good], "k", "none"))
+            if (~good).any():
+                ax.scatter(x[~good], y[~good], marker="x", color="tab:red", s=80, label="failed")
+            for xk, yk, tk in zip(x[good], y[good], duration[own][good], strict=True):
+                ax.annotate(f"{tk:.3f}", (xk, yk), textcoords="offset points", xytext=(6, 6), fontsize=7)
+            ax.set_xlabel("offset about world x (deg)")
+            ax.set_ylabel("offset about world y (deg)")
+            ax.set_aspect("equal", adjustable="datalim")
+            ax.grid(alpha=0.3)
+            if spins:
+                ax.set_title(_label(momenta[p]), fontsize=9)
+        if ok.any() and shown is not None:
+            fig.colorbar(shown, ax=panels, label="duration T (s); black edge: whole pipeline")
+    for ax in panels:
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(loc="best", fontsize=8)
     counts = f"{int(ok.sum())} of {len(ok)} verified"
-    ax.set_title(f"{title}: {counts}" if title else counts)
+    if spins and offsets.shape[1] > 1 and len(momenta) > MAX_PANELS:
+        counts += f"; the first {MAX_PANELS} of {len(momenta)} momenta shown"
+    heading = f"{title}: {counts}" if title else counts
+    if len(panels) == 1 and not (spins and offsets.shape[1] > 1):
+        panels[0].set_title(heading)
+    else:
+        fig.suptitle(heading)
     return fig
 
 
@@ -84,6 +138,8 @@ def write_family_page(index, axes: np.ndarray, path: str | Path, title: str) -> 
     family_figure(index, axes, title).savefig(buffer, format="png", dpi=DPI)
     image = base64.b64encode(buffer.getvalue()).decode("ascii")
     offsets = np.degrees(np.asarray(index.offset, float))
+    momentum = getattr(index, "momentum", None)
+    momenta = np.zeros((len(offsets), 3)) if momentum is None else np.asarray(momentum, float)
     rows = []
     for k, name in enumerate(index.directory):
         parent = int(index.parent[k])
@@ -91,6 +147,7 @@ def write_family_page(index, axes: np.ndarray, path: str | Path, title: str) -> 
         ok = bool(index.success[k])
         rows.append(f"<tr class='{'ok' if ok else 'failed'}'><td><a href='{html.escape(str(name))}/summary.json'>"
                     f"{html.escape(str(name))}</a></td><td>{', '.join(f'{v:+.2f}' for v in offsets[k])}</td>"
+                    f"<td>{', '.join(f'{v:g}' for v in momenta[k])}</td>"
                     f"<td>{index.duration[k]:.4f}</td><td>{'verified' if ok else 'FAILED'}</td>"
                     f"<td>{index.attitude_error_deg[k]:.2g}</td><td>{start}</td><td>{index.wall_time_s[k]:.2f}</td></tr>")
     page = f"""<!DOCTYPE html>
@@ -101,7 +158,7 @@ td,th{{padding:2px 10px;border-bottom:1px solid #ddd;text-align:right}} tr.faile
 <p>{int(np.sum(index.success))} of {len(index.success)} plans verified; initial attitudes turned from the
 scenario's by the offsets below (rotation vectors, world frame, deg).</p>
 <img alt="family" src="data:image/png;base64,{image}">
-<table><tr><th>plan</th><th>offset (deg)</th><th>T (s)</th><th>verification</th><th>attitude error (deg)</th>
+<table><tr><th>plan</th><th>offset (deg)</th><th>initial momentum (N m s)</th><th>T (s)</th><th>verification</th><th>attitude error (deg)</th>
 <th>started from</th><th>wall (s)</th></tr>
 {''.join(rows)}
 </table></body></html>

@@ -320,16 +320,23 @@ def _build(fam: Family, problem: ReorientationProblem, seeds: list[int], one_way
     """``fam``'s guesses for every seed and way round (the shorter only with ``one_way``), and the
     reasons of the requests that found nothing."""
     turns = ways_round(problem) if fam.both_ways else [problem.turn_angle]
-    if one_way:
+    # one way round: the shorter at zero momentum (both ways then take as long, see above); a drift
+    # helps one way and opposes the other, so with angular momentum both guesses are built (cheap) and
+    # the shorter guess is kept (planar3-spin from -10 deg: 170 deg against the drift needed 283 deg of
+    # loops, 6.4 s, and IPOPT found it locally infeasible; the 190 deg with it verifies)
+    shortest_guess = one_way and problem.drifts and len(turns) > 1
+    if one_way and not shortest_guess:
         turns = sorted(turns, key=abs)[:1]
     found: list[Guess] = []
     failures = []
     for s in seeds:
+        built = []
         for turn in turns:
             try:
-                found.append(fam.build(Request(problem, turn, s, 0, effort, path, progress)))
+                built.append(fam.build(Request(problem, turn, s, 0, effort, path, progress)))
             except ReorientError as exc:
                 if isinstance(exc, InputError):
                     raise
                 failures.append(str(exc))
+        found += sorted(built, key=lambda g: g.duration)[:1] if shortest_guess else built
     return found, failures
