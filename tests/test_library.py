@@ -325,3 +325,19 @@ def test_momenta_from_a_csv_file(problem, tmp_path):
     path.write_text("0,0,0\n0,0\n", encoding="utf-8")
     with pytest.raises(InputError, match="line 2"):
         parse_momenta(str(path), problem)
+
+
+def test_family_figure_has_a_panel_per_momentum_on_two_axes():
+    from ocp.tools.library import LibraryIndex
+    from ocp.viz.family import family_figure
+
+    offsets = np.radians([[-10, -10, 0], [10, 10, 0]] * 3, dtype=float)
+    momentum = np.repeat([[0, 0, 0], [0.02, 0, 0], [0, 0.02, 0]], 2, axis=0).astype(float)
+    index = LibraryIndex(np.tile([1.0, 0, 0, 0], (6, 1)), offsets, np.array([4.3, 4.4, 3.9, 4.0, 4.1, np.nan]),
+                         np.array([True] * 5 + [False]), np.full(6, 1e-4), np.array([f"attitude-{k:03d}" for k in range(6)]),
+                         np.array([-1, 0, -1, 2, -1, 4]), np.ones(6), np.zeros((6, 3)), momentum)
+    fig = family_figure(index, np.eye(3)[:2], "spatial")
+    panels = [ax for ax in fig.axes if ax.get_label() != "<colorbar>"]
+    assert len(panels) == 3
+    assert [ax.get_title() for ax in panels] == ["L = (0, 0, 0) N m s", "L = (0.02, 0, 0) N m s", "L = (0, 0.02, 0) N m s"]
+    assert "5 of 6 verified" in fig._suptitle.get_text()
