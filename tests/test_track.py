@@ -299,3 +299,37 @@ def test_robustness_study_bad_input_exits_2(args, needle, tmp_path, capsys):
     code = main(["study", "robustness", *args, "--out", str(tmp_path / "o")])
     err = capsys.readouterr().err.strip().splitlines()
     assert code == 2 and len(err) == 1 and needle in err[0], err
+
+
+def test_track_states_the_executed_clearance_and_fails_a_collision(tmp_path):
+    """The re-plans carry no collision rows, so the executed motion's clearance is checked on the plant's
+    robot: planar3's time-optimal 60 deg turn folds link 3 over link 1, and played on the same robot
+    with capsules on both it collides; the plan solved with the capsules keeps its 5 mm."""
+    from ocp.execute.track import write_track
+    from ocp.model.collision import min_clearance
+    from ocp.model.tree import Capsule, Link, Robot
+    from ocp.model.rotations import quat_from_euler_xyz
+
+    base = ocp.load_robot("planar3")
+    cap = Capsule(np.array([-0.05, 0.0, 0.0]), np.array([0.05, 0.0, 0.0]), 0.01)
+    links = tuple(Link(lk.name, lk.mass, lk.inertia, () if i == 1 else (cap,), lk.merged, lk.reflected_rotor_inertia)
+                  for i, lk in enumerate(base.links))
+    robot = Robot("planar3-capsules", links, base.joints, base.description)
+    problem = load_scenario("planar3-flip").replace(target_quaternion=quat_from_euler_xyz([0, 0, np.radians(60)]))
+    free = solve(problem, SolverSettings())
+    caps = problem.replace(robot=robot)
+    run = track(caps, plan_rows(free.trajectory), TrackSettings(plant="nominal"),
+                samples_per_interval=int(free.params.get("samples_per_interval") or 4))
+    independent = min_clearance(robot, run.t, run.theta, run.dtheta)
+    assert run.clearance.min_clearance_m == pytest.approx(independent.min_clearance_m, abs=1e-12)
+    assert run.clearance.min_clearance_m < -0.01
+    summary, _ = write_track(tmp_path / "free", caps, run)
+    assert summary["success"] is False and "came within" in summary["message"]
+    assert summary["track"]["min_clearance_m"] < -0.01 and summary["track"]["clearance_margin_m"] == caps.collision_margin
+    kept = solve(caps, SolverSettings())
+    assert kept.success
+    again = track(caps, plan_rows(kept.trajectory), TrackSettings(plant="nominal"),
+                  samples_per_interval=int(kept.params.get("samples_per_interval") or 4))
+    assert again.clearance.min_clearance_m >= caps.collision_margin - 1e-4
+    summary, _ = write_track(tmp_path / "kept", caps, again)
+    assert summary["success"] is True

@@ -140,6 +140,10 @@ def _run_track(args: argparse.Namespace) -> int:
                      f"{sum(c['compute_s'] for c in run.corrections):.1f} s): "
                      + " -> ".join([f"{run.corrections[0]['error_before_deg']:.3g}"]
                                    + [f"{c['error_after_deg']:.3g}" for c in run.corrections if c["success"]]) + " deg")
+    if run.clearance is not None:
+        lines.append(f"  clearance: {1000 * run.clearance.min_clearance_m:.3g} mm (links {run.clearance.links[0]} and "
+                     f"{run.clearance.links[1]}, t = {run.clearance.time:.3f} s; margin "
+                     f"{1000 * problem.collision_margin:g} mm)")
     lines.append(f"  {'SUCCESS' if summary['success'] else 'FAILED: ' + summary['message']}")
     lines.append(f"  wrote {args.out}/: " + ", ".join(f.name for f in files) + f" ({run.elapsed_s:.1f} s)")
     print("\n".join(lines))

@@ -45,6 +45,7 @@ import casadi as ca
 import numpy as np
 
 from ocp.errors import InputError
+from ocp.model.collision import capsule_pairs
 from ocp.model.rotations import normalize_quat, quat_conjugate, quat_multiply
 from ocp.plan.trajectory import Trajectory, TrajectoryView
 from ocp.transcription.derivatives import assembled_options, cached_interval_derivatives
@@ -334,7 +335,10 @@ class _ClassSolver:
         ns = self.transcription.n_stage
         sx, su = scales(problem)
         self.layout = Layout(n, ns, nx, nu, False, sx, su)
-        interval = interval_function(problem, self.transcription, f)
+        # no separating planes: a re-plan keeps the joints' limits, not the capsules' clearance (the
+        # executed motion's clearance is checked after the run, ocp.execute.track)
+        no_pairs = capsule_pairs(problem.robot).select(np.zeros(len(capsule_pairs(problem.robot)), bool))
+        interval = interval_function(problem, self.transcription, f, pairs=no_pairs)
         w = ca.MX.sym("w", self.layout.size)
         h = ca.MX.sym("h", n)
         _, zs, zc, zu = self.layout.split(w)

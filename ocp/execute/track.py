@@ -22,6 +22,13 @@ that ticks at the plan's export rate (125 Hz by default) and re-plans now and th
   loop (to the simulator's tolerance): a best-effort re-plan that misses by more than the plan
   would, or a plan the re-plans cannot land (a baseline's, which does not end in its start
   shape), is followed as it is.
+* **Collisions.** The re-plans carry no separating planes (on a tree they would be most of the
+  re-plan's variables): a re-plan that would bring two capsules within the problem's margin is not
+  taken (the plan is kept, and ``kept_plan`` says why), and the executed motion's clearance on the
+  plant's robot is checked after the run (``TrackResult.clearance``; below the margin the run fails).
+  Measured on planar3 turning 60 deg with capsules on links 1 and 3: without that check the
+  re-plans of the plan that keeps 5 mm folded the links through each other (-19 mm) on the nominal
+  plant itself.
 * **Delay** ``d`` (s): the time from a measurement to the moment the new plan reaches the joints
   (sensing, solving, sending), rounded up to whole ticks and shorter than ``1 / replan_hz``. The
   controller keeps following the current plan meanwhile, and plans from the state it predicts at
@@ -80,6 +87,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ocp.errors import InputError, ReorientError
+from ocp.model.collision import capsule_pairs, min_clearance
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
@@ -231,6 +239,10 @@ class TrackResult:
     estimated_factors : ndarray, shape (n, 2), or None
         The online fit's mass and inertia factors per link at the last re-plan
         (:attr:`TrackSettings.estimate`; None without it).
+    clearance : ClearanceReport or None
+        The executed motion's smallest capsule clearance on the plant's robot
+        (:func:`ocp.model.collision.min_clearance`; None for a robot without capsules). The re-plans
+        carry no collision rows, so this is where a re-plan that brings two links too close shows.
     """
 
     settings: TrackSettings
@@ -250,6 +262,7 @@ class TrackResult:
     elapsed_s: float = 0.0
     corrections: list = field(default_factory=list)
     estimated_factors: np.ndarray | None = None
+    clearance: Any = None
 
     @property
     def t(self) -> np.ndarray:
@@ -493,7 +506,9 @@ def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch
     """Whether the controller keeps following ``current`` instead of the re-plan ``rep`` (module docstring).
 
     Both are predicted from the state ``(q, theta)`` expected at ``switch``, under the controller's
-    model ``model`` (the nominal robot, or its online estimate), to the end. Returns the reason the plan is kept (empty: the re-plan is taken), and the
+    model ``model`` (the nominal robot, or its online estimate), to the end. On a robot with capsules
+    a re-plan that would bring two links within the problem's margin is not taken either (the
+    re-plans carry no collision rows). Returns the reason the plan is kept (empty: the re-plan is taken), and the
     predicted end errors to the target (deg) of continuing the plan and of the re-plan (nan when it
     failed).
     """
@@ -505,6 +520,14 @@ def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch
     if replan_end > plan_end:
         return (f"the re-plan would end {replan_end:.3g} deg from the target, the plan {plan_end:.3g} deg",
                 plan_end, replan_end)
+    if capsule_pairs(problem.robot):
+        # the re-plans carry no collision rows: one that brings two links within the margin is not taken
+        tail = rep.rows.tail(switch)
+        near = min_clearance(problem.robot, tail.t, tail.theta, tail.dtheta)
+        if near.min_clearance_m < problem.collision_margin:
+            return (f"the re-plan would bring links {near.links[0]} and {near.links[1]} within "
+                    f"{1000 * near.min_clearance_m:.3g} mm (margin {1000 * problem.collision_margin:g} mm)",
+                    plan_end, replan_end)
     return "", plan_end, replan_end
 
 
@@ -675,6 +698,7 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
     q, th, dth, ddth, tau = plant.executed(last)
     shape = float(np.max(np.abs(th[-1] - problem.joint_start)))
     executed = Trajectory(np.arange(last + 1) / rate, q, th, dth, ddth, tau)
+    clearance = min_clearance(robot, executed.t, th, dth) if capsule_pairs(robot) else None
     return TrackResult(settings=settings, robot=robot, factors=factors, executed=executed,
                        open_loop_quaternion=open_q, planned=plan,
                        executed_plan=current, replans=replans,
@@ -682,7 +706,7 @@ def track(problem: ReorientationProblem, plan: PlanRows, settings: TrackSettings
                        open_loop_error_deg=open_error, end_error_deg=end_error, final_shape_error=shape,
                        target_quaternion=problem.target_quaternion, prepare_s=prepare_s,
                        elapsed_s=time.perf_counter() - started, corrections=corrections,
-                       estimated_factors=None if estimate is None else estimate.factors)
+                       estimated_factors=None if estimate is None else estimate.factors, clearance=clearance)
 
 
 def _failed_correction(start_s: float, error_before_deg: float, message: str, compute_s: float) -> dict:
@@ -786,13 +810,18 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
     out = Path(out)
     stats = run.replan_stats()
     settings = run.settings
-    success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= math.radians(tolerance_deg))
+    clear = run.clearance is None or run.clearance.min_clearance_m >= problem.collision_margin
+    success = bool(run.final_error_deg <= tolerance_deg and run.final_shape_error <= math.radians(tolerance_deg)
+                   and clear)
     at = "" if problem.deadline is None else f" at the deadline ({problem.deadline.seconds:.4g} s)"
     message = (f"closed loop ends {run.final_error_deg:.4g} deg from the target{at} (open loop {run.open_loop_error_deg:.4g} "
                f"deg)" + (f" after {len(run.corrections)} corrections ({run.overrun_s:.3f} s; {run.end_error_deg:.4g} deg "
                           "at the plan's end)" if run.corrections else "")
                + (f"; {stats['kept_plan']} re-plans kept the plan ({stats['failed']} failed, {stats['worse']} would "
-                  "have ended further from the target)" if stats["kept_plan"] else ""))
+                  "have ended further from the target)" if stats["kept_plan"] else "")
+               + ("" if clear else f"; links {run.clearance.links[0]} and {run.clearance.links[1]} came within "
+                  f"{1000 * run.clearance.min_clearance_m:.3g} mm at t = {run.clearance.time:.3f} s (margin "
+                  f"{1000 * problem.collision_margin:g} mm): the re-plans carry no collision rows"))
     executed = Result(method="track", robot=run.robot, trajectory=run.executed,
                       initial_quaternion=problem.initial_quaternion,
                       target_quaternion=problem.target_quaternion, converged=success,
@@ -808,6 +837,9 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
         "replans": stats, "prepare_s": run.prepare_s, "elapsed_s": run.elapsed_s,
         "corrections": run.corrections, "overrun_s": run.overrun_s,
         "deadline_s": None if problem.deadline is None else problem.deadline.seconds,
+        "min_clearance_m": None if run.clearance is None else run.clearance.min_clearance_m,
+        "min_clearance_links": None if run.clearance is None else list(run.clearance.links),
+        "clearance_margin_m": None if run.clearance is None else problem.collision_margin,
         "estimate": settings.estimate and bool(run.replans), "model_uncertainty": settings.model_uncertainty,
         "estimated_factors": None if run.estimated_factors is None else {
             "mass_factor": run.estimated_factors[:, 0], "inertia_factor": run.estimated_factors[:, 1]},
