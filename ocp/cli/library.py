@@ -88,26 +88,25 @@ def _run_family(args: argparse.Namespace) -> int:
     return EXIT_OK if ok.all() else EXIT_FAILED
 
 
-def initial_attitude(text: str) -> list[float]:
-    """``--initial-attitude a,b,c``: Euler XYZ angles in degrees."""
+def _three_numbers(text: str, names: str, unit: str) -> list[float]:
+    """Three finite comma-separated numbers, or an argparse error naming them (``names``, ``unit``)."""
     try:
         values = [float(v) for v in text.split(",")]
     except ValueError:
-        raise argparse.ArgumentTypeError(f"expected phi,rho,psi in degrees, got {text!r}") from None
+        raise argparse.ArgumentTypeError(f"expected {names} in {unit}, got {text!r}") from None
     if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers phi,rho,psi (deg), got {text!r}")
+        raise argparse.ArgumentTypeError(f"expected three finite numbers {names} ({unit}), got {text!r}")
     return values
+
+
+def initial_attitude(text: str) -> list[float]:
+    """``--initial-attitude a,b,c``: Euler XYZ angles in degrees."""
+    return _three_numbers(text, "phi,rho,psi", "deg")
 
 
 def momentum_vector(text: str) -> list[float]:
     """``--initial-momentum Lx,Ly,Lz``: N m s."""
-    try:
-        values = [float(v) for v in text.split(",")]
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected Lx,Ly,Lz in N m s, got {text!r}") from None
-    if len(values) != 3 or not all(math.isfinite(v) for v in values):
-        raise argparse.ArgumentTypeError(f"expected three finite numbers Lx,Ly,Lz (N m s), got {text!r}")
-    return values
+    return _three_numbers(text, "Lx,Ly,Lz", "N m s")
 
 
 def check_library_option(args: argparse.Namespace) -> None:

@@ -206,17 +206,8 @@ def read_attitudes_csv(path: str | Path, problem: ReorientationProblem) -> Attit
         a finite number, a zero quaternion.
     """
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such attitude file; give grid:N, random:N or an existing FILE.csv", source=str(path))
-    try:
-        with path.open(encoding="utf-8", newline="") as fh:
-            rows = [(n, row) for n, row in enumerate(csv.reader(fh), start=1) if any(c.strip() for c in row)]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"cannot be read as CSV ({' '.join(str(exc).split())})", source=str(path)) from None
-    if rows and not _numbers(rows[0][1]):
-        rows = rows[1:]
-    if not rows:
-        raise InputError("has no attitudes; write one per line: phi,rho,psi (deg) or qw,qx,qy,qz", source=str(path))
+    rows = _csv_rows(path, "no such attitude file; give grid:N, random:N or an existing FILE.csv",
+                     "has no attitudes; write one per line: phi,rho,psi (deg) or qw,qx,qy,qz")
     width = len(rows[0][1])
     if width not in (3, 4):
         raise InputError(f"line {rows[0][0]} has {width} values; write phi,rho,psi (deg) or qw,qx,qy,qz",
@@ -264,17 +255,8 @@ def parse_momenta(spec: str | None, problem: ReorientationProblem) -> np.ndarray
 def read_momenta_csv(path: str | Path) -> np.ndarray:
     """Initial angular momenta (P, 3) from a CSV file, ``Lx,Ly,Lz`` (N m s) a line."""
     path = Path(path)
-    if not path.is_file():
-        raise InputError("no such momentum file; give Lx,Ly,Lz;... or an existing FILE.csv", source=str(path))
-    try:
-        with path.open(encoding="utf-8", newline="") as fh:
-            rows = [(n, row) for n, row in enumerate(csv.reader(fh), start=1) if any(c.strip() for c in row)]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise InputError(f"cannot be read as CSV ({' '.join(str(exc).split())})", source=str(path)) from None
-    if rows and not _numbers(rows[0][1]):
-        rows = rows[1:]
-    if not rows:
-        raise InputError("has no momenta; write one per line: Lx,Ly,Lz (N m s)", source=str(path))
+    rows = _csv_rows(path, "no such momentum file; give Lx,Ly,Lz;... or an existing FILE.csv",
+                     "has no momenta; write one per line: Lx,Ly,Lz (N m s)")
     values = []
     for number, row in rows:
         numbers = _numbers(row)
@@ -293,6 +275,23 @@ def _distinct(momenta: np.ndarray, where: str) -> np.ndarray:
                 raise InputError(f"momenta {k + 1} and {i + 1} are the same ({', '.join(f'{v:g}' for v in momenta[i])}); "
                                  "give each once", field=where)
     return momenta
+
+
+def _csv_rows(path: Path, missing: str, empty: str) -> list[tuple[int, list[str]]]:
+    """The non-blank rows of a CSV file with their line numbers, a first line that is not numbers (a
+    header) left out; :class:`InputError` naming the file with ``missing`` or ``empty`` as the fix."""
+    if not path.is_file():
+        raise InputError(missing, source=str(path))
+    try:
+        with path.open(encoding="utf-8", newline="") as fh:
+            rows = [(n, row) for n, row in enumerate(csv.reader(fh), start=1) if any(c.strip() for c in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise InputError(f"cannot be read as CSV ({' '.join(str(exc).split())})", source=str(path)) from None
+    if rows and not _numbers(rows[0][1]):
+        rows = rows[1:]
+    if not rows:
+        raise InputError(empty, source=str(path))
+    return rows
 
 
 def _numbers(row: Sequence[str]) -> list[float] | None:
