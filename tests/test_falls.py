@@ -417,3 +417,18 @@ def test_fall_refuses_bad_heights_in_one_line(tmp_path, capsys):
     assert main(["fall", "planar3-drop", "--heights", "0:2:1", "--out", str(tmp_path / "x")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "heights" in err[0]
+
+
+def test_a_lower_heights_plan_answers_a_higher_one_when_it_ends_closer():
+    """A plan that ends by a shorter deadline ends by a longer one too (at zero momentum the body then
+    rests): IPOPT's own best effort for 42 m (4.000 deg off) is a local optimum that the 41.5 m plan,
+    then rest, beats (3.597 deg)."""
+    from ocp.tools.falls import fall_sweep
+
+    problem = ocp.load_scenario("planar3-drop")
+    sweep = fall_sweep(problem, [42.0, 41.5])
+    high, low = sweep.points
+    assert low.from_height_m is None and high.from_height_m == 41.5
+    assert high.attitude_error_deg == pytest.approx(low.attitude_error_deg, rel=1e-9)
+    assert high.duration_s == pytest.approx(low.duration_s) and high.duration_s < high.deadline_s
+    assert "41.5 m plan, then rest" in high.message and not high.made

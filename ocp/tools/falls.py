@@ -11,7 +11,12 @@ of ``H`` (:class:`~ocp.problem.deadline.Deadline`, with the scenario's ``gravity
   alone (the deadline bound is inactive at its optimum, :mod:`ocp.solver.deadline`); with another
   objective the problem is solved again within the deadline;
 * a lower height gets the best effort (:func:`ocp.solver.deadline.best_effort_problem`): the
-  smallest final attitude error at the deadline.
+  smallest final attitude error at the deadline;
+* a plan that ends by a shorter deadline ends by a longer one too: each best effort is compared with
+  the lower heights' plans, carried on to its own touchdown (the joints held; at zero momentum the
+  body then rests), and the closest is the height's answer (``FallPoint.from_height_m`` says
+  whose). IPOPT's best effort is a local optimum: on planar3-drop 42 m ended 4.000 deg off from its
+  own solve where the 41.5 m plan, then rest, ends 3.597 deg off.
 
 The solves of the grid are independent tasks of :func:`ocp.solver.executor.run_tasks` (``jobs``
 local processes or a Dask ``scheduler``, the same numbers either way). The attitude error at
@@ -63,6 +68,9 @@ class FallPoint:
         IPOPT iterations of this height's own solve (0 when the plain plan answers it).
     message : str
         The solve's one line.
+    from_height_m : float or None
+        The lower height whose plan, carried on to this touchdown, answers this one (closer than this
+        height's own best effort; module docstring), None for its own.
     """
 
     height_m: float
@@ -73,6 +81,7 @@ class FallPoint:
     best_effort: bool
     iterations: int | None
     message: str
+    from_height_m: float | None = None
 
 
 @dataclass(frozen=True)
@@ -182,19 +191,55 @@ def fall_sweep(problem: ReorientationProblem, heights: Sequence[float], settings
 
     def report(done) -> None:
         value = done.value
-        what = f"failed ({value})" if done.failed else f"{value.attitude_error_deg:.4g} deg at touchdown"
+        what = f"failed ({value})" if done.failed else f"{value[0].attitude_error_deg:.4g} deg at touchdown"
         say(f"[{done.done}/{done.total}] drop {tasks[done.index][1].drop_height:g} m: {what}")
 
+    plans: list[Result | None] = [plain if p is not None else None for p in points]
     for k, (task, value) in zip(slots, zip(tasks, run_tasks(_height_task, tasks, jobs, scheduler, report))):
         deadline = task[1]
-        points[k] = value if isinstance(value, FallPoint) else \
-            FallPoint(deadline.drop_height, deadline.seconds, None, math.inf, False, not task[2], None, str(value))
+        if isinstance(value, tuple):
+            points[k], plans[k] = value
+        else:
+            points[k] = FallPoint(deadline.drop_height, deadline.seconds, None, math.inf, False, not task[2], None,
+                                  str(value))
+    points = _carried_on(base, deadlines, points, plans, say)
     return FallSweep(scenario=problem.name, points=tuple(points), min_deadline_s=t_min,
                      min_drop_height_m=None if t_min is None else Deadline(1.0, None, gravity, v0).height_for(t_min),
                      gravity=gravity, vertical_velocity=v0, tolerance_deg=settings.tolerance_deg)
 
 
-def _height_task(task: tuple[ReorientationProblem, Deadline, bool, SolverSettings]) -> FallPoint:
+def _carried_on(base: ReorientationProblem, deadlines: list[Deadline], points: list[FallPoint],
+                plans: list[Result | None], say: Progress) -> list[FallPoint]:
+    """Each best effort replaced by a lower height's verified plan when that plan, carried on to this
+    height's touchdown, ends closer (module docstring)."""
+    from dataclasses import replace
+
+    from ocp.solver.deadline import touchdown_error_deg
+
+    out = list(points)
+    order = np.argsort([d.seconds for d in deadlines], kind="stable")
+    for rank, k in enumerate(order):
+        if not points[k].best_effort or points[k].duration_s is None:
+            continue
+        best, source = points[k].attitude_error_deg, None
+        for j in order[:rank]:
+            plan = plans[j]
+            if plan is None or plan.verification is None or deadlines[j].seconds >= deadlines[k].seconds:
+                continue
+            error = float(touchdown_error_deg(base, plan, deadlines[k].seconds))
+            if error < best:
+                best, source = error, j
+        if source is not None:
+            say(f"drop {deadlines[k].drop_height:g} m: the {deadlines[source].drop_height:g} m plan, then rest, ends "
+                f"{best:.4g} deg off, its own best effort {points[k].attitude_error_deg:.4g} deg")
+            out[k] = replace(points[k], duration_s=plans[source].duration, attitude_error_deg=best,
+                             from_height_m=deadlines[source].drop_height,
+                             message=f"the {deadlines[source].drop_height:g} m plan, then rest (its own best effort "
+                                     f"{points[k].attitude_error_deg:.4g} deg)")
+    return out
+
+
+def _height_task(task: tuple[ReorientationProblem, Deadline, bool, SolverSettings]) -> tuple[FallPoint, Result]:
     """One height's solve (a module-level task of :func:`run_tasks`): within the deadline when the plain plan
     makes it (``in_time``), else the best effort at the deadline."""
     from ocp.solver.deadline import best_effort_problem
@@ -205,8 +250,10 @@ def _height_task(task: tuple[ReorientationProblem, Deadline, bool, SolverSetting
         asked = base.replace(duration=(base.duration_bounds[0], min(base.duration_bounds[1], deadline.seconds)))
     else:
         asked = best_effort_problem(base.replace(deadline=deadline), settings.rate_hz).replace(deadline=None)
+    from dataclasses import replace
+
     result = solve(asked, settings)
-    return _point(base, deadline, result, not in_time, result.iterations)
+    return _point(base, deadline, result, not in_time, result.iterations), replace(result, interpolant=None)
 
 
 def _point(problem: ReorientationProblem, deadline: Deadline, result: Result, best_effort: bool,
@@ -233,13 +280,15 @@ def write_fall(sweep: FallSweep, out: str | Path, command: str | None = None) ->
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     csv_path, md_path, png_path = out / "fall.csv", out / "fall.md", out / "fall.png"
-    columns = ["height_m", "deadline_s", "duration_s", "attitude_error_deg", "made", "best_effort", "iterations"]
+    columns = ["height_m", "deadline_s", "duration_s", "attitude_error_deg", "made", "best_effort", "iterations",
+               "from_height_m"]
     with csv_path.open("w", newline="", encoding="utf-8") as fh:
         writer = csv.writer(fh)
         writer.writerow(columns)
         for p in sweep.points:
             writer.writerow([_fmt(p.height_m), _fmt(p.deadline_s), _fmt(p.duration_s), _fmt(p.attitude_error_deg),
-                             p.made, p.best_effort, "" if p.iterations is None else p.iterations])
+                             p.made, p.best_effort, "" if p.iterations is None else p.iterations,
+                             _fmt(p.from_height_m)])
     least = sweep.least_height_made
     lines = [f"# {sweep.scenario}: attitude error at touchdown against drop height", "",
              f"Gravity {sweep.gravity:g} m/s^2, vertical velocity at the start {sweep.vertical_velocity:g} m/s; "
@@ -256,7 +305,8 @@ def write_fall(sweep: FallSweep, out: str | Path, command: str | None = None) ->
               "|---:|---:|---:|---:|:---:|---|"]
     for p in sweep.points:
         duration = "" if p.duration_s is None else f"{p.duration_s:.4f}"
-        plan = "failed" if p.duration_s is None else "best effort" if p.best_effort else "in time"
+        plan = ("failed" if p.duration_s is None else "in time" if not p.best_effort else "best effort"
+                if p.from_height_m is None else f"the {p.from_height_m:g} m plan, then rest")
         lines.append(f"| {p.height_m:g} | {p.deadline_s:.4f} | {duration} | {p.attitude_error_deg:#.4g} | "
                      f"{'yes' if p.made else 'no'} | {plan} |")
     md_path.write_text("\n".join(lines) + "\n", encoding="utf-8")
