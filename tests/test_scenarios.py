@@ -69,8 +69,8 @@ def _expect_error(tmp_path: Path, body: str, field: str | None, *, name: str = "
 
 def test_builtin_list():
     assert builtin_scenarios() == ["astronaut-turn", "planar3-drop", "planar3-flip", "planar3-flip-limited",
-                                   "planar3-ideal-flip", "planar3-ideal-flip-limited", "planar3-spin", "solo12-righting",
-                                   "spatial4-flip"]
+                                   "planar3-ideal-flip", "planar3-ideal-flip-limited", "planar3-spin", "solo12-fall",
+                                   "solo12-righting", "spatial4-flip"]
 
 
 def test_scenarios_command_lists_every_builtin_with_its_description(capsys):
