@@ -60,13 +60,26 @@ def magnus_turn(robot: Robot, motion: JointMotion, t: np.ndarray) -> np.ndarray:
     1.3e-6 deg from the independent simulator at rtol 1e-12 (spatial4-flip: 2.3e-5 deg), in a fifth
     of CVODES's time.
     """
+    return _turn(robot, *_gauss_points(motion, t))
+
+
+def _gauss_points(motion: JointMotion, t: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The steps ``h`` (M - 1,) of ``t`` (M,), and the joint angles and rates of ``motion`` at each step's two
+    Gauss points, ``theta, dtheta`` (2 (M - 1), j): what :func:`_turn` needs of a joint path, whatever the robot."""
     h = np.diff(t)
-    if not len(h):
-        return np.array([1.0, 0.0, 0.0, 0.0])
     g = np.array([0.5 - math.sqrt(3.0) / 6.0, 0.5 + math.sqrt(3.0) / 6.0])
     ts = (t[:-1, None] + g[None, :] * h[:, None]).ravel()
+    if not len(ts):
+        return h, np.zeros((0, 0)), np.zeros((0, 0))
     theta, dtheta = (np.asarray(v, float).reshape(len(ts), -1) for v in motion(ts))
-    w = np.asarray(momentum_model(robot).omega.map(len(ts))(theta.T, dtheta.T)).T.reshape(-1, 2, 3)
+    return h, theta, dtheta
+
+
+def _turn(robot: Robot, h: np.ndarray, theta: np.ndarray, dtheta: np.ndarray) -> np.ndarray:
+    """:func:`magnus_turn` of ``robot`` along the Gauss points of :func:`_gauss_points`."""
+    if not len(h):
+        return np.array([1.0, 0.0, 0.0, 0.0])
+    w = np.asarray(momentum_model(robot).omega.map(len(theta))(theta.T, dtheta.T)).T.reshape(-1, 2, 3)
     steps = quat_from_rotvec(0.5 * h[:, None] * (w[:, 0] + w[:, 1])
                              + (math.sqrt(3.0) / 12.0) * h[:, None] ** 2 * np.cross(w[:, 0], w[:, 1]))
     while len(steps) > 1:   # the ordered product, pairwise: log2(M) vectorised products
@@ -124,7 +137,14 @@ class InertiaEstimate:
     def end(robot: Robot, t: np.ndarray, rates: np.ndarray, theta0: np.ndarray, q0: np.ndarray) -> np.ndarray:
         """The attitude (4,) at ``t[-1]`` of ``robot`` from ``q0`` when its joints take the rates ``rates``
         (M, j) at ``t`` (M,), linear in between, from ``theta0`` (:func:`magnus_turn`)."""
-        return normalize_quat(quat_multiply(q0, magnus_turn(robot, JointMotion.from_linear_rates(t, rates, theta0), t)))
+        return InertiaEstimate._ends((robot,), t, rates, theta0, q0)[0]
+
+    @staticmethod
+    def _ends(robots: tuple[Robot, ...], t: np.ndarray, rates: np.ndarray, theta0: np.ndarray,
+              q0: np.ndarray) -> list[np.ndarray]:
+        """:meth:`end` of each of ``robots`` along one joint path, evaluated once."""
+        path = _gauss_points(JointMotion.from_linear_rates(t, rates, theta0), t)
+        return [normalize_quat(quat_multiply(q0, _turn(robot, *path))) for robot in robots]
 
     def update(self, t: np.ndarray, rates: np.ndarray, theta0: np.ndarray, q_start: np.ndarray,
                q_end: np.ndarray) -> float:
@@ -138,10 +158,10 @@ class InertiaEstimate:
         """
         if len(t) < 2:
             return 0.0
-        r = self._rotvec(self.end(self._robot, t, rates, theta0, q_start), q_end)
-        base = self.end(self.nominal, t, rates, theta0, q_start)
-        J = np.column_stack([self._rotvec(base, self.end(probe, t, rates, theta0, q_start)) / STEP
-                             for probe in _probes(self.nominal)])
+        fitted, base, *probed = self._ends((self._robot, self.nominal) + _probes(self.nominal), t, rates, theta0,
+                                           q_start)
+        r = self._rotvec(fitted, q_end)
+        J = np.column_stack([self._rotvec(base, q) / STEP for q in probed])
         S = J @ self.P @ J.T + self.R
         K = self.P @ J.T @ np.linalg.inv(S)
         self.p = self.p + K @ r
@@ -158,8 +178,7 @@ class InertiaEstimate:
         ``rates`` (M, j) at ``t`` (M,) from ``theta0``."""
         if self.updates == 0 or len(t) < 2:
             return np.array([1.0, 0.0, 0.0, 0.0])
-        nominal = self.end(self.nominal, t, rates, theta0, q0)
-        estimated = self.end(self.robot(), t, rates, theta0, q0)
+        nominal, estimated = self._ends((self.nominal, self._robot), t, rates, theta0, q0)
         delta = quat_multiply(quat_conjugate(nominal), estimated)
         return quat_multiply(quat_multiply(target, delta), quat_conjugate(target))
 

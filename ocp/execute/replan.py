@@ -337,8 +337,8 @@ class _ClassSolver:
         self.layout = Layout(n, ns, nx, nu, False, sx, su)
         # no separating planes: a re-plan keeps the joints' limits, not the capsules' clearance (the
         # executed motion's clearance is checked after the run, ocp.execute.track)
-        no_pairs = capsule_pairs(problem.robot).select(np.zeros(len(capsule_pairs(problem.robot)), bool))
-        interval = interval_function(problem, self.transcription, f, pairs=no_pairs)
+        pairs = capsule_pairs(problem.robot)
+        interval = interval_function(problem, self.transcription, f, pairs=pairs.select(np.zeros(len(pairs), bool)))
         w = ca.MX.sym("w", self.layout.size)
         h = ca.MX.sym("h", n)
         _, zs, zc, zu = self.layout.split(w)

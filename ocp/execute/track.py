@@ -87,7 +87,7 @@ from typing import Any, Callable
 import numpy as np
 
 from ocp.errors import InputError, ReorientError
-from ocp.model.collision import capsule_pairs, min_clearance
+from ocp.model.collision import ClearanceReport, capsule_pairs, min_clearance
 from ocp.model.inverse_dynamics import joint_torques
 from ocp.model.perturb import perturbed_robot
 from ocp.model.robot import Robot
@@ -262,7 +262,7 @@ class TrackResult:
     elapsed_s: float = 0.0
     corrections: list = field(default_factory=list)
     estimated_factors: np.ndarray | None = None
-    clearance: Any = None
+    clearance: ClearanceReport | None = None
 
     @property
     def t(self) -> np.ndarray:
@@ -483,8 +483,8 @@ def _predict(model: Robot, rows: PlanRows, measured: int, switch: int, q: np.nda
     if switch <= measured:
         return q, theta, dtheta
     ticks = np.arange(measured, switch + 1)
-    idx = [rows.row(k) for k in ticks]
-    rates = rows.dtheta[idx] + (dtheta - rows.dtheta[idx[0]])
+    commanded = rows.rates_at_ticks(ticks)
+    rates = commanded + (dtheta - commanded[0])
     t = ticks / rows.rate_hz
     th, dth = JointMotion.from_linear_rates(t, rates, theta)(t[-1:])
     return integrate(model, t, rates, theta, q), np.asarray(th, float).ravel(), np.asarray(dth, float).ravel()
@@ -520,14 +520,13 @@ def _judge(problem: ReorientationProblem, current: PlanRows, rep: Replan, switch
     if replan_end > plan_end:
         return (f"the re-plan would end {replan_end:.3g} deg from the target, the plan {plan_end:.3g} deg",
                 plan_end, replan_end)
-    if capsule_pairs(problem.robot):
-        # the re-plans carry no collision rows: one that brings two links within the margin is not taken
-        tail = rep.rows.tail(switch)
-        near = min_clearance(problem.robot, tail.t, tail.theta, tail.dtheta)
-        if near.min_clearance_m < problem.collision_margin:
-            return (f"the re-plan would bring links {near.links[0]} and {near.links[1]} within "
-                    f"{1000 * near.min_clearance_m:.3g} mm (margin {1000 * problem.collision_margin:g} mm)",
-                    plan_end, replan_end)
+    # the re-plans carry no collision rows: one that brings two links within the margin is not taken
+    # (a robot without capsule pairs has an infinite clearance)
+    near = min_clearance(problem.robot, rep.rows.t, rep.rows.theta, rep.rows.dtheta)
+    if near.min_clearance_m < problem.collision_margin:
+        return (f"the re-plan would bring links {near.links[0]} and {near.links[1]} within "
+                f"{1000 * near.min_clearance_m:.3g} mm (margin {1000 * problem.collision_margin:g} mm)",
+                plan_end, replan_end)
     return "", plan_end, replan_end
 
 
@@ -840,7 +839,7 @@ def write_track(out: str | Path, problem: ReorientationProblem, run: TrackResult
         "min_clearance_m": None if run.clearance is None else run.clearance.min_clearance_m,
         "min_clearance_links": None if run.clearance is None else list(run.clearance.links),
         "clearance_margin_m": None if run.clearance is None else problem.collision_margin,
-        "estimate": settings.estimate and bool(run.replans), "model_uncertainty": settings.model_uncertainty,
+        "estimate": run.estimated_factors is not None, "model_uncertainty": settings.model_uncertainty,
         "estimated_factors": None if run.estimated_factors is None else {
             "mass_factor": run.estimated_factors[:, 0], "inertia_factor": run.estimated_factors[:, 1]},
         "model_errors": None if run.factors is None else {

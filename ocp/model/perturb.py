@@ -70,13 +70,11 @@ def perturbed_robot(robot: Robot, rng: np.random.Generator, relative_error: floa
     def moved(cap: Capsule, d: np.ndarray) -> Capsule:
         return dataclasses.replace(cap, a=cap.a - d, b=cap.b - d)
 
-    links = tuple(dataclasses.replace(link, mass=link.mass * float(f[0]), inertia=link.inertia * float(f[1]))
-                  for link, f in zip(robot.links, factors))
-    joints = robot.joints
-    if cm_error > 0:
-        links = tuple(dataclasses.replace(link, capsules=tuple(moved(c, d) for c in link.capsules))
-                      for link, d in zip(links, offsets))
-        joints = tuple(dataclasses.replace(jt, at_parent=jt.at_parent - offsets[jt.parent],
-                                           at_child=jt.at_child - offsets[jt.child]) for jt in robot.joints)
-    return Robot(robot.name + "-perturbed", links, joints, robot.description, robot.source,
-                 robot.allowed_collisions), factors
+    scaled = scaled_robot(robot, factors[:, :2], suffix="-perturbed")
+    if cm_error <= 0:
+        return scaled, factors
+    links = tuple(dataclasses.replace(link, capsules=tuple(moved(c, d) for c in link.capsules))
+                  for link, d in zip(scaled.links, offsets))
+    joints = tuple(dataclasses.replace(jt, at_parent=jt.at_parent - offsets[jt.parent],
+                                       at_child=jt.at_child - offsets[jt.child]) for jt in robot.joints)
+    return Robot(scaled.name, links, joints, robot.description, robot.source, robot.allowed_collisions), factors

@@ -635,7 +635,7 @@ def build_family(problem: ReorientationProblem, settings: SolverSettings, attitu
     tasks = []
     for k in rest:
         own = [g for g in good if g // a_count == k // a_count]   # a start of the same momentum
-        parent = nearest_member(quaternions, rotations, own, quaternions[k], any_way=bool(np.any(momentum[k] != 0)))
+        parent = nearest_member(quaternions, rotations, own, quaternions[k], any_way=problems[k].drifts)
         start = _start_in_memory(members[parent], problems[k]) if parent >= 0 else None
         tasks.append(_Task(k, problems[k], settings, start, parent))
     for k, value in zip(rest, run_tasks(_solve_member, tasks, jobs=jobs, scheduler=scheduler,
@@ -660,7 +660,6 @@ def write_table(path: Path, index: LibraryIndex, axes: np.ndarray, title: str) -
     (N m s), duration, attitude error, verification and the member it started from."""
     offsets = np.degrees(np.asarray(index.offset, float) @ np.asarray(axes, float).T)
     names = ["about the joint axis"] if len(axes) == 1 else ["about x", "about y"]
-    momentum = index.momentum if index.momentum is not None else np.zeros((len(offsets), 3))
     lines = [f"# {title}", "", f"{int(np.sum(index.success))} of {len(index.success)} plans verified.", "",
              "| plan | " + " | ".join(f"offset {n} (deg)" for n in names)
              + " | initial momentum (N m s) | T (s) | attitude error (deg) | verification | started from |",
@@ -668,7 +667,7 @@ def write_table(path: Path, index: LibraryIndex, axes: np.ndarray, title: str) -
     for k, name in enumerate(index.directory):
         parent = int(index.parent[k])
         lines.append(f"| {name} | " + " | ".join(f"{v:+.2f}" for v in offsets[k])
-                     + " | " + ", ".join(f"{v:g}" for v in momentum[k])
+                     + " | " + ", ".join(f"{v:g}" for v in index.momentum[k])
                      + f" | {index.duration[k]:.4f} | {index.attitude_error_deg[k]:.2g} | "
                      + ("verified" if index.success[k] else "FAILED") + " | "
                      + ("whole pipeline" if parent < 0 else str(index.directory[parent])) + " |")

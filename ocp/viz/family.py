@@ -18,16 +18,11 @@ MAX_PANELS = 6
 
 
 def _momenta(index) -> tuple[np.ndarray, np.ndarray]:
-    """The family's distinct momenta (P, 3), in member order, and each member's (M,) among them."""
-    momentum = getattr(index, "momentum", None)
-    if momentum is None:
-        return np.zeros((1, 3)), np.zeros(len(index.duration), int)
-    distinct, which = np.unique(np.asarray(momentum, float), axis=0, return_inverse=True)
-    first = [int(np.flatnonzero(which == k)[0]) for k in range(len(distinct))]
-    order = np.argsort(first)
-    rank = np.empty(len(order), int)
-    rank[order] = np.arange(len(order))
-    return distinct[order], rank[np.asarray(which).ravel()]
+    """The family's distinct momenta (P, 3) in the order the members first have them, and each member's
+    index (M,) among them."""
+    rows = [tuple(v) for v in np.asarray(index.momentum, float)]
+    distinct = list(dict.fromkeys(rows))
+    return np.array(distinct), np.array([distinct.index(r) for r in rows])
 
 
 def _label(momentum: np.ndarray) -> str:
@@ -41,7 +36,8 @@ def family_figure(index, axes: np.ndarray, title: str | None = None) -> Figure:
     ----------
     index : LibraryIndex
         ``offset`` (M, 3) rad, ``duration`` (M,) s, ``success`` (M,), ``parent`` (M,), ``momentum``
-        (M, 3) or None.
+        (M, 3) N m s (:class:`ocp.tools.library.Library` fills it in for a library written before
+        families had momenta).
     axes : ndarray, shape (d, 3)
         The family's axes (:func:`ocp.tools.library.family_axes`): one gives T against the offset
         angle (a curve per initial momentum); two, a map of the offsets coloured by T (a panel per
@@ -138,8 +134,7 @@ def write_family_page(index, axes: np.ndarray, path: str | Path, title: str) -> 
     family_figure(index, axes, title).savefig(buffer, format="png", dpi=DPI)
     image = base64.b64encode(buffer.getvalue()).decode("ascii")
     offsets = np.degrees(np.asarray(index.offset, float))
-    momentum = getattr(index, "momentum", None)
-    momenta = np.zeros((len(offsets), 3)) if momentum is None else np.asarray(momentum, float)
+    momenta = np.asarray(index.momentum, float)
     rows = []
     for k, name in enumerate(index.directory):
         parent = int(index.parent[k])
