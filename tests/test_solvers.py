@@ -94,3 +94,28 @@ def test_solver_choice_is_checked_and_auto_is_ipopt(planar3_nlp):
     parametrised = dataclasses.replace(planar3_nlp, nlp={**planar3_nlp.nlp, "p": ca.MX.sym("p")})
     with pytest.raises(InputError, match="--solver ipopt"):
         solve_nlp(parametrised, np.zeros(planar3_nlp.layout.size), SolverSettings(nlp_solver="fatrop"))
+
+
+def test_the_solvers_linear_algebra_runs_on_one_thread():
+    """The CasADi wheel's OpenBLAS (under MUMPS) defaults to a thread per core; every solver the package
+    builds pins it to one (ocp.solver.ipopt.one_solver_thread). In a fresh process without the
+    thread variables, so that the default is the library's own."""
+    import os
+    import subprocess
+    import sys
+    code = ("from ocp.solver.ipopt import _bundled_openblas, nlpsol\n"
+            "import casadi as ca\n"
+            "lib = _bundled_openblas()\n"
+            "before = lib.openblas_get_num_threads() if lib is not None else -1\n"
+            "x = ca.SX.sym('x')\n"
+            "nlpsol('s', 'ipopt', {'x': x, 'f': (x - 1) ** 2}, {'print_time': False, 'ipopt.print_level': 0,"
+            " 'ipopt.sb': 'yes'})(x0=0)\n"
+            "print(before, lib.openblas_get_num_threads() if lib is not None else -1)\n")
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
+    before, after = (int(v) for v in out.stdout.split()[-2:])
+    if before == -1:
+        pytest.skip("this CasADi wheel bundles no OpenBLAS")
+    assert after == 1
+    if (os.cpu_count() or 1) > 1:
+        assert before > 1      # the library's default, which the pin changes

@@ -22,7 +22,9 @@ iterations, plans equal to only ~1e-5); Dask's workers run single-threaded BLAS 
 Pinning makes a task's result the same on every executor and on machines with any number of
 cores, and avoids oversubscribing the cores with ``jobs`` processes times BLAS threads. For the
 same reason local worker processes evaluate interpreted NLP derivatives on one thread
-(:data:`ocp.transcription.derivatives.EVAL_THREADS`; their values do not depend on the thread count). What
+(:data:`ocp.transcription.derivatives.EVAL_THREADS`; their values do not depend on the thread count). The
+OpenBLAS under IPOPT's MUMPS, which the CasADi wheel bundles and ``threadpoolctl`` does not see, runs
+on one thread in every process (:func:`ocp.solver.ipopt.one_solver_thread`). What
 tasks read from the on-disk cache (searched loops, gaits, reach verdicts) is computed the same
 way by whichever process computes it, and used as read back (:mod:`ocp.cache`), so a result does
 not depend on which process, task or earlier run wrote an entry either.

@@ -19,6 +19,16 @@ KKT system by a Riccati recursion instead of as one sparse matrix. Its runs come
 :class:`IpoptRun` too, in the NLP's own order. :data:`NLP_SOLVERS` names the choices of
 ``SolverSettings.nlp_solver``; ``auto`` is IPOPT, the faster of the two on every scenario measured
 (``results/solvers.md``, ``python -m ocp.tools.solvers``).
+
+The linear algebra under MUMPS (the OpenBLAS the CasADi wheel bundles, which ``threadpoolctl`` does
+not see) runs on one thread (:func:`one_solver_thread`, called by :func:`nlpsol`). With its default of
+one thread per core it bought no time on this 2-core machine and spent a second core spinning: on
+solo12-righting's first NLP, 20 iterations in 8.4 s of IPOPT wall time with 16.4 s of CPU on two
+threads, 8.5 s and 9.7 s of CPU on one; and two such solves side by side (``--jobs 2``, the test
+suite's two workers) took 16.0 s each with two threads, 12.1 s with one. The thread count changes the
+last bits of the factorisations, and a long solve can follow them to another local optimum
+(solo12-righting: T = 1.051 s on one thread, 1.228 s on two; ``docs/performance.md``): on one thread a
+solve's iterates do not depend on the number of cores.
 """
 
 from __future__ import annotations
@@ -33,8 +43,8 @@ import numpy as np
 
 from ocp.errors import InputError
 
-__all__ = ["Ipopt", "Fatrop", "nlpsol", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS", "IpoptRun",
-           "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver",
+__all__ = ["Ipopt", "Fatrop", "nlpsol", "one_solver_thread", "fatrop_options", "pick_nlp_solver", "NLP_SOLVERS",
+           "IpoptRun", "PhaseSolver", "phase_solver", "ipopt_options", "linear_solver_options", "pick_linear_solver",
            "describe_status", "converged", "evaluation_time", "ProgressCallback", "CONVERGED", "Progress"]
 
 Progress = Callable[[str], None]
@@ -75,8 +85,35 @@ def pick_nlp_solver(requested: str = "auto") -> str:
     return "ipopt" if requested == "auto" else requested
 
 
+@lru_cache(maxsize=1)
+def _bundled_openblas() -> Any:
+    """The OpenBLAS library of the CasADi wheel (ctypes), or None where there is none."""
+    import ctypes
+    from pathlib import Path
+    for path in sorted(Path(ca.__file__).parent.glob("libcasadi-tp-openblas*")):
+        try:
+            lib = ctypes.CDLL(str(path))
+        except OSError:
+            continue
+        if hasattr(lib, "openblas_set_num_threads"):
+            return lib
+    return None
+
+
+def one_solver_thread() -> bool:
+    """Pin the CasADi wheel's own OpenBLAS (MUMPS's dense kernels) to one thread in the calling thread
+    (module docstring); False where the wheel has none (then nothing changes)."""
+    lib = _bundled_openblas()
+    if lib is None:
+        return False
+    lib.openblas_set_num_threads(1)
+    return True
+
+
 def nlpsol(name: str, plugin: str, problem: dict, options: Mapping[str, Any]) -> ca.Function:
-    """``casadi.nlpsol(name, plugin, problem, options)``: the package's only call of it."""
+    """``casadi.nlpsol(name, plugin, problem, options)``: the package's only call of it (with the linear
+    algebra pinned to one thread, :func:`one_solver_thread`)."""
+    one_solver_thread()
     return ca.nlpsol(name, plugin, problem, dict(options))
 
 
