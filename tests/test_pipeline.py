@@ -211,3 +211,31 @@ def test_a_family_that_finds_nothing_falls_back(monkeypatch):
     # a family asked for by name is not replaced by another one
     with pytest.raises(ReorientError, match="the loops warm start found nothing"):
         make_guesses(problem, "loops")
+
+
+def _chain_problem(n_links: int):
+    from ocp.model.chains import random_chain
+    from ocp.problem import ReorientationProblem
+    from ocp.problem.limits import Limits
+    robot = random_chain(n_links, 0)
+    return ReorientationProblem(robot=robot, initial_quaternion=np.array([1.0, 0, 0, 0]),
+                                target_quaternion=quat_from_euler_xyz([np.pi / 2, 0, 0]),
+                                joint_start=np.zeros(robot.n_joints), limits=Limits.from_robot(robot))
+
+
+def test_a_big_robots_free_plan_goes_to_the_aligned_solve_as_it_is_unless_its_mesh_was_fixed():
+    """Session.aligned_remeshes: on the planner's own first mesh a big robot's free plan is neither fitted
+    nor refined before the controller-exact solve (a finer free mesh left the optimum on solo12); on a
+    mesh the caller fixed much coarser, the free plan is refined first, as the aligned solve keeps its
+    duration: the 6-joint chain on 6 intervals ends at the same plan as on 18 refined ones."""
+    big, small = _chain_problem(7), _chain_problem(4)
+    assert Session(big, SolverSettings()).aligned_remeshes
+    assert not Session(big, SolverSettings(nodes=6)).aligned_remeshes
+    assert not Session(big, SolverSettings(controller_exact=False)).aligned_remeshes
+    assert not Session(small, SolverSettings()).aligned_remeshes
+    result = ocp.solve(big, settings=SolverSettings(nodes=6))
+    labels = [h["label"] for h in result.params["history"]]
+    assert result.verification.success
+    assert labels[0] == "mesh 6" and labels[1].startswith("mesh ") and labels[2].startswith("controller-exact")
+    # the refined free plan's duration, not the 6-interval one's (0.70 s aligned as it was)
+    assert result.duration < 0.6

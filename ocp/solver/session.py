@@ -15,7 +15,8 @@ totals of build time, solve time and iterations. :meth:`Session.run` is the pipe
 * **fitted mesh**: the mesh fitted to the solution's duration (:func:`ocp.solver.mesh.refined_nodes`);
 * **refine**: while verification fails on the attitude error alone (the collocation error: every
   constraint holds on the mesh, the re-simulation between mesh points drifts), a finer mesh, from
-  the solution;
+  the solution (not for big robots on the planner's own first mesh, whose free plan goes to the
+  controller-exact step as it is: :attr:`Session.aligned_remeshes`);
 * **controller-exact**: the plan re-solved on a mesh aligned with the export grid
   (:meth:`Session.controller_exact`), and refined again the same way, with fewer samples per interval;
 * **verify**: under the controller's interpolation (:func:`ocp.check.verify.verify`).
@@ -211,10 +212,28 @@ class Session:
         else:
             sol = self.fitted(sol)
             result = self.finish(sol, self.settings)
-        sol, result = self.refine(sol, result, self.finer_mesh, self.settings)
+        if not self.aligned_remeshes:
+            sol, result = self.refine(sol, result, self.finer_mesh, self.settings)
         if self.final.controller_exact and sol.success:
             sol, result = self.controller_exact(sol, result)
         return self.verified_as(result)
+
+    @property
+    def aligned_remeshes(self) -> bool:
+        """Whether the free plan goes to the controller-exact solve as it is, neither fitted nor refined:
+        robots of :data:`~ocp.problem.BIG_ROBOT_JOINTS` joints when that solve follows, on the planner's
+        own first mesh (not a ``nodes`` the caller fixed).
+
+        The aligned mesh re-meshes the motion anyway (intervals no longer than the free mesh's), and
+        is verified and refined on its own, while a finer free mesh started from the solution, without
+        or with its multipliers, left the optimum it refines (astronaut-turn: T = 0.99 s on 24
+        intervals, 4.27 s after 50 iterations on 48; solo12-fall: 1.29 s on 30 intervals, 4.0 s after
+        20 iterations on 60, and 4.5 s after 50 with the multipliers carried by time). The aligned
+        solve keeps the free plan's duration, so a mesh much coarser than the planner's own first one
+        is refined free first: a 6-joint random chain turned 90 deg on 6 and 8 intervals lasts 0.48 s
+        refined, 0.704 s and 0.600 s aligned as it was."""
+        return (self.final.controller_exact and self.settings.nodes is None
+                and self.problem.n_joints >= BIG_ROBOT_JOINTS)
 
     def resume(self, start: PlanStart, fallback: Any = "auto") -> Result:
         """Plan the problem from a solved plan of a neighbouring problem of the same structure
@@ -276,15 +295,10 @@ class Session:
         return best[0]
 
     def fitted(self, sol: NLPSolution) -> NLPSolution:
-        """The coarse solution re-solved on the mesh fitted to its duration.
-
-        Not for robots of :data:`~ocp.problem.BIG_ROBOT_JOINTS` joints when a controller-exact solve
-        follows: it re-meshes anyway (intervals no longer than these), and a finer mesh started without
-        multipliers leaves the optimum (astronaut-turn: T = 0.99 s on 24 intervals, 4.27 s after 50
-        iterations on 48); :meth:`refine` still refines wherever the collocation error fails."""
+        """The coarse solution re-solved on the mesh fitted to its duration; not when
+        :attr:`aligned_remeshes`."""
         n0 = sol.nlp.n_intervals
-        big = self.final.controller_exact and self.problem.n_joints >= BIG_ROBOT_JOINTS
-        if self.settings.nodes is None and sol.success and not big:
+        if self.settings.nodes is None and sol.success and not self.aligned_remeshes:
             want = refined_nodes(sol.duration, n0, self.settings)
             if want > n0:
                 sol = self.solve_mesh(self.job(want, guess_from_solution(sol), sol.duration, f"mesh {want}"))
@@ -548,8 +562,11 @@ class Session:
                                  f"{final_job.n} intervals of {samples // final_job.n} samples", converged)
 
         if not aligned.success:
-            # keep the plan that converged; its summary says the export is not exact
+            # keep the plan that converged (refined here if it went to this step as it was); its summary
+            # says the export is not exact
             result = self.finish(sol, self.settings) if result is None else result
+            if self.aligned_remeshes:
+                sol, result = self.refine(sol, result, self.finer_mesh, self.settings)
             result.params["controller_exact"] = report(job, False)
             return sol, self.verified_as(result)
         def params(final_job: MeshJob) -> dict[str, Any]:
