@@ -111,11 +111,14 @@ def test_the_solvers_linear_algebra_runs_on_one_thread():
             "nlpsol('s', 'ipopt', {'x': x, 'f': (x - 1) ** 2}, {'print_time': False, 'ipopt.print_level': 0,"
             " 'ipopt.sb': 'yes'})(x0=0)\n"
             "print(before, lib.openblas_get_num_threads() if lib is not None else -1)\n")
-    env = {k: v for k, v in os.environ.items() if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS")}
+    env = {k: v for k, v in os.environ.items()
+           if k not in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "GOTO_NUM_THREADS")}
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, check=True)
     before, after = (int(v) for v in out.stdout.split()[-2:])
     if before == -1:
         pytest.skip("this CasADi wheel bundles no OpenBLAS")
     assert after == 1
-    if (os.cpu_count() or 1) > 1:
-        assert before > 1      # the library's default, which the pin changes
+    # the library's default is one thread per core this process may run on, which the pin changes
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    if cores > 1:
+        assert before > 1
